@@ -1,0 +1,73 @@
+"""``python -m benchmarks run [--quick] [--out FILE.json] [--only NAME ...]``.
+
+Runs on one core (the process is pinned to the first CPU it may use, BLAS to one thread),
+prints a table and saves JSON with the machine, the versions and every figure.
+"""
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from benchmarks import kinematics
+from benchmarks.timing import machine
+from vdscsm_drake.atomic import write_text_atomic
+
+SUITES = {"kinematics": kinematics.run}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__)
+    commands = parser.add_subparsers(dest="command", required=True)
+    run = commands.add_parser("run", help="run the benchmarks")
+    run.add_argument("--quick", action="store_true", help="tiny sizes, to check that the code runs")
+    run.add_argument(
+        "--out", type=Path, default=Path("benchmarks/results/latest.json"), help="JSON output"
+    )
+    run.add_argument("--only", nargs="+", choices=sorted(SUITES), help="run only these suites")
+    args = parser.parse_args(argv)
+
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    report = {
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "quick": args.quick,
+        "machine": machine(),
+        "suites": {},
+    }
+    for name in args.only or sorted(SUITES):
+        print(f"running {name} ...", file=sys.stderr, flush=True)
+        report["suites"][name] = SUITES[name](quick=args.quick)
+    write_text_atomic(args.out, json.dumps(report, indent=2) + "\n")
+    print(format_table(report))
+    print(f"saved {args.out}", file=sys.stderr)
+    return 0
+
+
+def format_table(report: dict) -> str:
+    rows = [("figure", "median", "spread", "unit", "target", "met")]
+    for figures in report["suites"].values():
+        for f in figures:
+            spread = (
+                f"{f['p10']:.3g}-{f['p90']:.3g}" if "p10" in f else f"{f['min']:.3g}-{f['max']:.3g}"
+            )
+            met = {True: "yes", False: "NO", None: ""}[f["target_met"]]
+            extra = f" (success {100 * f['success_rate']:.1f} %)" if "success_rate" in f else ""
+            rows.append(
+                (f["name"] + extra, f"{f['median']:.4g}", spread, f["unit"], f["target"] or "", met)
+            )
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    return "\n".join(
+        "  ".join(cell.ljust(width) for cell, width in zip(row, widths, strict=True))
+        for row in rows
+    )
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,105 @@
+"""Cables and springs over the chain: routing, lengths, J_Lc, J_Ls and the chain eq. (7)."""
+
+import numpy as np
+import pytest
+from conftest import arm_with_segments, random_angles
+
+from vdscsm_drake.cables import (
+    cable_kinematics,
+    equal_bend_matrix,
+    joint_angles_from_cable_lengths,
+    straight_cable_lengths_m,
+)
+from vdscsm_drake.errors import InputError
+
+
+def test_hole_angles_follow_the_conventions(arm) -> None:
+    # beta_{k,i} = 90 deg + 120 deg (i - 1) + (k - 1.5) * 15 deg for the prototype.
+    expected = np.radians([[82.5, 202.5, 322.5], [97.5, 217.5, 337.5]])
+    np.testing.assert_allclose(np.mod(arm.cable_hole_angles_rad, 2 * np.pi), expected, atol=1e-12)
+
+
+@pytest.mark.parametrize("segments", [1, 2, 3, 6])
+def test_straight_pose_lengths(segments: int) -> None:
+    arm = arm_with_segments(segments)
+    kin = cable_kinematics(q_rad=np.zeros(arm.num_angles), radius_m=0.045, arm=arm)
+    segment = np.repeat(np.arange(1, segments + 1), 3)
+    expected = arm.box_length_m + 2 * segment * (arm.d_a_m + arm.d_b_m)
+    np.testing.assert_allclose(kin.cable_lengths_m[0], expected, atol=1e-15)
+    np.testing.assert_allclose(straight_cable_lengths_m(arm=arm), expected, atol=1e-15)
+    np.testing.assert_allclose(kin.spring_lengths_m[0], arm.joint_pitch_m, atol=1e-15)
+
+
+@pytest.mark.parametrize("segments", [2, 3])
+def test_j_lc_and_j_ls_match_finite_differences(rng, segments: int) -> None:
+    arm = arm_with_segments(segments)
+    q = random_angles(arm, rng, 10)
+    radius = rng.uniform(arm.unit.radius_min_m, arm.unit.radius_max_m, 10)
+    kin = cable_kinematics(q_rad=q, radius_m=radius, arm=arm)
+    step = 1e-6
+    for k in range(arm.num_angles):
+        dq = np.zeros(arm.num_angles)
+        dq[k] = step
+        plus = cable_kinematics(q_rad=q + dq, radius_m=radius, arm=arm)
+        minus = cable_kinematics(q_rad=q - dq, radius_m=radius, arm=arm)
+        np.testing.assert_allclose(
+            kin.J_Lc[:, :, k],
+            (plus.cable_lengths_m - minus.cable_lengths_m) / (2 * step),
+            atol=1e-9,
+        )
+        np.testing.assert_allclose(
+            kin.J_Ls[:, :, k],
+            (plus.spring_lengths_m - minus.spring_lengths_m) / (2 * step),
+            atol=1e-9,
+        )
+
+
+def test_a_cable_only_feels_the_joints_it_crosses(arm, rng) -> None:
+    kin = cable_kinematics(q_rad=random_angles(arm, rng, 5), radius_m=0.04, arm=arm)
+    # Segment 1's cables (0-2) end on unit 2: joints 3 and 4 (angles 4-7) do not move them.
+    np.testing.assert_array_equal(kin.J_Lc[:, :3, 4:], 0.0)
+    assert np.all(np.abs(kin.J_Lc[:, 3:, 4:]).sum(axis=(1, 2)) > 0)
+    # Spring 3j + i sits on joint j only.
+    for joint in range(arm.num_joints):
+        others = np.delete(np.arange(arm.num_angles), [2 * joint, 2 * joint + 1])
+        np.testing.assert_array_equal(kin.J_Ls[:, 3 * joint : 3 * joint + 3, others], 0.0)
+
+
+def test_cables_alone_cannot_hold_every_angle_but_springs_can(arm, rng) -> None:
+    kin = cable_kinematics(q_rad=random_angles(arm, rng, 20), radius_m=0.04, arm=arm)
+    assert all(np.linalg.matrix_rank(J) == arm.num_cables < arm.num_angles for J in kin.J_Lc)
+    both = np.concatenate([kin.J_Lc, kin.J_Ls], axis=1)
+    assert all(np.linalg.matrix_rank(J) == arm.num_angles for J in both)
+
+
+@pytest.mark.parametrize("segments", [1, 2, 6])
+def test_angles_to_cable_lengths_to_angles(rng, segments: int) -> None:
+    arm = arm_with_segments(segments)
+    S = equal_bend_matrix(arm=arm)
+    segment_angles = rng.uniform(-arm.joint_limit_rad, arm.joint_limit_rad, (100, 2 * segments))
+    q = segment_angles @ S.T
+    radius = rng.uniform(arm.unit.radius_min_m, arm.unit.radius_max_m, 100)
+    lengths = cable_kinematics(q_rad=q, radius_m=radius, arm=arm).cable_lengths_m
+    inverse = joint_angles_from_cable_lengths(cable_lengths_m=lengths, radius_m=radius, arm=arm)
+    assert inverse.converged.all()
+    assert inverse.residual_m.max() < 1e-12
+    np.testing.assert_allclose(inverse.q_rad, q, atol=1e-9)
+
+
+def test_lengths_that_no_pose_produces_are_reported(arm) -> None:
+    lengths = straight_cable_lengths_m(arm=arm) - 0.01  # every cable 10 mm short: impossible
+    inverse = joint_angles_from_cable_lengths(cable_lengths_m=lengths, radius_m=0.04, arm=arm)
+    assert not inverse.converged[0]
+    assert inverse.residual_m[0] > 1e-3
+
+
+def test_radius_outside_the_range_is_rejected(arm) -> None:
+    with pytest.raises(
+        InputError, match=r"radius_m = 0.065 m is out of range: must be in \[0.0296, 0.06\] m"
+    ):
+        cable_kinematics(q_rad=np.zeros(arm.num_angles), radius_m=0.065, arm=arm)
+
+
+def test_wrong_number_of_angles_is_rejected(arm) -> None:
+    with pytest.raises(InputError, match=r"q_rad has shape \(7,\): expected \(8,\) or \(N, 8\)"):
+        cable_kinematics(q_rad=np.zeros(7), radius_m=0.04, arm=arm)

@@ -1,0 +1,119 @@
+"""The vdscsm command line: JSON contracts, exit codes, and one-line errors."""
+
+import json
+import math
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from vdscsm_drake.cli import main
+
+
+def run(capsys, *argv: str) -> tuple[int, dict | str, str]:
+    code = main(list(argv))
+    captured = capsys.readouterr()
+    out = json.loads(captured.out) if "--json" in argv and code in (0, 1) else captured.out
+    return code, out, captured.err
+
+
+def test_params_prints_resolved_yaml_and_json(capsys) -> None:
+    code, out, _ = run(capsys, "params", "--set", "chain.num_segments=3")
+    assert code == 0
+    assert "num_segments: 3" in out
+    code, data, _ = run(capsys, "params", "--json")
+    assert data["unit"]["rod_length_m"] == 0.05
+
+
+def test_geometry_from_radius_and_from_h(capsys) -> None:
+    code, data, _ = run(capsys, "geometry", "--radius-mm", "45", "--json")
+    assert code == 0
+    assert data["radius_m"] == pytest.approx(0.045)
+    assert data["h_m"] == pytest.approx(2 * math.sqrt(0.05**2 - 0.035**2))
+    assert data["dradius_dh"] < 0
+    code, data, _ = run(capsys, "geometry", "--h-mm", "0", "--json")
+    assert data["radius_m"] == pytest.approx(0.060)
+    assert data["rod_turns_from_closed"] == pytest.approx(92.0, abs=0.01)
+    assert data["near_toggle"] is True
+
+
+def test_fk_straight_and_with_negative_angles(capsys) -> None:
+    code, data, _ = run(capsys, "fk", "--q-deg", "0,0,0,0,0,0,0,0", "--json")
+    assert code == 0
+    assert data["end_position_m"] == pytest.approx([0.65, 0.0, 0.0])
+    code, data, _ = run(capsys, "fk", "--q-deg", "-5,0,-5,0,-5,0,-5,0", "--json")
+    assert data["end_position_m"][2] > 0  # negative pitch lifts the end
+
+
+def test_cables_there_and_back(capsys) -> None:
+    code, data, _ = run(
+        capsys, "cables", "--q-deg", "10,-4,10,-4,-6,8,-6,8", "--radius-mm", "35", "--json"
+    )
+    assert code == 0
+    lengths_mm = ",".join(f"{length * 1e3:.12f}" for length in data["cable_lengths_m"])
+    code, back, _ = run(capsys, "cables", "--lengths-mm", lengths_mm, "--radius-mm", "35", "--json")
+    assert code == 0 and back["converged"]
+    np.testing.assert_allclose(np.degrees(back["q_rad"]), [10, -4, 10, -4, -6, 8, -6, 8], atol=1e-6)
+
+
+def test_ik_solves_and_reports_unreachable(capsys) -> None:
+    code, data, _ = run(capsys, "ik", "--target-mm", "500,100,-200", "--json")
+    assert code == 0
+    assert data["success"] is True and data["residual_m"] < 1e-6 and len(data["q_rad"]) == 8
+    assert data["iterations"] > 0
+    code, data, _ = run(capsys, "ik", "--target-mm", "900,0,0", "--json")
+    assert code == 1
+    assert data["success"] is False and data["status"] == "beyond_reach"
+    code, text, _ = run(capsys, "ik", "--target-mm", "0,0,0")
+    assert code == 1 and "unreachable" in text
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["geometry", "--h-mm", "120"], "h_m = 0.12 m is out of range"),
+        (["geometry", "--radius-mm", "70"], "radius_m = 0.07 m is out of range"),
+        (["geometry"], "one of the arguments --h-mm --radius-mm is required"),
+        (["fk", "--q-deg", "1,2,3"], "--q-deg has 3 values: expected 8"),
+        (["fk", "--q-deg", "40,0,0,0,0,0,0,0"], "--q-deg (as rad) has 1 of 8 values out of range"),
+        (["fk", "--q-deg", "a,b"], "expected comma-separated numbers"),
+        (["ik", "--target-mm", "1,2"], "--target-mm has 2 values: expected 3"),
+        (["cables", "--q-deg", "0,0,0,0,0,0,0,0", "--radius-mm", "20"], "out of range"),
+        (["params", "--set", "unit.nope=1"], "unknown key 'unit.nope'"),
+        (["params", "--set", "springs.axial_stiffness_N_per_m=-5"], "must be in [0, inf) N/m"),
+        (["params", "--scenario", "/no/such/file.yaml"], "No such file"),
+        (["nonsense"], "invalid choice"),
+    ],
+)
+def test_bad_input_prints_one_line_and_exits_2(capsys, argv: list[str], message: str) -> None:
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 2
+    assert message in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_console_script_exits_2_without_a_traceback() -> None:
+    script = shutil.which("vdscsm") or f"{sys.executable} -m vdscsm_drake.cli"
+    done = subprocess.run(
+        [*script.split(), "geometry", "--h-mm", "-1"], capture_output=True, text=True
+    )
+    assert done.returncode == 2
+    assert done.stderr.startswith("vdscsm: error: h_m = -0.001 m")
+    assert "Traceback" not in done.stderr
+
+
+def test_reproduce_writes_every_figure_and_the_report(capsys, tmp_path) -> None:
+    code, data, err = run(capsys, "reproduce", "--out", str(tmp_path), "--json")
+    assert code == 0
+    assert {f["key"] for f in data["figures"]} >= {"fig04b", "fig05"}
+    for figure in data["figures"]:
+        for key in ("csv", "png"):
+            assert (tmp_path / figure[key].split("/")[-1]).stat().st_size > 0
+    report = (tmp_path / "report.md").read_text()
+    assert "fig04b_radius_vs_h_and_l.png" in report and "fig05_unit_stages.csv" in report
+    assert (tmp_path / "params.yaml").exists()
+    assert "[1/" in err  # progress
+    assert not list(tmp_path.glob(".*.tmp"))  # no half-written files left behind

@@ -1,0 +1,53 @@
+"""Whitney inverse kinematics: every reachable target solved, unreachable ones reported."""
+
+import numpy as np
+import pytest
+from conftest import arm_with_segments, random_angles
+
+from vdscsm_drake.ik import STATUS_BEYOND_REACH, STATUS_NOT_CONVERGED, STATUS_SOLVED, whitney_ik
+from vdscsm_drake.kinematics import forward_kinematics
+
+
+@pytest.mark.parametrize(("segments", "count"), [(2, 1000), (6, 200)])
+def test_random_reachable_targets_are_all_solved(rng, segments: int, count: int) -> None:
+    arm = arm_with_segments(segments)
+    targets = forward_kinematics(q_rad=random_angles(arm, rng, count), arm=arm).p_AE
+    result = whitney_ik(arm=arm, p_AE_target_m=targets)
+    assert result.success.all()
+    assert (result.status == STATUS_SOLVED).all()
+    # Checked independently: forward kinematics of the returned angles, within the limits.
+    error = np.linalg.norm(forward_kinematics(q_rad=result.q_rad, arm=arm).p_AE - targets, axis=1)
+    assert error.max() < 1e-5  # 0.01 mm
+    np.testing.assert_allclose(error, result.residual_m, atol=1e-15)
+    assert np.abs(result.q_rad).max() <= arm.joint_limit_rad
+
+
+def test_a_single_target_and_a_given_start(arm) -> None:
+    target = np.array([0.5, 0.1, -0.2])
+    result = whitney_ik(arm=arm, p_AE_target_m=target, q_initial_rad=np.full(arm.num_angles, 0.1))
+    assert result.q_rad.shape == (1, arm.num_angles)
+    assert result.success[0]
+    assert result.residual_m[0] < 1e-6
+
+
+def test_targets_beyond_reach_and_outside_the_limits_are_reported(arm) -> None:
+    targets = np.array([[0.9, 0.0, 0.0], [0.0, 0.0, 0.0], [-0.1, 0.0, 0.0], [0.5, 0.1, -0.2]])
+    result = whitney_ik(arm=arm, p_AE_target_m=targets)
+    np.testing.assert_array_equal(result.success, [False, False, False, True])
+    np.testing.assert_array_equal(
+        result.status,
+        [STATUS_BEYOND_REACH, STATUS_NOT_CONVERGED, STATUS_NOT_CONVERGED, STATUS_SOLVED],
+    )
+    assert result.residual_m[:3].min() > 1e-3
+    assert np.abs(result.q_rad).max() <= arm.joint_limit_rad
+
+
+def test_position_and_orientation_targets(rng) -> None:
+    arm = arm_with_segments(3)
+    goal = forward_kinematics(q_rad=random_angles(arm, rng, 50), arm=arm)
+    result = whitney_ik(arm=arm, p_AE_target_m=goal.p_AE, R_AE_target=goal.R_AE)
+    assert result.success.all()
+    reached = forward_kinematics(q_rad=result.q_rad, arm=arm)
+    assert np.linalg.norm(reached.p_AE - goal.p_AE, axis=1).max() < 1e-6
+    cos_angle = (np.trace(np.swapaxes(reached.R_AE, 1, 2) @ goal.R_AE, axis1=1, axis2=2) - 1) / 2
+    assert np.arccos(np.clip(cos_angle, -1, 1)).max() < 1e-5

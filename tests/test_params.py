@@ -1,0 +1,118 @@
+"""Parameters: the paper's defaults, layered loading, and validation messages."""
+
+import math
+
+import pytest
+
+from vdscsm_drake.arm import Arm
+from vdscsm_drake.errors import InputError
+from vdscsm_drake.params import Params, dump_params, load_params, override_from_assignment
+
+
+def test_defaults_are_the_papers_prototype(params: Params) -> None:
+    assert params.chain.num_segments == 2
+    assert params.unit.rod_length_m == pytest.approx(0.050)
+    assert params.unit.disk_radius_m == pytest.approx(0.010)
+    assert (params.unit.radius_min_m, params.unit.radius_max_m) == pytest.approx((0.0296, 0.060))
+    assert params.cables.box_length_m == pytest.approx(0.415)
+    assert params.cable_motor.gear_ratio == 62.0
+    assert params.cable_motor.rated_torque_N_m == pytest.approx(0.0153)
+    assert params.cable_motor.rated_speed_rad_per_s == pytest.approx(10800 * 2 * math.pi / 60)
+    assert params.cable_motor.torque_constant_N_m_per_A == pytest.approx(0.0184)
+    assert Arm.from_params(params).arm_length_m == pytest.approx(0.650)
+
+
+def test_layers_apply_in_order_and_leave_defaults_alone(tmp_path) -> None:
+    scenario = tmp_path / "arm.yaml"
+    scenario.write_text("chain: {num_segments: 3}\nunit: {radius_m: 0.05}\n")
+    params = load_params(scenario_file=scenario, overrides=["unit: {radius_m: 0.045}"])
+    assert params.chain.num_segments == 3
+    assert params.unit.radius_m == pytest.approx(0.045)
+    assert params.unit.rod_length_m == pytest.approx(0.050)  # untouched by either layer
+    assert Params().chain.num_segments == 2
+
+
+def test_dump_loads_back_to_the_same_parameters(tmp_path) -> None:
+    original = load_params(overrides=["chain: {num_segments: 5}", "springs: {preload_N: 2.5}"])
+    path = tmp_path / "resolved.yaml"
+    path.write_text(dump_params(original))
+    assert load_params(scenario_file=path) == original
+
+
+@pytest.mark.parametrize("segments", [1, 2, 3, 4, 5, 6])
+def test_any_number_of_segments_from_one_to_six(segments: int) -> None:
+    arm = Arm.from_params(load_params(overrides=[f"chain: {{num_segments: {segments}}}"]))
+    assert (arm.num_angles, arm.num_cables, arm.num_springs) == (
+        4 * segments,
+        3 * segments,
+        6 * segments,
+    )
+
+
+@pytest.mark.parametrize(
+    ("override", "expected"),
+    [
+        ("unit: {bogus: 1}", "unknown key 'unit.bogus'"),
+        ("bogus: 1", "unknown key 'bogus'"),
+        (
+            "chain: {num_segments: 2.5}",
+            "chain.num_segments = 2.5 has the wrong type: expected an integer",
+        ),
+        ("unit: {rod_length_m: fifty}", "unit.rod_length_m = 'fifty' has the wrong type"),
+        ("unit: 3", "unit must be a mapping"),
+        (
+            "springs: {axial_stiffness_N_per_m: -1}",
+            "springs.axial_stiffness_N_per_m = -1 N/m is out of range: must be in [0, inf) N/m",
+        ),
+        (
+            "cables: {axial_rigidity_N: 0}",
+            "cables.axial_rigidity_N = 0 N is out of range: must be in (0, inf) N",
+        ),
+        (
+            "unit: {radius_max_m: 0.07}",
+            "unit.radius_max_m = 0.07 m is out of range: must be in [0.01, 0.06] m",
+        ),
+        (
+            "unit: {radius_min_m: 0.005}",
+            "unit.radius_min_m = 0.005 m is out of range: must be in [0.01, 0.06] m",
+        ),
+        (
+            "unit: {radius_m: 0.02}",
+            "unit.radius_m = 0.02 m is out of range: must be in [0.0296, 0.06] m",
+        ),
+        ("unit: {hole_inset_m: 0.03}", "unit.hole_inset_m = 0.03 m is out of range"),
+        (
+            "unit: {rod_length_m: 0.03}",
+            "unit.radius_max_m = 0.06 m is out of range: must be in [0.01, 0.04] m",
+        ),
+        ("chain: {num_segments: 0}", "chain.num_segments = 0 is out of range: must be in [1, 12]"),
+        (
+            "chain: {num_segments: 13}",
+            "chain.num_segments = 13 is out of range: must be in [1, 12]",
+        ),
+        ("chain: {joint_limit_rad: 1.6}", "chain.joint_limit_rad = 1.6 rad is out of range"),
+        (
+            "chain: {num_segments: 6}\ncables: {group_offset_rad: 0.5}",
+            "cables.group_offset_rad = 0.5 rad",
+        ),
+        ("screw: {efficiency: 1.5}", "screw.efficiency = 1.5 is out of range: must be in (0, 1]"),
+        ("screw: {motor: {gear_ratio: 0.5}}", "screw.motor.gear_ratio = 0.5 is out of range"),
+        ("unit: [1", "not valid YAML"),
+    ],
+)
+def test_bad_values_name_the_field_value_and_range(override: str, expected: str) -> None:
+    with pytest.raises(InputError) as raised:
+        load_params(overrides=[override])
+    assert expected in str(raised.value)
+
+
+def test_missing_scenario_file_is_an_input_error(tmp_path) -> None:
+    with pytest.raises(InputError, match="No such file"):
+        load_params(scenario_file=tmp_path / "missing.yaml")
+
+
+def test_assignments_become_nested_yaml() -> None:
+    text = override_from_assignment("chain.num_segments=3")
+    assert load_params(overrides=[text]).chain.num_segments == 3
+    with pytest.raises(InputError, match="expected KEY=VALUE"):
+        override_from_assignment("chain.num_segments")

@@ -1,0 +1,116 @@
+"""The constants of one arm, derived once from its parameters and shared by every model."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vdscsm_drake.errors import InputError
+from vdscsm_drake.joint import hole_group_angles
+from vdscsm_drake.kinematics import DHTable, dh_table
+from vdscsm_drake.params import Params
+from vdscsm_drake.unit import VariableDiameterUnit
+
+
+@dataclass(frozen=True)
+class Arm:
+    """Geometry of an m-segment arm: 2m joints, 4m angles, 3m cables, 6m springs."""
+
+    num_segments: int
+    d_a_m: float
+    d_b_m: float
+    joint_limit_rad: float
+    box_length_m: float
+    hole_inset_m: float
+    # beta_{k,i} = beta_0 + 2 pi (i-1)/3 + (k - (m+1)/2) * group_offset, (m, 3) [rad]
+    cable_hole_angles_rad: np.ndarray
+    unit: VariableDiameterUnit
+    dh: DHTable
+    # The spans of joint j are evaluated in that joint's eq. (2) frame (``joint``): for a
+    # yaw-first (even) joint, phi' = psi, psi' = -phi and beta' = beta - pi/2.
+    # (2m, 3m) cos and sin of beta' of every cable hole at every joint.
+    span_hole_cos: np.ndarray
+    span_hole_sin: np.ndarray
+    # (2, 2m, 1) q indices of (phi', psi') of every joint and their signs (psi' = -phi for
+    # a yaw-first joint): q'[a, j] = span_angle_sign[a, j] * q[span_angle_index[a, j]].
+    span_angle_index: np.ndarray
+    span_angle_sign: np.ndarray
+    # (2m, 3m) 1.0 where cable (k, i) crosses joint j, i.e. j <= 2k (1-based), else 0.0.
+    cable_crosses_joint: np.ndarray
+
+    @classmethod
+    def from_params(cls, params: Params) -> Arm:
+        m = params.chain.num_segments
+        offsets = (np.arange(1, m + 1) - 0.5 * (m + 1)) * params.cables.group_offset_rad
+        angles = offsets[:, None] + hole_group_angles(params.cables.first_hole_angle_rad)[None, :]
+        pitch = params.chain.d_a_m + params.chain.d_b_m
+        yaw_first = np.arange(2 * m) % 2 == 1
+        beta_span = angles.reshape(1, -1) - np.where(yaw_first, 0.5 * math.pi, 0.0)[:, None]
+        joint = np.arange(2 * m)
+        return cls(
+            num_segments=m,
+            d_a_m=params.chain.d_a_m,
+            d_b_m=params.chain.d_b_m,
+            joint_limit_rad=params.chain.joint_limit_rad,
+            box_length_m=params.cables.box_length_m,
+            hole_inset_m=params.unit.hole_inset_m,
+            cable_hole_angles_rad=np.mod(angles + math.pi, 2 * math.pi) - math.pi,
+            unit=VariableDiameterUnit.from_params(params.unit),
+            dh=dh_table(num_segments=m, joint_pitch_m=pitch),
+            span_hole_cos=np.cos(beta_span),
+            span_hole_sin=np.sin(beta_span),
+            span_angle_index=np.stack(
+                [
+                    np.where(yaw_first, 2 * joint + 1, 2 * joint),
+                    np.where(yaw_first, 2 * joint, 2 * joint + 1),
+                ]
+            ),
+            span_angle_sign=np.stack([np.ones(2 * m), np.where(yaw_first, -1.0, 1.0)])[:, :, None],
+            cable_crosses_joint=(
+                (joint[:, None] + 1) <= 2 * np.repeat(np.arange(1, m + 1), 3)[None, :]
+            ).astype(float),
+        )
+
+    @property
+    def num_joints(self) -> int:
+        return 2 * self.num_segments
+
+    @property
+    def num_angles(self) -> int:
+        return 4 * self.num_segments
+
+    @property
+    def num_cables(self) -> int:
+        return 3 * self.num_segments
+
+    @property
+    def num_springs(self) -> int:
+        return 3 * self.num_joints
+
+    @property
+    def joint_pitch_m(self) -> float:
+        """j = d_A + d_B, the distance between consecutive joint centres [m]."""
+        return self.d_a_m + self.d_b_m
+
+    @property
+    def arm_length_m(self) -> float:
+        """From the first joint centre to the end point, 2 m j [m] (650 mm on the prototype)."""
+        return self.num_joints * self.joint_pitch_m
+
+    def hole_radius_m(self, *, radius_m: np.ndarray | float) -> np.ndarray:
+        """r_c = r - hole inset, for a radius inside the operating range [m]."""
+        self.unit.check_radius(radius_m)
+        return np.asarray(radius_m, dtype=float) - self.hole_inset_m
+
+    def check_angles(self, q_rad: np.ndarray, *, name: str = "q_rad") -> np.ndarray:
+        """Returns q as a float array after checking its last axis holds 4m angles."""
+        q = np.asarray(q_rad, dtype=float)
+        if q.ndim not in (1, 2) or q.shape[-1] != self.num_angles:
+            raise InputError(
+                f"{name} has shape {q.shape}: expected ({self.num_angles},) or"
+                f" (N, {self.num_angles}), the 4m = {self.num_angles} angles"
+                " [phi_1, psi_1, phi_2, psi_2, ...]"
+            )
+        return q

@@ -1,0 +1,160 @@
+"""Cables and springs over the whole chain: lengths, J_Lc, J_Ls and the chain-level eq. (7).
+
+Routing (conventions note):
+- cable (k, i), k = 1..m, i = 1..3, passes at hole angle beta_{k,i}, runs from its spool
+  through the driving box (``box_length_m``), crosses joints 1..2k and is anchored on unit
+  2k. Its length is the box length plus the eq. (3)-(5) spans of those joints. Index
+  3 (k-1) + (i-1).
+- the synchronous variable-diameter mechanism of the box keeps the cable exit at the same
+  r_c, so joint 1 (box to unit 1) uses the same r_c as every other joint.
+- one axial spring per joint and per hole of group 1 (holes 1-3, Fig. 10b); its length is
+  that joint's span at beta_{1,i}. Index 3 (joint - 1) + (i-1), 6m springs in all.
+
+Everything is batched: q of shape (4m,) or (N, 4m), radius a scalar or shape (N,); results
+always carry the batch axis (N = 1 for one configuration).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vdscsm_drake.arm import Arm
+from vdscsm_drake.joint import PseudoInverseSolution, solve_by_pseudo_inverse, span_lengths_at_hole
+
+
+@dataclass(frozen=True)
+class CableKinematics:
+    """Lengths and Jacobians of all cables and springs at N configurations."""
+
+    cable_lengths_m: np.ndarray  # (N, 3m) L_c
+    J_Lc: np.ndarray  # (N, 3m, 4m) dL_c/dq [m/rad]
+    spring_lengths_m: np.ndarray  # (N, 6m) L_s
+    J_Ls: np.ndarray  # (N, 6m, 4m) dL_s/dq [m/rad]
+
+
+def joint_spans(
+    *, q_rad: np.ndarray, radius_m: np.ndarray | float, arm: Arm
+) -> tuple[np.ndarray, np.ndarray]:
+    """Spans of every joint at every cable hole angle, eq. (3)-(6).
+
+    Each joint is evaluated in its own eq. (2) frame (see ``joint``): with angles
+    q' = (phi', psi') = ``arm.span_angle_sign`` * q[``arm.span_angle_index``].
+
+    Args:
+        q_rad: (N, 4m) joint angles.
+        radius_m: corner-block radius, a scalar or (N,) [m].
+    Returns:
+        lengths (2m, 3m, N) [m] and their derivatives with respect to q'_j, (2, 2m, 3m, N)
+        [m/rad]. The layout is configuration-last, so that every operation runs over long
+        contiguous rows.
+    """
+    q_prime = arm.span_angle_sign * q_rad.T[arm.span_angle_index]  # (2, 2m, N)
+    sin, cos = np.sin(q_prime)[:, :, None, :], np.cos(q_prime)[:, :, None, :]
+    hole_radius = arm.hole_radius_m(radius_m=radius_m)
+    lengths, d_phi, d_psi = span_lengths_at_hole(
+        sin_phi=sin[0],
+        cos_phi=cos[0],
+        sin_psi=sin[1],
+        cos_psi=cos[1],
+        hole_x_m=arm.span_hole_cos[:, :, None] * hole_radius,
+        hole_y_m=arm.span_hole_sin[:, :, None] * hole_radius,
+        d_a_m=arm.d_a_m,
+        d_b_m=arm.d_b_m,
+    )
+    return lengths, np.stack([d_phi, d_psi])
+
+
+def cable_kinematics(
+    *, q_rad: np.ndarray, radius_m: np.ndarray | float, arm: Arm
+) -> CableKinematics:
+    """L_c, J_Lc (3m x 4m), L_s and J_Ls (6m x 4m) at the given joint angles and radius.
+
+    q is (4m,) or (N, 4m); the results always carry the batch axis (N = 1 for one q).
+    """
+    q = arm.check_angles(q_rad).reshape(-1, arm.num_angles)
+    spans, d_spans = joint_spans(q_rad=q, radius_m=radius_m, arm=arm)
+    joints, cables, n = spans.shape
+    crosses = arm.cable_crosses_joint[:, :, None]  # (2m, 3m, 1)
+    cable_lengths = arm.box_length_m + (spans * crosses).sum(axis=0).T
+    # dL/dq[index[a, j]] = sign[a, j] * dL/dq'[a, j]; a cable feels only the joints it crosses.
+    d_spans_dq = d_spans * arm.span_angle_sign[:, :, :, None]  # (2, 2m, 3m, N)
+    columns = arm.span_angle_index.reshape(-1)
+    J_Lc = np.empty((n, cables, 2 * joints))
+    J_Lc[:, :, columns] = (d_spans_dq * crosses).reshape(2 * joints, cables, n).transpose(2, 1, 0)
+    # Springs sit at the holes of group 1 (the first three hole angles) of every joint;
+    # spring 3j + i depends on joint j only, so J_Ls is block-diagonal.
+    spring_lengths = spans[:, :3].transpose(2, 0, 1).reshape(n, 3 * joints)
+    J_Ls = np.zeros((n, joints, 3, 2 * joints))
+    joint = np.arange(joints)
+    for a in range(2):
+        J_Ls[:, joint, :, arm.span_angle_index[a]] = d_spans_dq[a, :, :3].transpose(0, 2, 1)
+    return CableKinematics(
+        cable_lengths_m=cable_lengths,
+        J_Lc=J_Lc,
+        spring_lengths_m=spring_lengths,
+        J_Ls=J_Ls.reshape(n, 3 * joints, 2 * joints),
+    )
+
+
+def straight_cable_lengths_m(*, arm: Arm) -> np.ndarray:
+    """Cable lengths in the straight pose: box length plus 2k spans of d_A + d_B, (3m,) [m]."""
+    segment = np.repeat(np.arange(1, arm.num_segments + 1), 3)
+    return arm.box_length_m + 2 * segment * arm.joint_pitch_m
+
+
+def equal_bend_matrix(*, arm: Arm) -> np.ndarray:
+    """S (4m x 2m): q = S x gives both joints of segment s the angles (phi_s, psi_s) of x."""
+    S = np.zeros((arm.num_angles, 2 * arm.num_segments))
+    for joint in range(arm.num_joints):
+        segment = joint // 2
+        S[2 * joint, 2 * segment] = 1.0
+        S[2 * joint + 1, 2 * segment + 1] = 1.0
+    return S
+
+
+@dataclass(frozen=True)
+class CableInverse:
+    """Joint angles from cable lengths (the chain-level eq. 7), batched like the lengths."""
+
+    q_rad: np.ndarray  # (N, 4m), equal bend in the two joints of each segment
+    iterations: np.ndarray
+    residual_m: np.ndarray  # norm of the cable-length error at q
+    converged: np.ndarray
+
+
+def joint_angles_from_cable_lengths(
+    *,
+    cable_lengths_m: np.ndarray,
+    radius_m: np.ndarray | float,
+    arm: Arm,
+    tolerance_m: float = 1e-12,
+    max_iterations: int = 50,
+) -> CableInverse:
+    """eq. (7) over the chain: the angles whose cable lengths are ``cable_lengths_m``.
+
+    3m cable lengths cannot fix 4m angles, so this assumes the two joints of a segment bend
+    equally (they are driven by the same cables); the 2m segment angles are then found by
+    iterating with the pseudo-inverse of J_Lc S (3m x 2m). A set of lengths that no such
+    pose produces is reported with ``converged = False`` and its residual.
+    """
+    lengths2 = np.asarray(cable_lengths_m, dtype=float).reshape(-1, arm.num_cables)
+    S = equal_bend_matrix(arm=arm)
+
+    def residual_and_jacobian(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        kin = cable_kinematics(q_rad=x @ S.T, radius_m=radius_m, arm=arm)
+        return lengths2 - kin.cable_lengths_m, kin.J_Lc @ S
+
+    solution: PseudoInverseSolution = solve_by_pseudo_inverse(
+        residual_and_jacobian,
+        x_initial=np.zeros((lengths2.shape[0], 2 * arm.num_segments)),
+        tolerance=tolerance_m,
+        max_iterations=max_iterations,
+    )
+    return CableInverse(
+        q_rad=solution.x @ S.T,
+        iterations=solution.iterations,
+        residual_m=solution.residual,
+        converged=solution.converged,
+    )

@@ -1,0 +1,255 @@
+"""Whitney's resolved-rate inverse kinematics (Section III.A, eq. 11-12), batched.
+
+eq. (12) iterates Delta q = J^+ Delta X. Near a singularity (the straight pose cannot move
+along its own axis) the pseudo-inverse blows up, so each step is damped least squares,
+
+    Delta q = J^T (J J^T + mu I)^-1 e,
+
+with Levenberg-Marquardt control of mu: a step that lowers the error is taken and mu
+shrinks; one that does not is refused and mu grows. As mu -> 0 this is eq. (12) itself.
+Joint limits |q_i| <= limit hold at every iterate: a step is clipped to the box, and an
+angle at its limit that the step would push outward is frozen for that step.
+
+A target is solved when the end position (and, if asked, orientation) error of the
+returned q, recomputed by forward kinematics, is below tolerance. A target beyond the
+arm's reach is reported as such without iterating; one inside the reach that no start
+solves is reported as not converged, with its best residual, never as a success. Failed
+targets are retried from random starts inside the limits (seeded, so repeatable).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vdscsm_drake.arm import Arm
+from vdscsm_drake.errors import InputError, check_in_range
+from vdscsm_drake.kinematics import forward_kinematics, geometric_jacobian
+
+STATUS_SOLVED = "solved"
+STATUS_BEYOND_REACH = "beyond_reach"
+STATUS_NOT_CONVERGED = "not_converged"
+
+
+@dataclass(frozen=True)
+class IkResult:
+    """Outcome per target; always batched (N = 1 for one target)."""
+
+    q_rad: np.ndarray  # (N, 4m), always inside the joint limits
+    success: np.ndarray  # residuals below tolerance, checked by forward kinematics
+    status: np.ndarray  # STATUS_SOLVED, STATUS_BEYOND_REACH or STATUS_NOT_CONVERGED
+    iterations: np.ndarray  # damped least-squares iterations over all starts
+    residual_m: np.ndarray  # ||p_AE(q) - target|| [m]
+    orientation_residual_rad: np.ndarray  # angle of R_AE(q)^T R_target, 0 without one [rad]
+
+
+@dataclass(frozen=True)
+class _Problem:
+    p_target: np.ndarray  # (N, 3)
+    R_target: np.ndarray | None  # (N, 3, 3)
+    orientation_weight_m_per_rad: float
+    limit: float
+
+
+def whitney_ik(
+    *,
+    arm: Arm,
+    p_AE_target_m: np.ndarray,
+    R_AE_target: np.ndarray | None = None,
+    q_initial_rad: np.ndarray | None = None,
+    tolerance_m: float = 1e-6,
+    orientation_tolerance_rad: float = 1e-5,
+    orientation_weight_m_per_rad: float = 0.1,
+    max_iterations: int = 60,
+    restarts: int = 8,
+    seed: int = 0,
+) -> IkResult:
+    """Joint angles that put the end point at ``p_AE_target_m`` (and optionally the end
+    frame at ``R_AE_target``).
+
+    Args:
+        arm: the arm.
+        p_AE_target_m: (3,) or (N, 3) targets in the arm frame A [m].
+        R_AE_target: optional (3, 3) or (N, 3, 3) target orientations of the end frame E.
+        q_initial_rad: optional (4m,) or (N, 4m) first start; default the straight pose.
+        tolerance_m: position tolerance [m], > 0.
+        orientation_tolerance_rad: orientation tolerance when R_AE_target is given [rad].
+        orientation_weight_m_per_rad: how rotation error is traded against position error
+            in the damped step [m/rad].
+        max_iterations: iterations per start, >= 1.
+        restarts: random starts tried after the first for targets still unsolved, >= 0.
+        seed: seed of those random starts.
+    """
+    targets = np.asarray(p_AE_target_m, dtype=float)
+    targets = targets.reshape(-1, 3) if targets.ndim == 1 and targets.size == 3 else targets
+    if targets.ndim != 2 or targets.shape[-1] != 3:
+        raise InputError(
+            f"p_AE_target_m has shape {np.shape(p_AE_target_m)}: expected (3,) or (N, 3)"
+        )
+    check_in_range("tolerance_m", tolerance_m, low=0.0, unit="m", low_open=True)
+    check_in_range("max_iterations", max_iterations, low=1)
+    check_in_range("restarts", restarts, low=0)
+    n = targets.shape[0]
+    R_target = None
+    if R_AE_target is not None:
+        R_target = np.broadcast_to(np.asarray(R_AE_target, dtype=float), (n, 3, 3))
+    problem = _Problem(targets, R_target, orientation_weight_m_per_rad, arm.joint_limit_rad)
+
+    if q_initial_rad is None:
+        q = np.zeros((n, arm.num_angles))
+    else:
+        q_start = arm.check_angles(q_initial_rad, name="q_initial_rad")
+        q = np.clip(np.broadcast_to(q_start, (n, arm.num_angles)), -problem.limit, problem.limit)
+    beyond = np.linalg.norm(targets, axis=1) > arm.arm_length_m * (1.0 + 1e-12)
+    iterations = np.zeros(n, dtype=int)
+    solved = beyond.copy()  # nothing to iterate for targets beyond reach
+    rng = np.random.default_rng(seed)
+    for attempt in range(restarts + 1):
+        todo = np.flatnonzero(~solved)
+        if todo.size == 0:
+            break
+        if attempt > 0:
+            q[todo] = rng.uniform(-problem.limit, problem.limit, (todo.size, arm.num_angles))
+        q[todo], used, ok = _damped_least_squares(
+            q[todo],
+            _subset(problem, todo),
+            arm,
+            tolerance_m,
+            orientation_tolerance_rad,
+            max_iterations,
+        )
+        iterations[todo] += used
+        solved[todo] = ok
+
+    position_error, rotation_error = _errors(forward_kinematics(q_rad=q, arm=arm), problem)
+    residual = np.linalg.norm(position_error, axis=1)
+    orientation_residual = np.linalg.norm(rotation_error, axis=1)
+    success = ~beyond & (residual < tolerance_m)
+    if R_target is not None:
+        success &= orientation_residual < orientation_tolerance_rad
+    status = np.where(
+        success, STATUS_SOLVED, np.where(beyond, STATUS_BEYOND_REACH, STATUS_NOT_CONVERGED)
+    )
+    return IkResult(
+        q_rad=q,
+        success=success,
+        status=status,
+        iterations=iterations,
+        residual_m=residual,
+        orientation_residual_rad=orientation_residual,
+    )
+
+
+def _subset(problem: _Problem, index: np.ndarray) -> _Problem:
+    return _Problem(
+        problem.p_target[index],
+        None if problem.R_target is None else problem.R_target[index],
+        problem.orientation_weight_m_per_rad,
+        problem.limit,
+    )
+
+
+def _errors(pose, problem: _Problem) -> tuple[np.ndarray, np.ndarray]:
+    """Position error target - p_AE (N, 3) and rotation error log(R_target R_AE^T) (N, 3)."""
+    position_error = problem.p_target - pose.p_AE
+    if problem.R_target is None:
+        return position_error, np.zeros_like(position_error)
+    return position_error, _rotation_log(problem.R_target @ np.swapaxes(pose.R_AE, -1, -2))
+
+
+def _rotation_log(R: np.ndarray) -> np.ndarray:
+    """The rotation vector (axis times angle) of each R in a batch (N, 3, 3) -> (N, 3)."""
+    skew = np.stack(
+        [R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1
+    )
+    cos_angle = np.clip(0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0), -1.0, 1.0)
+    angle = np.arccos(cos_angle)
+    sin_angle = np.sin(angle)
+    scale = np.where(sin_angle > 1e-9, angle / np.where(sin_angle > 1e-9, sin_angle, 1.0), 1.0)
+    return 0.5 * scale[:, None] * skew
+
+
+def _stacked_error_and_jacobian(pose, J, problem: _Problem) -> tuple[np.ndarray, np.ndarray]:
+    position_error, rotation_error = _errors(pose, problem)
+    if problem.R_target is None:
+        return position_error, J[:, 3:, :]
+    w = problem.orientation_weight_m_per_rad
+    return np.concatenate([w * rotation_error, position_error], axis=1), np.concatenate(
+        [w * J[:, :3, :], J[:, 3:, :]], axis=1
+    )
+
+
+def _damped_least_squares(
+    q: np.ndarray,
+    problem: _Problem,
+    arm: Arm,
+    tolerance_m: float,
+    orientation_tolerance_rad: float,
+    max_iterations: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Runs the damped eq. (12) iteration; returns q, iterations used, and solved flags."""
+    n = q.shape[0]
+    q = q.copy()
+    pose = forward_kinematics(q_rad=q, arm=arm)
+    e, J = _stacked_error_and_jacobian(pose, geometric_jacobian(pose=pose, arm=arm), problem)
+    cost = np.einsum("ni,ni->n", e, e)
+    mu_scale = np.ones(n)
+    used = np.zeros(n, dtype=int)
+    done = _converged(e, problem, tolerance_m, orientation_tolerance_rad)
+    rows = e.shape[1]
+    eye = np.eye(rows)
+    for _ in range(max_iterations):
+        active = np.flatnonzero(~done)
+        if active.size == 0:
+            break
+        qa, ea, Ja = q[active], e[active], J[active]
+        gradient = np.einsum("nri,nr->ni", Ja, ea)
+        frozen = ((qa >= problem.limit) & (gradient > 0)) | (
+            (qa <= -problem.limit) & (gradient < 0)
+        )
+        Jf = Ja * ~frozen[:, None, :]
+        # Damping grows with the squared error (Sugihara's rule) and with refused steps.
+        mu = mu_scale[active] * (cost[active] + 1e-9)
+        A = Jf @ np.swapaxes(Jf, 1, 2) + mu[:, None, None] * eye
+        step = np.einsum("nri,nr->ni", Jf, np.linalg.solve(A, ea[..., None])[..., 0])
+        q_trial = np.clip(qa + step, -problem.limit, problem.limit)
+        sub = _subset(problem, active)
+        pose_trial = forward_kinematics(q_rad=q_trial, arm=arm)
+        e_trial, J_trial = _stacked_error_and_jacobian(
+            pose_trial, geometric_jacobian(pose=pose_trial, arm=arm), sub
+        )
+        cost_trial = np.einsum("ni,ni->n", e_trial, e_trial)
+        accept = cost_trial < cost[active]
+        taken = active[accept]
+        q[taken], e[taken], J[taken], cost[taken] = (
+            q_trial[accept],
+            e_trial[accept],
+            J_trial[accept],
+            cost_trial[accept],
+        )
+        mu_scale[active] = np.where(
+            accept, np.maximum(mu_scale[active] * 0.3, 1e-6), mu_scale[active] * 10.0
+        )
+        used[active] += 1
+        done[taken] = _converged(
+            e_trial[accept],
+            _subset(sub, np.flatnonzero(accept)),
+            tolerance_m,
+            orientation_tolerance_rad,
+        )
+        # A start whose damping has run away is stuck in a local minimum: give it up.
+        done[active[mu_scale[active] > 1e12]] = True
+    solved = _converged(e, problem, tolerance_m, orientation_tolerance_rad)
+    return q, used, solved
+
+
+def _converged(
+    e: np.ndarray, problem: _Problem, tolerance_m: float, orientation_tolerance_rad: float
+) -> np.ndarray:
+    if problem.R_target is None:
+        return np.linalg.norm(e, axis=1) < tolerance_m
+    w = problem.orientation_weight_m_per_rad
+    return (np.linalg.norm(e[:, 3:], axis=1) < tolerance_m) & (
+        np.linalg.norm(e[:, :3], axis=1) / w < orientation_tolerance_rad
+    )

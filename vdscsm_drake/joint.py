@@ -1,0 +1,237 @@
+"""One cross-shaft universal joint and the cable spans across it (Section III.A, eq. 2-7).
+
+Frames (conventions note, Fig. 8). The hole frame H of a unit has its origin at the centre
+of the unit's cable-hole circle, z_H along the arm (distal), x_H along the pitch axis and
+y_H along the yaw axis; a hole at angle beta sits at [r_c cos beta, r_c sin beta, 0]. eq. (2)
+goes from the proximal hole frame H1 to the distal one H2: translate d_A along z, rotate phi
+about x (pitch), rotate psi about the new y (yaw), translate d_B along z.
+
+The chain is made of *orthogonal* universal joints (Section III.A, Table I): in every second
+joint the cross is turned by 90 deg about the arm axis, so its proximal shaft is the yaw
+axis. Such a joint (``yaw_first=True``) is eq. (2) written in a hole frame turned by 90 deg:
+in H it rotates psi about y first, then phi about the new x. phi is therefore always the
+pitch angle and psi the yaw angle, whichever shaft is proximal.
+
+All functions broadcast over leading array axes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def universal_joint_transform(
+    *,
+    phi_rad: np.ndarray | float,
+    psi_rad: np.ndarray | float,
+    d_a_m: float,
+    d_b_m: float,
+    yaw_first: bool = False,
+) -> np.ndarray:
+    """eq. (2): the pose X_H1H2 of the distal hole frame in the proximal one, shape (..., 4, 4)."""
+    if yaw_first:
+        # eq. (2) in the frame H' = H turned by +90 deg about z: phi' = psi, psi' = -phi.
+        X = universal_joint_transform(
+            phi_rad=psi_rad, psi_rad=-np.asarray(phi_rad), d_a_m=d_a_m, d_b_m=d_b_m
+        )
+        return _QUARTER_TURN_Z @ X @ _QUARTER_TURN_Z.T
+    phi, psi = np.broadcast_arrays(
+        np.asarray(phi_rad, dtype=float), np.asarray(psi_rad, dtype=float)
+    )
+    sf, cf, ss, cs = np.sin(phi), np.cos(phi), np.sin(psi), np.cos(psi)
+    X = np.zeros((*phi.shape, 4, 4))
+    X[..., 0, 0] = cs
+    X[..., 0, 2] = ss
+    X[..., 0, 3] = d_b_m * ss
+    X[..., 1, 0] = sf * ss
+    X[..., 1, 1] = cf
+    X[..., 1, 2] = -sf * cs
+    X[..., 1, 3] = -d_b_m * sf * cs
+    X[..., 2, 0] = -cf * ss
+    X[..., 2, 1] = sf
+    X[..., 2, 2] = cf * cs
+    X[..., 2, 3] = d_b_m * cf * cs + d_a_m
+    X[..., 3, 3] = 1.0
+    return X
+
+
+_QUARTER_TURN_Z = np.array(
+    [[0.0, -1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+)
+
+
+# eq. (2) in a hole frame turned by +90 deg about z (a yaw-first joint) has
+# (phi', psi') = ORTHOGONAL_ANGLE_MAP @ (phi, psi) and hole angles beta' = beta - pi/2.
+ORTHOGONAL_ANGLE_MAP = np.array([[0.0, 1.0], [-1.0, 0.0]])
+
+
+def span_lengths(
+    *,
+    phi_rad: np.ndarray | float,
+    psi_rad: np.ndarray | float,
+    hole_angle_rad: np.ndarray | float,
+    hole_radius_m: np.ndarray | float,
+    d_a_m: float,
+    d_b_m: float,
+    yaw_first: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """eq. (3)-(6): span lengths l_AiBi = f(phi, psi, beta) and their angle derivatives.
+
+    The span of a hole at angle beta is the straight cable from A_i on the proximal unit to
+    B_i on the distal one, ||^1B_i - ^1A_i||, both holes at [r_c cos beta, r_c sin beta, 0]
+    in their own hole frame. In the straight pose every span is d_A + d_B.
+
+    Returns:
+        lengths [m], the broadcast shape of the inputs;
+        derivatives [m/rad], that shape plus a last axis [d/dphi, d/dpsi]. For three holes
+        at beta, beta + 2 pi/3, beta - 2 pi/3 the last two axes are J_d of eq. (6).
+    """
+    phi = np.asarray(phi_rad, dtype=float)
+    psi = np.asarray(psi_rad, dtype=float)
+    beta = np.asarray(hole_angle_rad, dtype=float)
+    if yaw_first:
+        phi, psi = psi, -phi
+        beta = beta - 0.5 * math.pi
+    lengths, dl_dphi, dl_dpsi = span_lengths_at_hole(
+        sin_phi=np.sin(phi),
+        cos_phi=np.cos(phi),
+        sin_psi=np.sin(psi),
+        cos_psi=np.cos(psi),
+        hole_x_m=hole_radius_m * np.cos(beta),
+        hole_y_m=hole_radius_m * np.sin(beta),
+        d_a_m=d_a_m,
+        d_b_m=d_b_m,
+    )
+    derivatives = np.stack([dl_dphi, dl_dpsi], axis=-1)
+    return lengths, derivatives @ ORTHOGONAL_ANGLE_MAP if yaw_first else derivatives
+
+
+def span_lengths_at_hole(
+    *,
+    sin_phi: np.ndarray,
+    cos_phi: np.ndarray,
+    sin_psi: np.ndarray,
+    cos_psi: np.ndarray,
+    hole_x_m: np.ndarray,
+    hole_y_m: np.ndarray,
+    d_a_m: float,
+    d_b_m: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """eq. (3) and its derivatives for a hole at [x, y, 0] of an eq. (2) (pitch-first) joint,
+    given the sines and cosines of the joint angles.
+
+    With Delta = ^1B - ^1A = X_H1H2 [x, y, 0, 1] - [x, y, 0, 1] from eq. (2), and
+    u = d_B cos(psi) - x sin(psi), w = x cos(psi) + d_B sin(psi):
+
+        Delta = [w - x, y (cos(phi) - 1) - sin(phi) u, cos(phi) u + y sin(phi) + d_A],
+        dl/dphi = (d_A Delta_y + y Delta_z) / l,
+        dl/dpsi = (u Delta_x + w (sin(phi) Delta_y - cos(phi) Delta_z)) / l.
+
+    Returns (l, dl/dphi, dl/dpsi), broadcast over the inputs [m, m/rad, m/rad].
+    """
+    sf, cf, ss, cs = sin_phi, cos_phi, sin_psi, cos_psi
+    x, y = hole_x_m, hole_y_m
+    u = d_b_m * cs - x * ss
+    w = x * cs + d_b_m * ss
+    dx = w - x
+    dy = y * (cf - 1.0) - sf * u
+    dz = cf * u + y * sf + d_a_m
+    lengths = np.sqrt(dx * dx + dy * dy + dz * dz)
+    inverse = 1.0 / lengths
+    dl_dphi = (d_a_m * dy + y * dz) * inverse
+    dl_dpsi = (u * dx + w * (sf * dy - cf * dz)) * inverse
+    return lengths, dl_dphi, dl_dpsi
+
+
+def hole_group_angles(first_hole_angle_rad: float) -> np.ndarray:
+    """The three hole angles of a group, beta, beta + 2 pi/3, beta + 4 pi/3 (eq. 3-5) [rad]."""
+    return first_hole_angle_rad + 2.0 * math.pi / 3.0 * np.arange(3)
+
+
+@dataclass(frozen=True)
+class PseudoInverseSolution:
+    """The outcome of the eq. (7) iteration, batched like its inputs."""
+
+    x: np.ndarray  # the unknowns, (..., n)
+    iterations: np.ndarray  # iterations used per problem, (...)
+    residual: np.ndarray  # norm of the final equation error, in the equations' unit, (...)
+    converged: np.ndarray  # residual < tolerance, (...)
+
+
+def solve_by_pseudo_inverse(
+    residual_and_jacobian: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    *,
+    x_initial: np.ndarray,
+    tolerance: float,
+    max_iterations: int,
+) -> PseudoInverseSolution:
+    """The iteration of eq. (7): x <- x + J^+ (target - f(x)) until the error is below tolerance.
+
+    ``residual_and_jacobian(x)`` returns (target - f(x), df/dx) with shapes (..., k) and
+    (..., k, n). Each problem of the batch stops on its own once converged; a problem whose
+    error stays above ``tolerance`` (an unattainable or inconsistent target) is reported
+    with ``converged = False`` and its least-squares x, never silently.
+    """
+    x = np.array(x_initial, dtype=float)
+    batch_shape = x.shape[:-1]
+    iterations = np.zeros(batch_shape, dtype=int)
+    error, jacobian = residual_and_jacobian(x)
+    residual = np.linalg.norm(error, axis=-1)
+    for _ in range(max_iterations):
+        active = residual >= tolerance
+        if not np.any(active):
+            break
+        step = np.einsum("...ij,...j->...i", np.linalg.pinv(jacobian), error)
+        x = np.where(active[..., None], x + step, x)
+        iterations = iterations + active
+        error, jacobian = residual_and_jacobian(x)
+        residual = np.linalg.norm(error, axis=-1)
+    return PseudoInverseSolution(
+        x=x, iterations=iterations, residual=residual, converged=residual < tolerance
+    )
+
+
+def joint_angles_from_spans(
+    *,
+    spans_m: np.ndarray,
+    hole_angles_rad: np.ndarray,
+    hole_radius_m: np.ndarray | float,
+    d_a_m: float,
+    d_b_m: float,
+    yaw_first: bool = False,
+    tolerance_m: float = 1e-12,
+    max_iterations: int = 50,
+) -> PseudoInverseSolution:
+    """eq. (7): the joint angles [phi, psi] (x, shape (..., 2)) whose spans are ``spans_m``.
+
+    Args:
+        spans_m: (..., 3) the three span lengths of the joint [m].
+        hole_angles_rad: (3,) the hole angles of those spans [rad].
+        hole_radius_m: r_c, scalar or broadcastable to the batch [m].
+    Iterates from the straight pose with the pseudo-inverse of J_d.
+    """
+    spans = np.asarray(spans_m, dtype=float)
+    radius = np.asarray(hole_radius_m, dtype=float)[..., None]
+
+    def residual_and_jacobian(angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        lengths, jacobian = span_lengths(
+            phi_rad=angles[..., 0:1],
+            psi_rad=angles[..., 1:2],
+            hole_angle_rad=hole_angles_rad,
+            hole_radius_m=radius,
+            d_a_m=d_a_m,
+            d_b_m=d_b_m,
+            yaw_first=yaw_first,
+        )
+        return spans - lengths, jacobian
+
+    return solve_by_pseudo_inverse(
+        residual_and_jacobian,
+        x_initial=np.zeros((*spans.shape[:-1], 2)),
+        tolerance=tolerance_m,
+        max_iterations=max_iterations,
+    )

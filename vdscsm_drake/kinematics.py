@@ -1,0 +1,186 @@
+"""Chain kinematics: Table I, eq. (8)-(11), batched over configurations.
+
+Frames (monogram notation, conventions note):
+- A, the arm frame: origin at the centre of the first joint (the driving box's exit hole
+  plane lies d_A behind it), X along the arm axis in the straight pose, Z "radial" (up in
+  the horizontal load tests, gravity along -Z), Y = Z x X.
+- D_0 ... D_4m, the D-H frames of Table I. D_0 sits at the first joint centre with x_D0 = X,
+  z_D0 = Y (the first pitch axis); theta_i turns about z_{i-1}.
+- E, the end frame: at the end point, a distance j beyond the last joint centre, with x along
+  the last unit's axis, y its pitch axis and z its yaw axis, so that R_AE = I and
+  p_AE = [2 m j, 0, 0] in the straight pose.
+
+Generalised coordinates q = [phi_1, psi_1, ..., phi_2m, psi_2m] (pitch, yaw of each joint;
+see ``joint``). Because the crosses are orthogonal (Table I: alpha alternates +-90 deg, 0),
+joint k's two D-H rows take (phi_k, psi_k) for odd k and (psi_k, phi_k) for even k; all
+signs are +1. Table I's 12 rows are this table for m = 3.
+
+Every function takes q of shape (4m,) or (N, 4m) and returns arrays with the same leading
+shape.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from vdscsm_drake.arm import Arm
+
+# X_AD0: D_0 at the first joint centre with x_D0 = X_A, y_D0 = -Z_A, z_D0 = Y_A.
+X_AD0 = np.array(
+    [[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+)
+
+
+def dh_link_transform(
+    *, theta_rad: np.ndarray, a_m: np.ndarray, alpha_rad: np.ndarray, d_m: np.ndarray
+) -> np.ndarray:
+    """eq. (8): the D-H transform ^{i}T_{i+1}, shape (*theta.shape, 4, 4).
+
+    [[c, -lambda s, mu s, a c], [s, lambda c, -mu c, a s], [0, mu, lambda, d], [0, 0, 0, 1]]
+    with s, c of theta and mu = sin(alpha), lambda = cos(alpha); a, alpha and d broadcast
+    to the shape of theta.
+    """
+    theta = np.asarray(theta_rad, dtype=float)
+    s, c = np.sin(theta), np.cos(theta)
+    mu, lam = np.sin(alpha_rad), np.cos(alpha_rad)
+    T = np.empty((*theta.shape, 4, 4))  # every entry is written below
+    T[..., 0, 0] = c
+    T[..., 0, 1] = -lam * s
+    T[..., 0, 2] = mu * s
+    T[..., 0, 3] = a_m * c
+    T[..., 1, 0] = s
+    T[..., 1, 1] = lam * c
+    T[..., 1, 2] = -mu * c
+    T[..., 1, 3] = a_m * s
+    T[..., 2, 0] = 0.0
+    T[..., 2, 1] = mu
+    T[..., 2, 2] = lam
+    T[..., 2, 3] = d_m
+    T[..., 3, :3] = 0.0
+    T[..., 3, 3] = 1.0
+    return T
+
+
+@dataclass(frozen=True)
+class DHTable:
+    """Table I for m segments: row i (1-based) is the link from D_{i-1} to D_i."""
+
+    a_m: np.ndarray  # (4m,) link lengths a_i [m]
+    alpha_rad: np.ndarray  # (4m,) twists alpha_i [rad]
+    d_m: np.ndarray  # (4m,) offsets d_i [m]
+    angle_index: np.ndarray  # (4m,) theta_i = q[angle_index[i]]
+    row_of_angle: np.ndarray  # (4m,) the inverse permutation: q_k = theta[row_of_angle[k]]
+
+
+def dh_table(*, num_segments: int, joint_pitch_m: float) -> DHTable:
+    """Table I generated for m segments with joint pitch j = d_A + d_B.
+
+    Rows alternate (a = 0, alpha = +90 or -90 deg): the proximal shaft of a joint, and
+    (a = j, alpha = 0): its distal shaft and the link to the next joint centre. alpha is
+    +90 deg at rows 1, 5, 9, ... and -90 deg at rows 3, 7, 11, ... as in the paper's table.
+    """
+    rows = 4 * num_segments
+    index = np.arange(rows)
+    first_of_joint = index % 2 == 0
+    a = np.where(first_of_joint, 0.0, joint_pitch_m)
+    alpha = np.where(first_of_joint, np.where(index % 4 == 0, 0.5 * np.pi, -0.5 * np.pi), 0.0)
+    d = np.zeros(rows)
+    joint = index // 2
+    odd_joint = joint % 2 == 0  # joint k = joint + 1 is odd: pitch shaft first
+    angle_index = np.where(odd_joint == first_of_joint, 2 * joint, 2 * joint + 1)
+    return DHTable(
+        a_m=a,
+        alpha_rad=alpha,
+        d_m=d,
+        angle_index=angle_index,
+        row_of_angle=np.argsort(angle_index),
+    )
+
+
+@dataclass(frozen=True)
+class ChainPose:
+    """Forward kinematics of every D-H frame and of the end, for N configurations.
+
+    ``X_AD_rows[i]`` is the pose X_ADi of D-H frame D_i for every configuration; this
+    frame-first layout keeps each matrix product on contiguous memory, and the properties
+    present the usual configuration-first views without copying.
+    """
+
+    X_AD_rows: np.ndarray  # (4m+1, N, 4, 4)
+
+    @property
+    def X_AD(self) -> np.ndarray:
+        """Poses of D_0 ... D_4m in A, (N, 4m+1, 4, 4)."""
+        return self.X_AD_rows.transpose(1, 0, 2, 3)
+
+    @property
+    def R_AE(self) -> np.ndarray:
+        """End orientation in A, (N, 3, 3): x along the last unit, y its pitch, z its yaw axis."""
+        R_AD_end = self.X_AD_rows[-1, :, :3, :3]
+        # X_DE turns D_4m by +90 deg about x: x_E = x_D, y_E = z_D, z_E = -y_D.
+        return R_AD_end @ R_DE
+
+    @property
+    def p_AE(self) -> np.ndarray:
+        """End position in A, (N, 3) [m]."""
+        return self.X_AD_rows[-1, :, :3, 3]
+
+    @property
+    def X_AE(self) -> np.ndarray:
+        """End pose in A, (N, 4, 4)."""
+        X = self.X_AD_rows[-1].copy()
+        X[:, :3, :3] = self.R_AE
+        return X
+
+    @property
+    def p_AJ(self) -> np.ndarray:
+        """Joint centres 1 ... 2m in A (the origins of D_0, D_2, ...), (N, 2m, 3) [m]."""
+        return self.X_AD_rows[0:-1:2, :, :3, 3].transpose(1, 0, 2)
+
+
+def forward_kinematics(*, q_rad: np.ndarray, arm: Arm) -> ChainPose:
+    """eq. (9)-(10): T_end = ^0T_1 ^1T_2 ... ^{4m-1}T_{4m} in the arm frame A.
+
+    q is (4m,) or (N, 4m); the pose is always batched (N = 1 for one configuration).
+    """
+    q = arm.check_angles(q_rad)
+    table = arm.dh
+    theta = q.reshape(-1, q.shape[-1]).T[table.angle_index]  # (4m, N), contiguous
+    links = dh_link_transform(
+        theta_rad=theta,
+        a_m=table.a_m[:, None],
+        alpha_rad=table.alpha_rad[:, None],
+        d_m=table.d_m[:, None],
+    )
+    rows, n = theta.shape
+    X = np.empty((rows + 1, n, 4, 4))
+    X[0] = X_AD0
+    for i in range(rows):
+        np.matmul(X[i], links[i], out=X[i + 1])
+    return ChainPose(X_AD_rows=X)
+
+
+def geometric_jacobian(*, pose: ChainPose, arm: Arm) -> np.ndarray:
+    """eq. (11): J_AE (N, 6, 4m), the end's spatial velocity in A, V_AE = J_AE q_dot.
+
+    Rows are [w_AE; v_AE] (Drake's order): angular velocity of E, then the velocity of the
+    end point, both expressed in A. Column q_k is [z; z x (p_AE - o)] for the D-H axis z
+    through o that q_k turns about.
+    """
+    X = pose.X_AD_rows
+    z = X[:-1, :, :3, 2].transpose(1, 2, 0)  # (N, 3, 4m): axis of D-H row i in column i
+    lever = X[-1, :, :3, 3, None] - X[:-1, :, :3, 3].transpose(1, 2, 0)  # (N, 3, 4m)
+    J_rows = np.empty((z.shape[0], 6, z.shape[2]))
+    J_rows[:, :3] = z
+    J_rows[:, 3] = z[:, 1] * lever[:, 2] - z[:, 2] * lever[:, 1]
+    J_rows[:, 4] = z[:, 2] * lever[:, 0] - z[:, 0] * lever[:, 2]
+    J_rows[:, 5] = z[:, 0] * lever[:, 1] - z[:, 1] * lever[:, 0]
+    return J_rows[:, :, arm.dh.row_of_angle]
+
+
+# X_DE: the end frame E is the last D-H frame D_4m turned by +90 deg about its x axis.
+R_DE = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
