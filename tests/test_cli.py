@@ -53,9 +53,22 @@ def test_cables_there_and_back(capsys) -> None:
     )
     assert code == 0
     lengths_mm = ",".join(f"{length * 1e3:.12f}" for length in data["cable_lengths_m"])
-    code, back, _ = run(capsys, "cables", "--lengths-mm", lengths_mm, "--radius-mm", "35", "--json")
+    code, back, _ = run(
+        capsys,
+        "cables",
+        "--lengths-mm",
+        lengths_mm,
+        "--radius-mm",
+        "35",
+        "--tolerance-mm",
+        "1e-9",
+        "--json",
+    )
     assert code == 0 and back["converged"]
     np.testing.assert_allclose(np.degrees(back["q_rad"]), [10, -4, 10, -4, -6, 8, -6, 8], atol=1e-6)
+    # Lengths that no pose produces: the least-squares pose, flagged, exit 1.
+    code, text, _ = run(capsys, "cables", "--lengths-mm", "740,740,740,1060,1065,1065")
+    assert code == 1 and "NOT consistent" in text
 
 
 def test_ik_solves_and_reports_unreachable(capsys) -> None:

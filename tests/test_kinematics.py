@@ -119,5 +119,7 @@ def test_batch_equals_one_at_a_time(arm, rng) -> None:
     J = geometric_jacobian(pose=pose, arm=arm)
     for n in range(7):
         single = forward_kinematics(q_rad=q[n], arm=arm)
-        np.testing.assert_array_equal(single.X_AD[0], pose.X_AD[n])
-        np.testing.assert_array_equal(geometric_jacobian(pose=single, arm=arm)[0], J[n])
+        np.testing.assert_allclose(single.X_AD[0], pose.X_AD[n], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(
+            geometric_jacobian(pose=single, arm=arm)[0], J[n], rtol=0, atol=1e-15
+        )

@@ -7,6 +7,9 @@ and inverse-kinematics (``whitney_ik``) functions. Everything is SI.
 
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.errors import InputError
+from vdscsm_drake.memory import keep_freed_memory
 from vdscsm_drake.params import Params, load_params
+
+keep_freed_memory()
 
 __all__ = ["Arm", "InputError", "Params", "load_params"]

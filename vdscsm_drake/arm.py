@@ -99,10 +99,10 @@ class Arm:
         """From the first joint centre to the end point, 2 m j [m] (650 mm on the prototype)."""
         return self.num_joints * self.joint_pitch_m
 
-    def hole_radius_m(self, *, radius_m: np.ndarray | float) -> np.ndarray:
+    def hole_radius_m(self, *, radius_m: np.ndarray | float) -> np.ndarray | float:
         """r_c = r - hole inset, for a radius inside the operating range [m]."""
         self.unit.check_radius(radius_m)
-        return np.asarray(radius_m, dtype=float) - self.hole_inset_m
+        return radius_m - self.hole_inset_m
 
     def check_angles(self, q_rad: np.ndarray, *, name: str = "q_rad") -> np.ndarray:
         """Returns q as a float array after checking its last axis holds 4m angles."""

@@ -36,7 +36,7 @@ class CableKinematics:
 
 def joint_spans(
     *, q_rad: np.ndarray, radius_m: np.ndarray | float, arm: Arm
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Spans of every joint at every cable hole angle, eq. (3)-(6).
 
     Each joint is evaluated in its own eq. (2) frame (see ``joint``): with angles
@@ -46,14 +46,14 @@ def joint_spans(
         q_rad: (N, 4m) joint angles.
         radius_m: corner-block radius, a scalar or (N,) [m].
     Returns:
-        lengths (2m, 3m, N) [m] and their derivatives with respect to q'_j, (2, 2m, 3m, N)
-        [m/rad]. The layout is configuration-last, so that every operation runs over long
-        contiguous rows.
+        lengths (2m, 3m, N) [m] and their derivatives with respect to phi'_j and psi'_j,
+        each (2m, 3m, N) [m/rad]. The layout is configuration-last, so that every operation
+        runs over long contiguous rows.
     """
     q_prime = arm.span_angle_sign * q_rad.T[arm.span_angle_index]  # (2, 2m, N)
     sin, cos = np.sin(q_prime)[:, :, None, :], np.cos(q_prime)[:, :, None, :]
     hole_radius = arm.hole_radius_m(radius_m=radius_m)
-    lengths, d_phi, d_psi = span_lengths_at_hole(
+    return span_lengths_at_hole(
         sin_phi=sin[0],
         cos_phi=cos[0],
         sin_psi=sin[1],
@@ -63,7 +63,6 @@ def joint_spans(
         d_a_m=arm.d_a_m,
         d_b_m=arm.d_b_m,
     )
-    return lengths, np.stack([d_phi, d_psi])
 
 
 def cable_kinematics(
@@ -74,22 +73,24 @@ def cable_kinematics(
     q is (4m,) or (N, 4m); the results always carry the batch axis (N = 1 for one q).
     """
     q = arm.check_angles(q_rad).reshape(-1, arm.num_angles)
-    spans, d_spans = joint_spans(q_rad=q, radius_m=radius_m, arm=arm)
+    spans, d_phi_prime, d_psi_prime = joint_spans(q_rad=q, radius_m=radius_m, arm=arm)
     joints, cables, n = spans.shape
     crosses = arm.cable_crosses_joint[:, :, None]  # (2m, 3m, 1)
     cable_lengths = arm.box_length_m + (spans * crosses).sum(axis=0).T
-    # dL/dq[index[a, j]] = sign[a, j] * dL/dq'[a, j]; a cable feels only the joints it crosses.
-    d_spans_dq = d_spans * arm.span_angle_sign[:, :, :, None]  # (2, 2m, 3m, N)
-    columns = arm.span_angle_index.reshape(-1)
+    # q'_j = (q[phi_index_j], sign_j q[psi_index_j]), so dL/dq[phi_index_j] = dL/dphi'_j and
+    # dL/dq[psi_index_j] = sign_j dL/dpsi'_j. A cable feels only the joints it crosses.
+    phi_index, psi_index = arm.span_angle_index
+    d_psi = d_psi_prime * arm.span_angle_sign[1, :, :, None]
     J_Lc = np.empty((n, cables, 2 * joints))
-    J_Lc[:, :, columns] = (d_spans_dq * crosses).reshape(2 * joints, cables, n).transpose(2, 1, 0)
+    J_Lc[:, :, phi_index] = (d_phi_prime * crosses).T
+    J_Lc[:, :, psi_index] = (d_psi * crosses).T
     # Springs sit at the holes of group 1 (the first three hole angles) of every joint;
     # spring 3j + i depends on joint j only, so J_Ls is block-diagonal.
     spring_lengths = spans[:, :3].transpose(2, 0, 1).reshape(n, 3 * joints)
     J_Ls = np.zeros((n, joints, 3, 2 * joints))
     joint = np.arange(joints)
-    for a in range(2):
-        J_Ls[:, joint, :, arm.span_angle_index[a]] = d_spans_dq[a, :, :3].transpose(0, 2, 1)
+    J_Ls[:, joint, :, phi_index] = d_phi_prime[:, :3].transpose(0, 2, 1)
+    J_Ls[:, joint, :, psi_index] = d_psi[:, :3].transpose(0, 2, 1)
     return CableKinematics(
         cable_lengths_m=cable_lengths,
         J_Lc=J_Lc,

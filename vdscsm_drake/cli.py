@@ -118,6 +118,12 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_argument(
         "--radius-mm", type=float, help="corner-block radius r [mm] (default: unit.radius_m)"
     )
+    sub.add_argument(
+        "--tolerance-mm",
+        type=float,
+        default=0.01,
+        help="largest cable-length error accepted with --lengths-mm [mm] (default 0.01)",
+    )
     sub.set_defaults(run=_run_cables)
 
     sub = commands.add_parser("ik", parents=[common], help="Whitney inverse kinematics (eq. 11-12)")
@@ -242,7 +248,10 @@ def _run_cables(args: argparse.Namespace, params: Params) -> int:
         low_open=True,
         hint="longer than the box",
     )
-    inverse = joint_angles_from_cable_lengths(cable_lengths_m=lengths, radius_m=radius, arm=arm)
+    check_in_range("--tolerance-mm", args.tolerance_mm, low=0.0, unit="mm", low_open=True)
+    inverse = joint_angles_from_cable_lengths(
+        cable_lengths_m=lengths, radius_m=radius, arm=arm, tolerance_m=args.tolerance_mm / M_TO_MM
+    )
     data = {
         "radius_m": radius,
         "cable_lengths_m": lengths.tolist(),
@@ -251,17 +260,18 @@ def _run_cables(args: argparse.Namespace, params: Params) -> int:
         "iterations": int(inverse.iterations[0]),
         "residual_m": float(inverse.residual_m[0]),
     }
-    state = (
-        "converged" if data["converged"] else "NOT converged: no equal-bend pose has these lengths"
-    )
+    residual_mm = data["residual_m"] * M_TO_MM
+    if data["converged"]:
+        verdict = f"consistent: residual {residual_mm:.3g} mm"
+    else:
+        verdict = f"NOT consistent: the closest equal-bend pose misses by {residual_mm:.3g} mm"
     _emit(
         args,
         data,
         [
             f"q = {_fixed(np.degrees(inverse.q_rad[0]), 4)} deg"
             " (equal bend in the two joints of a segment)",
-            f"{state} after {data['iterations']} iterations,"
-            f" residual {data['residual_m'] * M_TO_MM:.3g} mm",
+            f"{verdict} ({data['iterations']} iterations)",
         ],
     )
     return 0 if data["converged"] else 1

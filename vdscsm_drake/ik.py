@@ -72,7 +72,8 @@ def whitney_ik(
         arm: the arm.
         p_AE_target_m: (3,) or (N, 3) targets in the arm frame A [m].
         R_AE_target: optional (3, 3) or (N, 3, 3) target orientations of the end frame E.
-        q_initial_rad: optional (4m,) or (N, 4m) first start; default the straight pose.
+        q_initial_rad: optional (4m,) or (N, 4m) first start; default a planar arc towards
+            each target (``_arc_start``).
         tolerance_m: position tolerance [m], > 0.
         orientation_tolerance_rad: orientation tolerance when R_AE_target is given [rad].
         orientation_weight_m_per_rad: how rotation error is traded against position error
@@ -97,19 +98,20 @@ def whitney_ik(
     problem = _Problem(targets, R_target, orientation_weight_m_per_rad, arm.joint_limit_rad)
 
     if q_initial_rad is None:
-        q = np.zeros((n, arm.num_angles))
+        q = _arc_start(targets, arm)
     else:
         q_start = arm.check_angles(q_initial_rad, name="q_initial_rad")
         q = np.clip(np.broadcast_to(q_start, (n, arm.num_angles)), -problem.limit, problem.limit)
     beyond = np.linalg.norm(targets, axis=1) > arm.arm_length_m * (1.0 + 1e-12)
     iterations = np.zeros(n, dtype=int)
     solved = beyond.copy()  # nothing to iterate for targets beyond reach
-    rng = np.random.default_rng(seed)
+    rng = None
     for attempt in range(restarts + 1):
         todo = np.flatnonzero(~solved)
         if todo.size == 0:
             break
         if attempt > 0:
+            rng = rng or np.random.default_rng(seed)
             q[todo] = rng.uniform(-problem.limit, problem.limit, (todo.size, arm.num_angles))
         q[todo], used, ok = _damped_least_squares(
             q[todo],
@@ -122,9 +124,12 @@ def whitney_ik(
         iterations[todo] += used
         solved[todo] = ok
 
+    # The verdict is recomputed from the returned angles, independently of the iteration.
     position_error, rotation_error = _errors(forward_kinematics(q_rad=q, arm=arm), problem)
     residual = np.linalg.norm(position_error, axis=1)
-    orientation_residual = np.linalg.norm(rotation_error, axis=1)
+    orientation_residual = (
+        np.zeros(n) if rotation_error is None else np.linalg.norm(rotation_error, axis=1)
+    )
     success = ~beyond & (residual < tolerance_m)
     if R_target is not None:
         success &= orientation_residual < orientation_tolerance_rad
@@ -141,6 +146,25 @@ def whitney_ik(
     )
 
 
+def _arc_start(targets: np.ndarray, arm: Arm) -> np.ndarray:
+    """Equal small bends at every joint, in the plane that holds the arm axis and the target.
+
+    The chain then lies near a circular arc whose chord points at the target, i.e. whose
+    total bend is twice the target's angle from the arm axis, spread over the 2m joints and
+    the end link. Positive pitch moves the end towards -Z and positive yaw towards +Y. This
+    start saves about two iterations over the straight pose.
+    """
+    lateral = np.hypot(targets[:, 1], targets[:, 2])
+    bend = np.minimum(
+        2.0 * np.arctan2(lateral, targets[:, 0]) / (arm.num_joints + 1), arm.joint_limit_rad
+    )
+    scale = bend / np.maximum(lateral, 1e-12)
+    q = np.empty((targets.shape[0], arm.num_angles))
+    q[:, 0::2] = (-scale * targets[:, 2])[:, None]
+    q[:, 1::2] = (scale * targets[:, 1])[:, None]
+    return q
+
+
 def _subset(problem: _Problem, index: np.ndarray) -> _Problem:
     return _Problem(
         problem.p_target[index],
@@ -150,11 +174,12 @@ def _subset(problem: _Problem, index: np.ndarray) -> _Problem:
     )
 
 
-def _errors(pose, problem: _Problem) -> tuple[np.ndarray, np.ndarray]:
-    """Position error target - p_AE (N, 3) and rotation error log(R_target R_AE^T) (N, 3)."""
+def _errors(pose, problem: _Problem) -> tuple[np.ndarray, np.ndarray | None]:
+    """Position error target - p_AE (N, 3) and, with an orientation target, the rotation
+    error log(R_target R_AE^T) (N, 3)."""
     position_error = problem.p_target - pose.p_AE
     if problem.R_target is None:
-        return position_error, np.zeros_like(position_error)
+        return position_error, None
     return position_error, _rotation_log(problem.R_target @ np.swapaxes(pose.R_AE, -1, -2))
 
 
@@ -170,9 +195,36 @@ def _rotation_log(R: np.ndarray) -> np.ndarray:
     return 0.5 * scale[:, None] * skew
 
 
-def _stacked_error_and_jacobian(pose, J, problem: _Problem) -> tuple[np.ndarray, np.ndarray]:
+@dataclass
+class _WorkingSet:
+    """The targets still being iterated, compacted as others converge."""
+
+    index: np.ndarray  # positions of these targets in the caller's arrays
+    problem: _Problem
+    q: np.ndarray
+    error: np.ndarray  # stacked error, (n, 3) or (n, 6)
+    J: np.ndarray  # stacked Jacobian, (n, 3 or 6, 4m)
+    cost: np.ndarray  # squared norm of the error
+    mu_scale: np.ndarray  # Levenberg-Marquardt multiplier of the damping
+    used: np.ndarray  # iterations so far
+
+    def keep(self, mask: np.ndarray) -> None:
+        self.index, self.q, self.error, self.J = (
+            self.index[mask],
+            self.q[mask],
+            self.error[mask],
+            self.J[mask],
+        )
+        self.cost, self.mu_scale, self.used = self.cost[mask], self.mu_scale[mask], self.used[mask]
+        self.problem = _subset(self.problem, mask)
+
+
+def _evaluate(q: np.ndarray, problem: _Problem, arm: Arm) -> tuple[np.ndarray, np.ndarray]:
+    """Stacked error [w * rotation error; position error] and Jacobian [w * J_w; J_v]."""
+    pose = forward_kinematics(q_rad=q, arm=arm)
+    J = geometric_jacobian(pose=pose, arm=arm)
     position_error, rotation_error = _errors(pose, problem)
-    if problem.R_target is None:
+    if rotation_error is None:
         return position_error, J[:, 3:, :]
     w = problem.orientation_weight_m_per_rad
     return np.concatenate([w * rotation_error, position_error], axis=1), np.concatenate(
@@ -190,66 +242,70 @@ def _damped_least_squares(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Runs the damped eq. (12) iteration; returns q, iterations used, and solved flags."""
     n = q.shape[0]
-    q = q.copy()
-    pose = forward_kinematics(q_rad=q, arm=arm)
-    e, J = _stacked_error_and_jacobian(pose, geometric_jacobian(pose=pose, arm=arm), problem)
-    cost = np.einsum("ni,ni->n", e, e)
-    mu_scale = np.ones(n)
-    used = np.zeros(n, dtype=int)
-    done = _converged(e, problem, tolerance_m, orientation_tolerance_rad)
-    rows = e.shape[1]
-    eye = np.eye(rows)
-    for _ in range(max_iterations):
-        active = np.flatnonzero(~done)
-        if active.size == 0:
-            break
-        qa, ea, Ja = q[active], e[active], J[active]
-        gradient = np.einsum("nri,nr->ni", Ja, ea)
-        frozen = ((qa >= problem.limit) & (gradient > 0)) | (
-            (qa <= -problem.limit) & (gradient < 0)
-        )
-        Jf = Ja * ~frozen[:, None, :]
+    q_out = q.copy()
+    used_out = np.zeros(n, dtype=int)
+    solved_out = np.zeros(n, dtype=bool)
+    error, J = _evaluate(q, problem, arm)
+    work = _WorkingSet(
+        index=np.arange(n),
+        problem=problem,
+        q=q.copy(),
+        error=error,
+        J=J,
+        cost=_squared_norm(error),
+        mu_scale=np.ones(n),
+        used=np.zeros(n, dtype=int),
+    )
+    eye = np.eye(error.shape[1])
+    limit = problem.limit
+    for _ in range(max_iterations + 1):
+        solved = _converged(work.error, work.problem, tolerance_m, orientation_tolerance_rad)
+        # A start whose damping has run away is stuck in a local minimum: give it up.
+        finished = solved | (work.mu_scale > 1e12) | (work.used >= max_iterations)
+        if finished.any():
+            done = work.index[finished]
+            q_out[done], used_out[done], solved_out[done] = (
+                work.q[finished],
+                work.used[finished],
+                solved[finished],
+            )
+            if finished.all():
+                break
+            work.keep(~finished)
+        gradient = (work.error[:, None, :] @ work.J)[:, 0]  # J^T e
+        frozen = ((work.q >= limit) & (gradient > 0)) | ((work.q <= -limit) & (gradient < 0))
+        Jf = work.J * ~frozen[:, None, :]
         # Damping grows with the squared error (Sugihara's rule) and with refused steps.
-        mu = mu_scale[active] * (cost[active] + 1e-9)
+        mu = work.mu_scale * (work.cost + 1e-9)
         A = Jf @ np.swapaxes(Jf, 1, 2) + mu[:, None, None] * eye
-        step = np.einsum("nri,nr->ni", Jf, np.linalg.solve(A, ea[..., None])[..., 0])
-        q_trial = np.clip(qa + step, -problem.limit, problem.limit)
-        sub = _subset(problem, active)
-        pose_trial = forward_kinematics(q_rad=q_trial, arm=arm)
-        e_trial, J_trial = _stacked_error_and_jacobian(
-            pose_trial, geometric_jacobian(pose=pose_trial, arm=arm), sub
-        )
-        cost_trial = np.einsum("ni,ni->n", e_trial, e_trial)
-        accept = cost_trial < cost[active]
-        taken = active[accept]
-        q[taken], e[taken], J[taken], cost[taken] = (
+        step = (np.linalg.solve(A, work.error[..., None]).transpose(0, 2, 1) @ Jf)[:, 0]
+        q_trial = np.clip(work.q + step, -limit, limit)
+        error_trial, J_trial = _evaluate(q_trial, work.problem, arm)
+        cost_trial = _squared_norm(error_trial)
+        accept = cost_trial < work.cost
+        work.q[accept], work.error[accept], work.J[accept], work.cost[accept] = (
             q_trial[accept],
-            e_trial[accept],
+            error_trial[accept],
             J_trial[accept],
             cost_trial[accept],
         )
-        mu_scale[active] = np.where(
-            accept, np.maximum(mu_scale[active] * 0.3, 1e-6), mu_scale[active] * 10.0
+        work.mu_scale = np.where(
+            accept, np.maximum(work.mu_scale * 0.3, 1e-6), work.mu_scale * 10.0
         )
-        used[active] += 1
-        done[taken] = _converged(
-            e_trial[accept],
-            _subset(sub, np.flatnonzero(accept)),
-            tolerance_m,
-            orientation_tolerance_rad,
-        )
-        # A start whose damping has run away is stuck in a local minimum: give it up.
-        done[active[mu_scale[active] > 1e12]] = True
-    solved = _converged(e, problem, tolerance_m, orientation_tolerance_rad)
-    return q, used, solved
+        work.used += 1
+    return q_out, used_out, solved_out
 
 
 def _converged(
-    e: np.ndarray, problem: _Problem, tolerance_m: float, orientation_tolerance_rad: float
+    error: np.ndarray, problem: _Problem, tolerance_m: float, orientation_tolerance_rad: float
 ) -> np.ndarray:
+    """Whether the stacked error is inside both tolerances."""
+    inside = _squared_norm(error[:, -3:]) < tolerance_m**2
     if problem.R_target is None:
-        return np.linalg.norm(e, axis=1) < tolerance_m
-    w = problem.orientation_weight_m_per_rad
-    return (np.linalg.norm(e[:, 3:], axis=1) < tolerance_m) & (
-        np.linalg.norm(e[:, :3], axis=1) / w < orientation_tolerance_rad
-    )
+        return inside
+    rotation = error[:, :3] / problem.orientation_weight_m_per_rad
+    return inside & (_squared_norm(rotation) < orientation_tolerance_rad**2)
+
+
+def _squared_norm(rows: np.ndarray) -> np.ndarray:
+    return (rows * rows).sum(axis=1)

@@ -152,6 +152,10 @@ def hole_group_angles(first_hole_angle_rad: float) -> np.ndarray:
     return first_hole_angle_rad + 2.0 * math.pi / 3.0 * np.arange(3)
 
 
+# A step this small (in the unknowns' unit, rad here) means the iteration has stopped moving.
+_STATIONARY_STEP = 1e-13
+
+
 @dataclass(frozen=True)
 class PseudoInverseSolution:
     """The outcome of the eq. (7) iteration, batched like its inputs."""
@@ -172,17 +176,18 @@ def solve_by_pseudo_inverse(
     """The iteration of eq. (7): x <- x + J^+ (target - f(x)) until the error is below tolerance.
 
     ``residual_and_jacobian(x)`` returns (target - f(x), df/dx) with shapes (..., k) and
-    (..., k, n). Each problem of the batch stops on its own once converged; a problem whose
-    error stays above ``tolerance`` (an unattainable or inconsistent target) is reported
-    with ``converged = False`` and its least-squares x, never silently.
+    (..., k, n). Each problem of the batch stops on its own once its error is below
+    ``tolerance`` or its step has vanished; a problem whose error stays above ``tolerance``
+    (an unattainable or inconsistent target) is reported with ``converged = False`` and its
+    least-squares x, never silently.
     """
     x = np.array(x_initial, dtype=float)
     batch_shape = x.shape[:-1]
     iterations = np.zeros(batch_shape, dtype=int)
     error, jacobian = residual_and_jacobian(x)
     residual = np.linalg.norm(error, axis=-1)
+    active = residual >= tolerance
     for _ in range(max_iterations):
-        active = residual >= tolerance
         if not np.any(active):
             break
         step = np.einsum("...ij,...j->...i", np.linalg.pinv(jacobian), error)
@@ -190,6 +195,8 @@ def solve_by_pseudo_inverse(
         iterations = iterations + active
         error, jacobian = residual_and_jacobian(x)
         residual = np.linalg.norm(error, axis=-1)
+        # Done when inside tolerance, or at a least-squares point that no step improves.
+        active &= (residual >= tolerance) & (np.linalg.norm(step, axis=-1) > _STATIONARY_STEP)
     return PseudoInverseSolution(
         x=x, iterations=iterations, residual=residual, converged=residual < tolerance
     )

@@ -74,6 +74,9 @@ class DHTable:
     d_m: np.ndarray  # (4m,) offsets d_i [m]
     angle_index: np.ndarray  # (4m,) theta_i = q[angle_index[i]]
     row_of_angle: np.ndarray  # (4m,) the inverse permutation: q_k = theta[row_of_angle[k]]
+    # eq. (8) is affine in (cos theta, sin theta): vec(T_i) = [cos, sin, 1] @ link_basis[i],
+    # with link_basis (4m, 3, 16) taken from eq. (8) itself at theta = 0, pi/2 and pi.
+    link_basis: np.ndarray
 
 
 def dh_table(*, num_segments: int, joint_pitch_m: float) -> DHTable:
@@ -92,12 +95,20 @@ def dh_table(*, num_segments: int, joint_pitch_m: float) -> DHTable:
     joint = index // 2
     odd_joint = joint % 2 == 0  # joint k = joint + 1 is odd: pitch shaft first
     angle_index = np.where(odd_joint == first_of_joint, 2 * joint, 2 * joint + 1)
+
+    def link_at(theta: float) -> np.ndarray:
+        T = dh_link_transform(theta_rad=np.full(rows, theta), a_m=a, alpha_rad=alpha, d_m=d)
+        return T.reshape(rows, 16)
+
+    at_zero, at_quarter, at_half = link_at(0.0), link_at(0.5 * np.pi), link_at(np.pi)
+    constant = 0.5 * (at_zero + at_half)
     return DHTable(
         a_m=a,
         alpha_rad=alpha,
         d_m=d,
         angle_index=angle_index,
         row_of_angle=np.argsort(angle_index),
+        link_basis=np.stack([at_zero - constant, at_quarter - constant, constant], axis=1),
     )
 
 
@@ -150,12 +161,8 @@ def forward_kinematics(*, q_rad: np.ndarray, arm: Arm) -> ChainPose:
     q = arm.check_angles(q_rad)
     table = arm.dh
     theta = q.reshape(-1, q.shape[-1]).T[table.angle_index]  # (4m, N), contiguous
-    links = dh_link_transform(
-        theta_rad=theta,
-        a_m=table.a_m[:, None],
-        alpha_rad=table.alpha_rad[:, None],
-        d_m=table.d_m[:, None],
-    )
+    basis = np.stack([np.cos(theta), np.sin(theta), np.ones_like(theta)], axis=-1)
+    links = (basis @ table.link_basis).reshape(*theta.shape, 4, 4)  # eq. (8) for every row
     rows, n = theta.shape
     X = np.empty((rows + 1, n, 4, 4))
     X[0] = X_AD0

@@ -1,0 +1,30 @@
+"""The benchmark code keeps running: --quick mode, tiny sizes. Timings are not asserted."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_quick_benchmarks_write_json_with_every_figure(tmp_path) -> None:
+    out = tmp_path / "quick.json"
+    done = subprocess.run(
+        [sys.executable, "-m", "benchmarks", "run", "--quick", "--out", str(out)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    report = json.loads(out.read_text())
+    assert report["quick"] is True
+    assert report["machine"]["versions"]["drake"]
+    figures = report["suites"]["kinematics"]
+    assert len(figures) == 10
+    for figure in figures:
+        assert figure["median"] > 0 and figure["unit"]
+        assert figure["target_met"] is None  # quick runs judge nothing
+    assert all(f["success_rate"] == 1.0 for f in figures if "success_rate" in f)
+    assert "fk+jacobian+J_Lc batched" in done.stdout  # the printed table
