@@ -19,9 +19,13 @@ Study = Callable[..., StudyOutput]
 STUDIES: tuple[Study, ...] = (write_fig04b, write_fig05)
 
 
-def reproduce(*, params: Params, out_dir: Path, progress: TextIO = sys.stderr) -> list[StudyOutput]:
-    """Runs every study into ``out_dir``, printing one progress line per study, and writes
-    ``report.md`` last so that it only ever lists files that exist."""
+def reproduce(
+    *, params: Params, out_dir: Path, progress: TextIO | None = None
+) -> list[StudyOutput]:
+    """Runs every study into ``out_dir``, printing one progress line per study to
+    ``progress`` (default: standard error), and writes ``report.md`` last so that it only
+    ever lists files that exist."""
+    progress = progress or sys.stderr
     write_text_atomic(out_dir / "params.yaml", dump_params(params))
     outputs = []
     for number, study in enumerate(STUDIES, start=1):

@@ -12,8 +12,7 @@ from analysis.output import StudyOutput, save_png, write_csv
 from vdscsm_drake.params import Params
 from vdscsm_drake.screw import ScrewMechanism
 from vdscsm_drake.unit import radius_from_h
-
-M_TO_MM = 1e3
+from vdscsm_drake.units import M_TO_MM
 
 
 @dataclass(frozen=True)
@@ -75,7 +74,7 @@ def write_fig04b(*, params: Params, out_dir: Path) -> StudyOutput:
     axes.set_ylabel("radius r [mm]")
     axes.set_title(f"Fig. 4(b): eq. (1), b = {data.disk_radius_m * M_TO_MM:.0f} mm")
     axes.grid(True, alpha=0.3)
-    axes.legend(loc="lower left")
+    axes.legend(loc="upper right", fontsize=8)
     png_path = save_png(figure, out_dir / "fig04b_radius_vs_h_and_l.png")
     open_radius = data.radius_m[:, 0]
     return StudyOutput(
@@ -195,5 +194,6 @@ def _sketch_unit(axes, *, h_m: float, radius_m: float, disk_radius_m: float) -> 
     axes.set_xlim(-65, 65)
     axes.set_ylim(-52, 52)
     axes.set_aspect("equal")
-    axes.set_xlabel("[mm]")
+    axes.set_xlabel("radial [mm]")
+    axes.set_ylabel("axial [mm]", fontsize=7)
     axes.tick_params(labelsize=7)

@@ -1,6 +1,7 @@
 """``python -m benchmarks run [--quick] [--out FILE.json] [--only NAME ...]``.
 
 Runs on one core (the process is pinned to the first CPU it may use, BLAS to one thread),
+with ``vdscsm_drake.memory.keep_freed_memory()`` applied as the vdscsm command does;
 prints a table and saves JSON with the machine, the versions and every figure.
 """
 
@@ -18,6 +19,7 @@ from pathlib import Path
 from benchmarks import kinematics
 from benchmarks.timing import machine
 from vdscsm_drake.atomic import write_text_atomic
+from vdscsm_drake.memory import keep_freed_memory
 
 SUITES = {"kinematics": kinematics.run}
 
@@ -33,12 +35,13 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--only", nargs="+", choices=sorted(SUITES), help="run only these suites")
     args = parser.parse_args(argv)
 
+    malloc_tuned = keep_freed_memory()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     report = {
         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "quick": args.quick,
-        "machine": machine(),
+        "machine": {**machine(), "malloc_keeps_freed_memory": malloc_tuned},
         "suites": {},
     }
     for name in args.only or sorted(SUITES):

@@ -1,5 +1,7 @@
 """Cables and springs over the chain: routing, lengths, J_Lc, J_Ls and the chain eq. (7)."""
 
+import itertools
+
 import numpy as np
 import pytest
 from conftest import arm_with_segments, random_angles
@@ -11,6 +13,37 @@ from vdscsm_drake.cables import (
     straight_cable_lengths_m,
 )
 from vdscsm_drake.errors import InputError
+from vdscsm_drake.joint import universal_joint_transform
+
+# Hole frame H of the driving box's exit in the arm frame A: z_H = X, x_H = Y, y_H = Z.
+R_AH = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
+
+def _cable_lengths_from_hole_positions(arm, q: np.ndarray, hole_radius: float) -> np.ndarray:
+    """Box length plus the hole-to-hole distances, with every hole frame taken from the
+    product of eq. (2) transforms: independent of the span formulas and of the routing
+    tables in Arm."""
+    X = np.eye(4)
+    X[:3, :3] = R_AH
+    X[0, 3] = -arm.d_a_m
+    frames = [X]
+    for joint in range(arm.num_joints):
+        X = X @ universal_joint_transform(
+            phi_rad=q[2 * joint],
+            psi_rad=q[2 * joint + 1],
+            d_a_m=arm.d_a_m,
+            d_b_m=arm.d_b_m,
+            yaw_first=joint % 2 == 1,
+        )
+        frames.append(X)
+    lengths = []
+    for segment, angles in enumerate(arm.cable_hole_angles_rad, start=1):
+        for beta in angles:
+            hole = np.array([hole_radius * np.cos(beta), hole_radius * np.sin(beta), 0.0, 1.0])
+            points = [frame @ hole for frame in frames[: 2 * segment + 1]]
+            spans = [np.linalg.norm(b[:3] - a[:3]) for a, b in itertools.pairwise(points)]
+            lengths.append(arm.box_length_m + sum(spans))
+    return np.array(lengths)
 
 
 def test_hole_angles_follow_the_conventions(arm) -> None:
@@ -28,6 +61,16 @@ def test_straight_pose_lengths(segments: int) -> None:
     np.testing.assert_allclose(kin.cable_lengths_m[0], expected, atol=1e-15)
     np.testing.assert_allclose(straight_cable_lengths_m(arm=arm), expected, atol=1e-15)
     np.testing.assert_allclose(kin.spring_lengths_m[0], arm.joint_pitch_m, atol=1e-15)
+
+
+@pytest.mark.parametrize("segments", [1, 2, 3])
+def test_bent_cable_lengths_equal_hole_to_hole_distances(rng, segments: int) -> None:
+    arm = arm_with_segments(segments)
+    for q in random_angles(arm, rng, 20):
+        radius = rng.uniform(arm.unit.radius_min_m, arm.unit.radius_max_m)
+        expected = _cable_lengths_from_hole_positions(arm, q, radius)
+        kin = cable_kinematics(q_rad=q, radius_m=radius, arm=arm)
+        np.testing.assert_allclose(kin.cable_lengths_m[0], expected, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("segments", [2, 3])

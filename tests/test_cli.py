@@ -12,11 +12,17 @@ import pytest
 from vdscsm_drake.cli import main
 
 
+def _reject_non_standard(token: str) -> None:
+    raise ValueError(f"not standard JSON: {token}")
+
+
 def run(capsys, *argv: str) -> tuple[int, dict | str, str]:
     code = main(list(argv))
     captured = capsys.readouterr()
-    out = json.loads(captured.out) if "--json" in argv and code in (0, 1) else captured.out
-    return code, out, captured.err
+    if "--json" in argv and code in (0, 1):
+        # Strict: Infinity or NaN in the output would fail here.
+        return code, json.loads(captured.out, parse_constant=_reject_non_standard), captured.err
+    return code, captured.out, captured.err
 
 
 def test_params_prints_resolved_yaml_and_json(capsys) -> None:
@@ -37,6 +43,7 @@ def test_geometry_from_radius_and_from_h(capsys) -> None:
     assert data["radius_m"] == pytest.approx(0.060)
     assert data["rod_turns_from_closed"] == pytest.approx(92.0, abs=0.01)
     assert data["near_toggle"] is True
+    assert data["radial_force_per_unit_at_rated_torque_N"] is None  # unbounded at the toggle
 
 
 def test_fk_straight_and_with_negative_angles(capsys) -> None:
@@ -80,23 +87,41 @@ def test_ik_solves_and_reports_unreachable(capsys) -> None:
     assert code == 1
     assert data["success"] is False and data["status"] == "beyond_reach"
     code, text, _ = run(capsys, "ik", "--target-mm", "0,0,0")
-    assert code == 1 and "unreachable" in text
+    assert code == 1 and "not reached" in text
 
 
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["geometry", "--h-mm", "120"], "h_m = 0.12 m is out of range"),
-        (["geometry", "--radius-mm", "70"], "radius_m = 0.07 m is out of range"),
+        (
+            ["geometry", "--h-mm", "120"],
+            "--h-mm = 120 mm is out of range: must be in [0, 91.9965] mm",
+        ),
+        (
+            ["geometry", "--radius-mm", "70"],
+            "--radius-mm = 70 mm is out of range: must be in [29.6, 60] mm",
+        ),
         (["geometry"], "one of the arguments --h-mm --radius-mm is required"),
         (["fk", "--q-deg", "1,2,3"], "--q-deg has 3 values: expected 8"),
-        (["fk", "--q-deg", "40,0,0,0,0,0,0,0"], "--q-deg (as rad) has 1 of 8 values out of range"),
+        (["fk", "--q-deg", "40,0,0,0,0,0,0,0"], "(first: 40 deg): must be in [-30, 30] deg"),
+        (["cables", "--lengths-mm", "100,740,740,1065,1065,1065"], "--lengths-mm has 1 of 6"),
         (["fk", "--q-deg", "a,b"], "expected comma-separated numbers"),
         (["ik", "--target-mm", "1,2"], "--target-mm has 2 values: expected 3"),
         (["cables", "--q-deg", "0,0,0,0,0,0,0,0", "--radius-mm", "20"], "out of range"),
         (["params", "--set", "unit.nope=1"], "unknown key 'unit.nope'"),
         (["params", "--set", "springs.axial_stiffness_N_per_m=-5"], "must be in [0, inf) N/m"),
         (["params", "--scenario", "/no/such/file.yaml"], "No such file"),
+        (
+            [
+                "params",
+                "--set",
+                "unit.radius_m=0.04",
+                "--set",
+                "chain={num_segments: 2, num_segments: 3}",
+            ],
+            "given twice",
+        ),
+        (["reproduce", "--out", "/dev/null/inside"], "/dev/null"),
         (["nonsense"], "invalid choice"),
     ],
 )
@@ -108,13 +133,22 @@ def test_bad_input_prints_one_line_and_exits_2(capsys, argv: list[str], message:
     assert err.count("\n") == 1 and "Traceback" not in err
 
 
+def test_version_and_scientific_notation(capsys) -> None:
+    with pytest.raises(SystemExit) as exited:
+        main(["--version"])
+    assert exited.value.code == 0
+    assert capsys.readouterr().out.startswith("vdscsm ")
+    code, data, _ = run(capsys, "params", "--set", "cables.axial_rigidity_N=3e4", "--json")
+    assert code == 0 and data["cables"]["axial_rigidity_N"] == 30000.0
+
+
 def test_console_script_exits_2_without_a_traceback() -> None:
     script = shutil.which("vdscsm") or f"{sys.executable} -m vdscsm_drake.cli"
     done = subprocess.run(
         [*script.split(), "geometry", "--h-mm", "-1"], capture_output=True, text=True
     )
     assert done.returncode == 2
-    assert done.stderr.startswith("vdscsm: error: h_m = -0.001 m")
+    assert done.stderr.startswith("vdscsm: error: --h-mm = -1 mm is out of range")
     assert "Traceback" not in done.stderr
 
 

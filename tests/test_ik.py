@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from conftest import arm_with_segments, random_angles
 
+from vdscsm_drake.errors import InputError
 from vdscsm_drake.ik import STATUS_BEYOND_REACH, STATUS_NOT_CONVERGED, STATUS_SOLVED, whitney_ik
 from vdscsm_drake.kinematics import forward_kinematics
 
@@ -51,3 +52,32 @@ def test_position_and_orientation_targets(rng) -> None:
     assert np.linalg.norm(reached.p_AE - goal.p_AE, axis=1).max() < 1e-6
     cos_angle = (np.trace(np.swapaxes(reached.R_AE, 1, 2) @ goal.R_AE, axis1=1, axis2=2) - 1) / 2
     assert np.arccos(np.clip(cos_angle, -1, 1)).max() < 1e-5
+
+
+def test_the_closest_pose_over_all_starts_is_returned(arm) -> None:
+    targets = np.array([[0.0, 0.0, 0.0], [-0.1, 0.2, 0.0], [0.2, 0.0, 0.4]])
+    first_start_only = whitney_ik(arm=arm, p_AE_target_m=targets, restarts=0)
+    with_restarts = whitney_ik(arm=arm, p_AE_target_m=targets, restarts=8)
+    assert not with_restarts.success.any()
+    assert np.all(with_restarts.residual_m <= first_start_only.residual_m + 1e-12)
+    assert np.all(with_restarts.iterations > first_start_only.iterations)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"p_AE_target_m": [0.5, np.nan, 0.0]}, "p_AE_target_m has 1 of 3 values out of range"),
+        ({"p_AE_target_m": [0.5, 0.0]}, "expected (3,) or (N, 3)"),
+        ({"p_AE_target_m": [0.5, 0.1, 0.0], "max_iterations": 2.5}, "max_iterations = 2.5"),
+        ({"p_AE_target_m": [0.5, 0.1, 0.0], "restarts": -1}, "restarts = -1"),
+        ({"p_AE_target_m": [0.5, 0.1, 0.0], "tolerance_m": 0.0}, "tolerance_m = 0 m"),
+        (
+            {"p_AE_target_m": [0.5, 0.1, 0.0], "q_initial_rad": np.full(8, 0.6)},
+            "q_initial_rad has 8 of 8",
+        ),
+    ],
+)
+def test_bad_arguments_are_rejected(arm, kwargs: dict, message: str) -> None:
+    with pytest.raises(InputError) as raised:
+        whitney_ik(arm=arm, **kwargs)
+    assert message in str(raised.value)

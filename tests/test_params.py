@@ -95,9 +95,12 @@ def test_any_number_of_segments_from_one_to_six(segments: int) -> None:
             "chain: {num_segments: 6}\ncables: {group_offset_rad: 0.5}",
             "cables.group_offset_rad = 0.5 rad",
         ),
+        ("chain: {num_segments: 9}", "use at most 8 segments or a smaller group offset"),
         ("screw: {efficiency: 1.5}", "screw.efficiency = 1.5 is out of range: must be in (0, 1]"),
         ("screw: {motor: {gear_ratio: 0.5}}", "screw.motor.gear_ratio = 0.5 is out of range"),
-        ("unit: [1", "not valid YAML"),
+        ("unit: [1", "not valid YAML: line 1, column 9"),
+        ("unit: {radius_m: 0.04, radius_m: 0.05}", "line 1: the key 'radius_m' is given twice"),
+        ("chain.num_segments=3", "overrides are YAML mappings"),
     ],
 )
 def test_bad_values_name_the_field_value_and_range(override: str, expected: str) -> None:
@@ -106,9 +109,21 @@ def test_bad_values_name_the_field_value_and_range(override: str, expected: str)
     assert expected in str(raised.value)
 
 
-def test_missing_scenario_file_is_an_input_error(tmp_path) -> None:
+def test_missing_or_binary_scenario_file_is_an_input_error(tmp_path) -> None:
     with pytest.raises(InputError, match="No such file"):
         load_params(scenario_file=tmp_path / "missing.yaml")
+    binary = tmp_path / "binary.yaml"
+    binary.write_bytes(b"\xff\xfe\x00unit")
+    with pytest.raises(InputError, match="not UTF-8 text"):
+        load_params(scenario_file=binary)
+
+
+def test_numbers_in_any_yaml_notation(tmp_path) -> None:
+    scenario = tmp_path / "arm.yaml"
+    scenario.write_text("cables: {axial_rigidity_N: 3e4}\nunit: {radius_m: 4.5E-2}\n")
+    params = load_params(scenario_file=scenario)
+    assert params.cables.axial_rigidity_N == 3e4
+    assert params.unit.radius_m == 0.045
 
 
 def test_assignments_become_nested_yaml() -> None:

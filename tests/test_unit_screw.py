@@ -110,14 +110,20 @@ def test_radius_rate_is_the_derivative_of_r_along_the_rod_angle(params: Params) 
 
 def test_screw_statics_follow_virtual_work(params: Params) -> None:
     screw = ScrewMechanism.from_params(params)
-    torque, h, dh = 0.01, 0.05, 1e-7
+    torque, h = 0.01, 0.05
     statics = screw.statics(motor_torque_N_m=torque, h_m=h)
+    # Energy: the motor's work through the gearhead, shared by the 4 units, over a small
+    # rod turn equals the axial force times the disk travel (screw efficiency included).
     motor = params.screw.motor
-    rod_torque = torque * motor.gear_ratio * motor.gearhead_efficiency / 4  # 4 units share it
-    assert statics.rod_torque_per_unit_N_m == pytest.approx(rod_torque)
-    assert statics.axial_force_N == pytest.approx(
-        2 * math.pi * params.screw.efficiency * rod_torque / params.screw.lead_m
+    angle = screw.rod_angle_rad(h_m=h)
+    turn = 1e-3  # rad of rod angle
+    travel = screw.h_m(rod_angle_rad=angle - turn) - screw.h_m(rod_angle_rad=angle + turn)
+    work_in = torque * motor.gear_ratio * motor.gearhead_efficiency / 4 * 2 * turn
+    assert statics.axial_force_N * travel == pytest.approx(
+        params.screw.efficiency * work_in, rel=1e-9
     )
+    # Virtual work between the axial and the radial force over a small change of h.
+    dh = 1e-7
     dr = screw.unit.radius_m(h_m=h - dh) - screw.unit.radius_m(h_m=h + dh)
     assert statics.radial_force_per_unit_N * dr == pytest.approx(
         statics.axial_force_N * 2 * dh, rel=1e-6

@@ -5,11 +5,15 @@ kinematics (``forward_kinematics``, ``geometric_jacobian``), cable (``cable_kine
 and inverse-kinematics (``whitney_ik``) functions. Everything is SI.
 """
 
+from importlib import metadata
+
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.errors import InputError
-from vdscsm_drake.memory import keep_freed_memory
 from vdscsm_drake.params import Params, load_params
 
-keep_freed_memory()
+try:
+    __version__ = metadata.version("vdscsm-drake")
+except metadata.PackageNotFoundError:  # running from a source tree that is not installed
+    __version__ = "unknown"
 
-__all__ = ["Arm", "InputError", "Params", "load_params"]
+__all__ = ["Arm", "InputError", "Params", "__version__", "load_params"]

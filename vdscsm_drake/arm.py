@@ -8,7 +8,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from vdscsm_drake.errors import InputError
-from vdscsm_drake.joint import hole_group_angles
+from vdscsm_drake.joint import (
+    ORTHOGONAL_ANGLE_MAP,
+    ORTHOGONAL_HOLE_OFFSET_RAD,
+    hole_group_angles,
+    is_yaw_first,
+)
 from vdscsm_drake.kinematics import DHTable, dh_table
 from vdscsm_drake.params import Params
 from vdscsm_drake.unit import VariableDiameterUnit
@@ -46,9 +51,16 @@ class Arm:
         offsets = (np.arange(1, m + 1) - 0.5 * (m + 1)) * params.cables.group_offset_rad
         angles = offsets[:, None] + hole_group_angles(params.cables.first_hole_angle_rad)[None, :]
         pitch = params.chain.d_a_m + params.chain.d_b_m
-        yaw_first = np.arange(2 * m) % 2 == 1
-        beta_span = angles.reshape(1, -1) - np.where(yaw_first, 0.5 * math.pi, 0.0)[:, None]
         joint = np.arange(2 * m)
+        yaw_first = is_yaw_first(joint)
+        beta_span = (
+            angles.reshape(1, -1) + np.where(yaw_first, ORTHOGONAL_HOLE_OFFSET_RAD, 0.0)[:, None]
+        )
+        # q'[a, j] = sign * q[2 j + column] with (column, sign) the nonzero entry of row a
+        # of the joint's angle map (the identity for a pitch-first joint).
+        maps = np.where(yaw_first[:, None, None], ORTHOGONAL_ANGLE_MAP, np.eye(2))  # (2m, 2, 2)
+        column = np.argmax(np.abs(maps), axis=2)  # (2m, 2)
+        sign = np.take_along_axis(maps, column[:, :, None], axis=2)[:, :, 0]
         return cls(
             num_segments=m,
             d_a_m=params.chain.d_a_m,
@@ -61,13 +73,8 @@ class Arm:
             dh=dh_table(num_segments=m, joint_pitch_m=pitch),
             span_hole_cos=np.cos(beta_span),
             span_hole_sin=np.sin(beta_span),
-            span_angle_index=np.stack(
-                [
-                    np.where(yaw_first, 2 * joint + 1, 2 * joint),
-                    np.where(yaw_first, 2 * joint, 2 * joint + 1),
-                ]
-            ),
-            span_angle_sign=np.stack([np.ones(2 * m), np.where(yaw_first, -1.0, 1.0)])[:, :, None],
+            span_angle_index=(2 * joint[:, None] + column).T,
+            span_angle_sign=sign.T[:, :, None],
             cable_crosses_joint=(
                 (joint[:, None] + 1) <= 2 * np.repeat(np.arange(1, m + 1), 3)[None, :]
             ).astype(float),

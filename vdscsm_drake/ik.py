@@ -11,9 +11,11 @@ Joint limits |q_i| <= limit hold at every iterate: a step is clipped to the box,
 angle at its limit that the step would push outward is frozen for that step.
 
 A target is solved when the end position (and, if asked, orientation) error of the
-returned q, recomputed by forward kinematics, is below tolerance. A target beyond the
-arm's reach is reported as such without iterating; one inside the reach that no start
-solves is reported as not converged, with its best residual, never as a success. Failed
+returned q, recomputed by forward kinematics, is below tolerance. A target farther from
+the first joint than the arm is long is reported beyond reach without iterating. One
+inside that sphere that no start solves is reported as not converged, with the closest
+pose found over all starts; that is not a proof that it is unreachable (most of the
+sphere lies outside the joint-limited workspace), and it is never a success. Failed
 targets are retried from random starts inside the limits (seeded, so repeatable).
 """
 
@@ -88,21 +90,36 @@ def whitney_ik(
         raise InputError(
             f"p_AE_target_m has shape {np.shape(p_AE_target_m)}: expected (3,) or (N, 3)"
         )
+    check_in_range("p_AE_target_m", targets, unit="m")  # rejects NaN
     check_in_range("tolerance_m", tolerance_m, low=0.0, unit="m", low_open=True)
-    check_in_range("max_iterations", max_iterations, low=1)
-    check_in_range("restarts", restarts, low=0)
+    for name, value, low in (("max_iterations", max_iterations, 1), ("restarts", restarts, 0)):
+        if not isinstance(value, int | np.integer) or value < low:
+            raise InputError(f"{name} = {value!r}: expected an integer >= {low}")
     n = targets.shape[0]
     R_target = None
     if R_AE_target is not None:
         R_target = np.broadcast_to(np.asarray(R_AE_target, dtype=float), (n, 3, 3))
-    problem = _Problem(targets, R_target, orientation_weight_m_per_rad, arm.joint_limit_rad)
+    limit = arm.joint_limit_rad
+    problem = _Problem(targets, R_target, orientation_weight_m_per_rad, limit)
 
     if q_initial_rad is None:
-        q = _arc_start(targets, arm)
+        q_start = _arc_start(targets, arm)
     else:
-        q_start = arm.check_angles(q_initial_rad, name="q_initial_rad")
-        q = np.clip(np.broadcast_to(q_start, (n, arm.num_angles)), -problem.limit, problem.limit)
+        q_given = arm.check_angles(q_initial_rad, name="q_initial_rad")
+        check_in_range(
+            "q_initial_rad",
+            q_given,
+            low=-limit,
+            high=limit,
+            unit="rad",
+            hint="chain.joint_limit_rad",
+        )
+        q_start = np.array(np.broadcast_to(q_given, (n, arm.num_angles)))
     beyond = np.linalg.norm(targets, axis=1) > arm.arm_length_m * (1.0 + 1e-12)
+    # Over all starts, keep the solved pose or else the one closest to the target, with
+    # its error from forward kinematics (beyond-reach targets keep their start).
+    q = q_start.copy()
+    error = np.full((n, 6 if R_target is not None else 3), np.inf)
     iterations = np.zeros(n, dtype=int)
     solved = beyond.copy()  # nothing to iterate for targets beyond reach
     rng = None
@@ -110,25 +127,30 @@ def whitney_ik(
         todo = np.flatnonzero(~solved)
         if todo.size == 0:
             break
-        if attempt > 0:
+        if attempt == 0:
+            start = q_start[todo]
+        else:
             rng = rng or np.random.default_rng(seed)
-            q[todo] = rng.uniform(-problem.limit, problem.limit, (todo.size, arm.num_angles))
-        q[todo], used, ok = _damped_least_squares(
-            q[todo],
+            start = rng.uniform(-limit, limit, (todo.size, arm.num_angles))
+        q_end, used, ok, error_end = _damped_least_squares(
+            start,
             _subset(problem, todo),
             arm,
             tolerance_m,
             orientation_tolerance_rad,
             max_iterations,
         )
+        keep = ok | (_squared_norm(error_end) < _squared_norm(error[todo]))
+        q[todo[keep]], error[todo[keep]] = q_end[keep], error_end[keep]
         iterations[todo] += used
         solved[todo] = ok
-
-    # The verdict is recomputed from the returned angles, independently of the iteration.
-    position_error, rotation_error = _errors(forward_kinematics(q_rad=q, arm=arm), problem)
-    residual = np.linalg.norm(position_error, axis=1)
+    if beyond.any():
+        error[beyond] = _evaluate(q[beyond], _subset(problem, beyond), arm)[0]
+    residual = np.sqrt(_squared_norm(error[:, -3:]))
     orientation_residual = (
-        np.zeros(n) if rotation_error is None else np.linalg.norm(rotation_error, axis=1)
+        np.zeros(n)
+        if R_target is None
+        else np.sqrt(_squared_norm(error[:, :3])) / orientation_weight_m_per_rad
     )
     success = ~beyond & (residual < tolerance_m)
     if R_target is not None:
@@ -239,13 +261,18 @@ def _damped_least_squares(
     tolerance_m: float,
     orientation_tolerance_rad: float,
     max_iterations: int,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Runs the damped eq. (12) iteration; returns q, iterations used, and solved flags."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Runs the damped eq. (12) iteration from q.
+
+    Returns the final q, the iterations used, whether each target was solved, and the final
+    stacked error (forward kinematics of that q against the target; see ``_evaluate``).
+    """
     n = q.shape[0]
     q_out = q.copy()
     used_out = np.zeros(n, dtype=int)
     solved_out = np.zeros(n, dtype=bool)
     error, J = _evaluate(q, problem, arm)
+    error_out = np.empty_like(error)
     work = _WorkingSet(
         index=np.arange(n),
         problem=problem,
@@ -264,17 +291,20 @@ def _damped_least_squares(
         finished = solved | (work.mu_scale > 1e12) | (work.used >= max_iterations)
         if finished.any():
             done = work.index[finished]
-            q_out[done], used_out[done], solved_out[done] = (
+            q_out[done], used_out[done], solved_out[done], error_out[done] = (
                 work.q[finished],
                 work.used[finished],
                 solved[finished],
+                work.error[finished],
             )
             if finished.all():
                 break
             work.keep(~finished)
-        gradient = (work.error[:, None, :] @ work.J)[:, 0]  # J^T e
-        frozen = ((work.q >= limit) & (gradient > 0)) | ((work.q <= -limit) & (gradient < 0))
-        Jf = work.J * ~frozen[:, None, :]
+        Jf = work.J
+        at_limit = np.abs(work.q) >= limit
+        if at_limit.any():  # freeze the angles that the step would push further out
+            gradient = (work.error[:, None, :] @ work.J)[:, 0]  # J^T e
+            Jf = Jf * ~(at_limit & (gradient * work.q > 0))[:, None, :]
         # Damping grows with the squared error (Sugihara's rule) and with refused steps.
         mu = work.mu_scale * (work.cost + 1e-9)
         A = Jf @ np.swapaxes(Jf, 1, 2) + mu[:, None, None] * eye
@@ -283,17 +313,15 @@ def _damped_least_squares(
         error_trial, J_trial = _evaluate(q_trial, work.problem, arm)
         cost_trial = _squared_norm(error_trial)
         accept = cost_trial < work.cost
-        work.q[accept], work.error[accept], work.J[accept], work.cost[accept] = (
-            q_trial[accept],
-            error_trial[accept],
-            J_trial[accept],
-            cost_trial[accept],
-        )
+        work.q = np.where(accept[:, None], q_trial, work.q)
+        work.error = np.where(accept[:, None], error_trial, work.error)
+        work.J = np.where(accept[:, None, None], J_trial, work.J)
+        work.cost = np.where(accept, cost_trial, work.cost)
         work.mu_scale = np.where(
             accept, np.maximum(work.mu_scale * 0.3, 1e-6), work.mu_scale * 10.0
         )
         work.used += 1
-    return q_out, used_out, solved_out
+    return q_out, used_out, solved_out, error_out
 
 
 def _converged(

@@ -24,6 +24,34 @@ from dataclasses import dataclass
 import numpy as np
 
 
+# Every second joint (0-based odd index) has its cross turned by 90 deg about the arm axis,
+# so its proximal shaft is the yaw axis (Table I: alpha = +90, 0, -90, 0, ... deg).
+def is_yaw_first(joint_index: np.ndarray | int) -> np.ndarray | bool:
+    """Whether joint ``joint_index`` (0-based) turns yaw before pitch."""
+    return np.asarray(joint_index) % 2 == 1
+
+
+# A yaw-first joint is eq. (2) written in its hole frame turned by +90 deg about z. In that
+# frame its angles are (phi', psi') = ORTHOGONAL_ANGLE_MAP @ (phi, psi) = (psi, -phi), and a
+# hole at angle beta sits at beta + ORTHOGONAL_HOLE_OFFSET_RAD. Derivatives map back as
+# d/d(phi, psi) = d/d(phi', psi') @ ORTHOGONAL_ANGLE_MAP.
+ORTHOGONAL_ANGLE_MAP = np.array([[0.0, 1.0], [-1.0, 0.0]])
+ORTHOGONAL_HOLE_OFFSET_RAD = -0.5 * math.pi
+_QUARTER_TURN_Z = np.array(
+    [[0.0, -1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+)
+
+
+def _eq2_frame_angles(
+    phi: np.ndarray, psi: np.ndarray, yaw_first: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """(phi', psi'): the joint's angles in the frame where it is eq. (2) as printed."""
+    if not yaw_first:
+        return phi, psi
+    (a, b), (c, d) = ORTHOGONAL_ANGLE_MAP
+    return a * phi + b * psi, c * phi + d * psi
+
+
 def universal_joint_transform(
     *,
     phi_rad: np.ndarray | float,
@@ -32,16 +60,11 @@ def universal_joint_transform(
     d_b_m: float,
     yaw_first: bool = False,
 ) -> np.ndarray:
-    """eq. (2): the pose X_H1H2 of the distal hole frame in the proximal one, shape (..., 4, 4)."""
-    if yaw_first:
-        # eq. (2) in the frame H' = H turned by +90 deg about z: phi' = psi, psi' = -phi.
-        X = universal_joint_transform(
-            phi_rad=psi_rad, psi_rad=-np.asarray(phi_rad), d_a_m=d_a_m, d_b_m=d_b_m
-        )
-        return _QUARTER_TURN_Z @ X @ _QUARTER_TURN_Z.T
+    """eq. (2): the pose X_H1H2 of the distal hole frame in the proximal one, (..., 4, 4)."""
     phi, psi = np.broadcast_arrays(
         np.asarray(phi_rad, dtype=float), np.asarray(psi_rad, dtype=float)
     )
+    phi, psi = _eq2_frame_angles(phi, psi, yaw_first)
     sf, cf, ss, cs = np.sin(phi), np.cos(phi), np.sin(psi), np.cos(psi)
     X = np.zeros((*phi.shape, 4, 4))
     X[..., 0, 0] = cs
@@ -56,17 +79,7 @@ def universal_joint_transform(
     X[..., 2, 2] = cf * cs
     X[..., 2, 3] = d_b_m * cf * cs + d_a_m
     X[..., 3, 3] = 1.0
-    return X
-
-
-_QUARTER_TURN_Z = np.array(
-    [[0.0, -1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
-)
-
-
-# eq. (2) in a hole frame turned by +90 deg about z (a yaw-first joint) has
-# (phi', psi') = ORTHOGONAL_ANGLE_MAP @ (phi, psi) and hole angles beta' = beta - pi/2.
-ORTHOGONAL_ANGLE_MAP = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    return _QUARTER_TURN_Z @ X @ _QUARTER_TURN_Z.T if yaw_first else X
 
 
 def span_lengths(
@@ -90,12 +103,12 @@ def span_lengths(
         derivatives [m/rad], that shape plus a last axis [d/dphi, d/dpsi]. For three holes
         at beta, beta + 2 pi/3, beta - 2 pi/3 the last two axes are J_d of eq. (6).
     """
-    phi = np.asarray(phi_rad, dtype=float)
-    psi = np.asarray(psi_rad, dtype=float)
-    beta = np.asarray(hole_angle_rad, dtype=float)
-    if yaw_first:
-        phi, psi = psi, -phi
-        beta = beta - 0.5 * math.pi
+    phi, psi = _eq2_frame_angles(
+        np.asarray(phi_rad, dtype=float), np.asarray(psi_rad, dtype=float), yaw_first
+    )
+    beta = np.asarray(hole_angle_rad, dtype=float) + (
+        ORTHOGONAL_HOLE_OFFSET_RAD if yaw_first else 0.0
+    )
     lengths, dl_dphi, dl_dpsi = span_lengths_at_hole(
         sin_phi=np.sin(phi),
         cos_phi=np.cos(phi),

@@ -26,6 +26,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from vdscsm_drake.joint import is_yaw_first
+
 if TYPE_CHECKING:
     from vdscsm_drake.arm import Arm
 
@@ -93,8 +95,9 @@ def dh_table(*, num_segments: int, joint_pitch_m: float) -> DHTable:
     alpha = np.where(first_of_joint, np.where(index % 4 == 0, 0.5 * np.pi, -0.5 * np.pi), 0.0)
     d = np.zeros(rows)
     joint = index // 2
-    odd_joint = joint % 2 == 0  # joint k = joint + 1 is odd: pitch shaft first
-    angle_index = np.where(odd_joint == first_of_joint, 2 * joint, 2 * joint + 1)
+    # The proximal shaft's row turns pitch (q[2 joint]) unless the joint is yaw-first.
+    pitch_row = first_of_joint != is_yaw_first(joint)
+    angle_index = np.where(pitch_row, 2 * joint, 2 * joint + 1)
 
     def link_at(theta: float) -> np.ndarray:
         T = dh_link_transform(theta_rad=np.full(rows, theta), a_m=a, alpha_rad=alpha, d_m=d)

@@ -7,8 +7,10 @@ fresh pages again; on virtual machines every such page fault costs microseconds,
 N = 10^4 configurations they were 40 % of the time of forward kinematics. Raising the mmap
 and trim thresholds keeps that memory in the process for reuse.
 
-``vdscsm_drake`` applies this once at import. Set ``VDSCSM_KEEP_FREED_MEMORY=0`` to leave
-malloc alone. Elsewhere than glibc it does nothing.
+This is a process-wide setting, so the library never applies it on its own: the ``vdscsm``
+command and the benchmarks call ``keep_freed_memory()`` at start-up, and a program that
+runs large batches can do the same. ``VDSCSM_KEEP_FREED_MEMORY=0`` turns it off for all
+of them. Elsewhere than glibc it does nothing.
 """
 
 from __future__ import annotations

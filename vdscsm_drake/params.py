@@ -16,9 +16,10 @@ reads the dataclass field types, which that import would turn into strings.
 
 import dataclasses
 import math
+import re
 import types
 import typing
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -155,12 +156,20 @@ def load_params(
 
     Args:
         scenario_file: a YAML file with any subset of the fields of ``Params``.
-        overrides: YAML texts applied in order, e.g. ``"chain: {num_segments: 3}"``.
+        overrides: YAML texts applied in order, e.g. ``"chain: {num_segments: 3}"``
+            (``override_from_assignment`` turns the CLI's ``KEY=VALUE`` into one).
+
+    Numbers may be written as YAML 1.2 allows (``3e4`` as well as ``3.0e+4``); a key given
+    twice in one mapping is an error.
 
     Raises:
-        InputError: an unreadable file, an unknown key, a wrong type, or a value outside
-            its domain; the message names the key, the value and the valid range.
+        InputError: an unreadable file, an unknown or repeated key, a wrong type, or a value
+            outside its domain; the message names the key, the value and the valid range.
     """
+    if isinstance(overrides, str | bytes | dict) or not all(isinstance(t, str) for t in overrides):
+        raise InputError(
+            "overrides must be a sequence of YAML texts such as 'chain: {num_segments: 3}'"
+        )
     params = Params()
     layers: list[tuple[str, str]] = []
     if scenario_file is not None:
@@ -169,17 +178,21 @@ def load_params(
             layers.append((str(path), path.read_text(encoding="utf-8")))
         except OSError as error:
             raise InputError(f"scenario file {path}: {error.strerror}") from error
-    layers.extend(("override", text) for text in overrides)
+        except UnicodeDecodeError as error:
+            raise InputError(f"scenario file {path}: not UTF-8 text ({error.reason})") from error
+    layers.extend((f"override {text!r}", text) for text in overrides)
     for source, text in layers:
-        try:
-            tree = yaml.safe_load(text)
-        except yaml.YAMLError as error:
-            detail = str(error).replace("\n", " ")
-            raise InputError(f"{source}: not valid YAML: {detail}") from error
+        tree = _parse_yaml(text, source=source)
         if tree is None:
             continue
+        if not isinstance(tree, dict) and source.startswith("override") and "=" in text:
+            raise InputError(
+                f"{source}: overrides are YAML mappings; for KEY=VALUE use"
+                " override_from_assignment (the CLI's --set does this)"
+            )
         _check_structure(tree, Params, prefix="", source=source)
-        params = yaml_load_typed(schema=Params, data=text, defaults=params)
+        # Drake's loader reads the normalised text (plain floats, no repeated keys).
+        params = yaml_load_typed(schema=Params, data=yaml.safe_dump(tree), defaults=params)
     validate_params(params)
     return params
 
@@ -189,13 +202,47 @@ def override_from_assignment(assignment: str) -> str:
     key, sep, value = assignment.partition("=")
     if not sep or not key.strip():
         raise InputError(f"--set {assignment!r}: expected KEY=VALUE, e.g. unit.radius_m=0.05")
-    try:
-        node: object = yaml.safe_load(value)
-    except yaml.YAMLError as error:
-        raise InputError(f"--set {assignment!r}: the value is not valid YAML") from error
+    node = _parse_yaml(value, source=f"--set {assignment!r}")
     for part in reversed(key.strip().split(".")):
         node = {part: node}
     return yaml.safe_dump(node, default_flow_style=True)
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """YAML 1.2 floats (``3e4``, which YAML 1.1 reads as a string) and no repeated keys."""
+
+    def construct_mapping(self, node, deep=False):  # type: ignore[no-untyped-def]
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                mark = key_node.start_mark
+                raise InputError(f"line {mark.line + 1}: the key {key!r} is given twice")
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"^[-+]?(?:[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?|[0-9][0-9_]*[eE][-+]?[0-9]+"
+        r"|\.[0-9_]+(?:[eE][-+]?[0-9]+)?|\.inf|\.Inf|\.INF|\.nan|\.NaN|\.NAN)$"
+    ),
+    list("-+0123456789."),
+)
+
+
+def _parse_yaml(text: str, *, source: str) -> object:
+    try:
+        return yaml.load(text, Loader=_StrictLoader)
+    except InputError as error:
+        raise InputError(f"{source}: {error}") from None
+    except yaml.MarkedYAMLError as error:
+        mark = error.problem_mark
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+        raise InputError(f"{source}: not valid YAML: {where}{error.problem}") from error
+    except yaml.YAMLError as error:
+        raise InputError(f"{source}: not valid YAML: {error}") from error
 
 
 def dump_params(params: Params) -> str:
@@ -245,126 +292,130 @@ def _type_name(expected: object) -> str:
 
 
 def validate_params(params: Params) -> None:
-    """Raises InputError at the first field outside its domain, naming field, value, range."""
-    for name, value, low, high, unit, open_ends, hint in _domain_checks(params):
-        check_in_range(
-            name,
-            value,
-            low=low,
-            high=high,
-            unit=unit,
-            low_open="low" in open_ends,
-            high_open="high" in open_ends,
-            hint=hint,
-        )
+    """Raises InputError at the first field outside its domain, naming field, value, range.
 
+    Fields are checked in an order where every bound taken from another field has already
+    been checked itself.
+    """
+    check = check_in_range
+    chain, unit, cables, springs = params.chain, params.unit, params.cables, params.springs
+    m = chain.num_segments
+    check("chain.num_segments", m, low=1, high=MAX_SEGMENTS)
+    check("chain.d_a_m", chain.d_a_m, low=0.0, unit="m", low_open=True)
+    check("chain.d_b_m", chain.d_b_m, low=0.0, unit="m", low_open=True)
+    check(
+        "chain.joint_limit_rad",
+        chain.joint_limit_rad,
+        low=0.0,
+        high=math.pi / 2,
+        unit="rad",
+        low_open=True,
+        high_open=True,
+    )
 
-def _domain_checks(
-    p: Params,
-) -> Iterator[tuple[str, float, float, float, str, str, str]]:
-    """Yields (field, value, low, high, unit, open ends, hint), in an order where every
-    bound used by a later check has already been checked itself."""
-    inf = math.inf
-    m = p.chain.num_segments
-    yield "chain.num_segments", m, 1, MAX_SEGMENTS, "", "", ""
-    yield "chain.d_a_m", p.chain.d_a_m, 0.0, inf, "m", "low", ""
-    yield "chain.d_b_m", p.chain.d_b_m, 0.0, inf, "m", "low", ""
-    yield "chain.joint_limit_rad", p.chain.joint_limit_rad, 0.0, math.pi / 2, "rad", "low high", ""
-
-    u = p.unit
-    rod, b = u.rod_length_m, u.disk_radius_m
-    yield "unit.rod_length_m", rod, 0.0, inf, "m", "low", ""
-    yield "unit.disk_radius_m", b, 0.0, inf, "m", "", ""
-    yield (
+    rod, b = unit.rod_length_m, unit.disk_radius_m
+    check("unit.rod_length_m", rod, low=0.0, unit="m", low_open=True)
+    check("unit.disk_radius_m", b, low=0.0, unit="m")
+    check(
         "unit.radius_max_m",
-        u.radius_max_m,
-        b,
-        b + rod,
-        "m",
-        "",
-        "eq. (1): b at h = 2l, b + l at h = 0",
+        unit.radius_max_m,
+        low=b,
+        high=b + rod,
+        unit="m",
+        hint="eq. (1) gives b + l at h = 0: change it together with l or b",
     )
-    yield (
+    check(
         "unit.radius_min_m",
-        u.radius_min_m,
-        b,
-        u.radius_max_m,
-        "m",
-        "",
-        "b up to unit.radius_max_m",
+        unit.radius_min_m,
+        low=b,
+        high=unit.radius_max_m,
+        unit="m",
+        hint="from b up to unit.radius_max_m",
     )
-    yield (
+    check(
         "unit.radius_m",
-        u.radius_m,
-        u.radius_min_m,
-        u.radius_max_m,
-        "m",
-        "",
-        "the operating range",
+        unit.radius_m,
+        low=unit.radius_min_m,
+        high=unit.radius_max_m,
+        unit="m",
+        hint="the operating range",
     )
-    yield (
+    check(
         "unit.hole_inset_m",
-        u.hole_inset_m,
-        0.0,
-        u.radius_min_m,
-        "m",
-        "high",
-        "holes inside r_min",
+        unit.hole_inset_m,
+        low=0.0,
+        high=unit.radius_min_m,
+        unit="m",
+        high_open=True,
+        hint="the holes must stay outside the axis at the smallest radius",
     )
-    yield "unit.mass_kg", u.mass_kg, 0.0, inf, "kg", "low", ""
-    yield "unit.com_fraction", u.com_fraction, 0.0, 1.0, "", "", ""
+    check("unit.mass_kg", unit.mass_kg, low=0.0, unit="kg", low_open=True)
+    check("unit.com_fraction", unit.com_fraction, low=0.0, high=1.0)
 
-    c = p.cables
-    yield "cables.box_length_m", c.box_length_m, 0.0, inf, "m", "low", ""
-    yield "cables.first_hole_angle_rad", c.first_hole_angle_rad, -math.pi, math.pi, "rad", "", ""
-    spread = 2.0 * math.pi / 3.0 / max(m - 1, 1)
-    yield (
+    check("cables.box_length_m", cables.box_length_m, low=0.0, unit="m", low_open=True)
+    check(
+        "cables.first_hole_angle_rad",
+        cables.first_hole_angle_rad,
+        low=-math.pi,
+        high=math.pi,
+        unit="rad",
+    )
+    check(
         "cables.group_offset_rad",
-        c.group_offset_rad,
-        0.0,
-        spread,
-        "rad",
-        "high",
-        (f"(m - 1) * offset < 2 pi / 3 with m = {m}, so groups never share a hole"),
+        cables.group_offset_rad,
+        low=0.0,
+        high=2 * math.pi / 3,
+        unit="rad",
+        high_open=True,
     )
-    yield "cables.axial_rigidity_N", c.axial_rigidity_N, 0.0, inf, "N", "low", ""
-    yield "cables.spool_radius_m", c.spool_radius_m, 0.0, inf, "m", "low", ""
+    spread = (m - 1) * cables.group_offset_rad
+    if spread >= 2 * math.pi / 3:
+        fits = math.ceil(2 * math.pi / 3 / cables.group_offset_rad)
+        raise InputError(
+            f"cables.group_offset_rad = {cables.group_offset_rad:.6g} rad"
+            f" ({math.degrees(cables.group_offset_rad):.4g} deg) with chain.num_segments = {m}"
+            f" spreads the hole groups over {math.degrees(spread):.4g} deg, but they must fit"
+            f" in less than 120 deg: use at most {fits} segments or a smaller group offset"
+        )
+    check("cables.axial_rigidity_N", cables.axial_rigidity_N, low=0.0, unit="N", low_open=True)
+    check("cables.spool_radius_m", cables.spool_radius_m, low=0.0, unit="m", low_open=True)
 
-    s = p.springs
-    yield "springs.axial_stiffness_N_per_m", s.axial_stiffness_N_per_m, 0.0, inf, "N/m", "", ""
-    yield "springs.preload_N", s.preload_N, 0.0, inf, "N", "", ""
+    check("springs.axial_stiffness_N_per_m", springs.axial_stiffness_N_per_m, low=0.0, unit="N/m")
+    check("springs.preload_N", springs.preload_N, low=0.0, unit="N")
 
-    for prefix, motor in (("cable_motor", p.cable_motor), ("screw.motor", p.screw.motor)):
-        yield (
+    for prefix, motor in (("cable_motor", params.cable_motor), ("screw.motor", params.screw.motor)):
+        check(
             f"{prefix}.torque_constant_N_m_per_A",
             motor.torque_constant_N_m_per_A,
-            0.0,
-            inf,
-            "N m/A",
-            "low",
-            "",
+            low=0.0,
+            unit="N m/A",
+            low_open=True,
         )
-        yield f"{prefix}.rated_torque_N_m", motor.rated_torque_N_m, 0.0, inf, "N m", "low", ""
-        yield (
+        check(
+            f"{prefix}.rated_torque_N_m", motor.rated_torque_N_m, low=0.0, unit="N m", low_open=True
+        )
+        check(
             f"{prefix}.rated_speed_rad_per_s",
             motor.rated_speed_rad_per_s,
-            0.0,
-            inf,
-            "rad/s",
-            "low",
-            "",
+            low=0.0,
+            unit="rad/s",
+            low_open=True,
         )
-        yield f"{prefix}.gear_ratio", motor.gear_ratio, 1.0, inf, "", "", ""
-        yield f"{prefix}.gearhead_efficiency", motor.gearhead_efficiency, 0.0, 1.0, "", "low", ""
-        yield (
+        check(f"{prefix}.gear_ratio", motor.gear_ratio, low=1.0)
+        check(
+            f"{prefix}.gearhead_efficiency",
+            motor.gearhead_efficiency,
+            low=0.0,
+            high=1.0,
+            low_open=True,
+        )
+        check(
             f"{prefix}.gearhead_max_torque_N_m",
             motor.gearhead_max_torque_N_m,
-            0.0,
-            inf,
-            "N m",
-            "low",
-            "",
+            low=0.0,
+            unit="N m",
+            low_open=True,
         )
 
-    yield "screw.lead_m", p.screw.lead_m, 0.0, inf, "m", "low", ""
-    yield "screw.efficiency", p.screw.efficiency, 0.0, 1.0, "", "low", ""
+    check("screw.lead_m", params.screw.lead_m, low=0.0, unit="m", low_open=True)
+    check("screw.efficiency", params.screw.efficiency, low=0.0, high=1.0, low_open=True)

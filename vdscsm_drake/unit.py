@@ -4,6 +4,9 @@ Each of the twelve rods of length l joins the rim of a disk (radius b, at +-h/2 
 axis) to a corner block in the mid-plane, so (r - b)^2 + (h/2)^2 = l^2. The paper calls r
 the "outer diameter" but quotes radii; r here is the radius of the corner blocks and the
 outer diameter is 2 r (conventions note). Functions accept scalars or arrays.
+
+The module functions check the geometric domain 0 <= h <= 2 l (b <= r <= b + l);
+``VariableDiameterUnit`` checks the configured operating range instead.
 """
 
 from __future__ import annotations
@@ -15,16 +18,37 @@ import numpy as np
 from vdscsm_drake.errors import check_in_range
 from vdscsm_drake.params import UnitParams
 
+# Round-off allowance at the ends of a range, so that r -> h -> r at an end is accepted [m].
+_RANGE_TOLERANCE_M = 1e-12
+
+
+def _radius(h: np.ndarray, l: float, b: float) -> np.ndarray:  # noqa: E741 (the paper's l)
+    """eq. (1) without checks: r = sqrt(l^2 - (h/2)^2) + b."""
+    return np.sqrt(np.maximum(l * l - 0.25 * h * h, 0.0)) + b
+
+
+def _h(radius: np.ndarray, l: float, b: float) -> np.ndarray:  # noqa: E741
+    """Inverse of eq. (1) without checks: h = 2 sqrt(l^2 - (r - b)^2)."""
+    reach = radius - b
+    # At the open end (r = b + l) round-off in r - b would leave a spurious h ~ 1e-9 m.
+    gap = np.where(l - reach <= 1e-12 * l, 0.0, l * l - reach * reach)
+    return 2.0 * np.sqrt(np.maximum(gap, 0.0))
+
+
+def _slope(h: np.ndarray, l: float) -> np.ndarray:  # noqa: E741
+    """dr/dh of eq. (1) without checks: -(h/4) / sqrt(l^2 - (h/2)^2)."""
+    with np.errstate(divide="ignore"):
+        return -(0.25 * h) / np.sqrt(np.maximum(l * l - 0.25 * h * h, 0.0))
+
 
 def radius_from_h(*, h_m: np.ndarray | float, rod_length_m: float, disk_radius_m: float):
-    """eq. (1): corner-block radius r = sqrt(l^2 - (h/2)^2) + b [m].
+    """eq. (1): corner-block radius r = sqrt(l^2 - (h/2)^2) + b [m], for 0 <= h <= 2 l.
 
     The paper's typesetting puts b under the root; with l = 50 mm, b = 10 mm the fully
-    open unit (h = 0) must give r = 60 mm, so b is outside it. Valid for 0 <= h <= 2 l.
+    open unit (h = 0) must give r = 60 mm, so b is outside it.
     """
     check_in_range("h_m", h_m, low=0.0, high=2.0 * rod_length_m, unit="m", hint="0 <= h <= 2 l")
-    h = np.asarray(h_m, dtype=float)
-    return np.sqrt(rod_length_m**2 - (0.5 * h) ** 2) + disk_radius_m
+    return _radius(np.asarray(h_m, dtype=float), rod_length_m, disk_radius_m)
 
 
 def h_from_radius(*, radius_m: np.ndarray | float, rod_length_m: float, disk_radius_m: float):
@@ -36,11 +60,9 @@ def h_from_radius(*, radius_m: np.ndarray | float, rod_length_m: float, disk_rad
         high=disk_radius_m + rod_length_m,
         unit="m",
         hint="b <= r <= b + l",
+        tolerance=_RANGE_TOLERANCE_M,
     )
-    reach = np.asarray(radius_m, dtype=float) - disk_radius_m
-    # At the open end (r = b + l) round-off in r - b would leave a spurious h ~ 1e-9 m.
-    gap = np.where(rod_length_m - reach <= 1e-12 * rod_length_m, 0.0, rod_length_m**2 - reach**2)
-    return 2.0 * np.sqrt(np.maximum(gap, 0.0))
+    return _h(np.asarray(radius_m, dtype=float), rod_length_m, disk_radius_m)
 
 
 def dradius_dh(*, h_m: np.ndarray | float, rod_length_m: float):
@@ -50,14 +72,7 @@ def dradius_dh(*, h_m: np.ndarray | float, rod_length_m: float):
     and tends to -inf as h -> 2 l (the closed unit).
     """
     check_in_range("h_m", h_m, low=0.0, high=2.0 * rod_length_m, unit="m", hint="0 <= h <= 2 l")
-    h = np.asarray(h_m, dtype=float)
-    with np.errstate(divide="ignore"):
-        return -(0.25 * h) / np.sqrt(rod_length_m**2 - (0.5 * h) ** 2)
-
-
-# Round-off allowance at the ends of the operating range, so that r -> h -> r at an end
-# of the range is not rejected [m].
-_RANGE_TOLERANCE_M = 1e-12
+    return _slope(np.asarray(h_m, dtype=float), rod_length_m)
 
 
 @dataclass(frozen=True)
@@ -85,12 +100,12 @@ class VariableDiameterUnit:
     @property
     def h_min_m(self) -> float:
         """h at the open end of the range (largest radius) [m]."""
-        return float(self._h_unchecked(self.radius_max_m))
+        return float(_h(np.asarray(self.radius_max_m), self.rod_length_m, self.disk_radius_m))
 
     @property
     def h_max_m(self) -> float:
         """h at the closed end of the range (smallest radius) [m]."""
-        return float(self._h_unchecked(self.radius_min_m))
+        return float(_h(np.asarray(self.radius_min_m), self.rod_length_m, self.disk_radius_m))
 
     def check_radius(self, radius_m: np.ndarray | float, *, name: str = "radius_m") -> None:
         """Raises InputError unless every radius lies in the operating range."""
@@ -99,9 +114,9 @@ class VariableDiameterUnit:
             radius_m,
             low=self.radius_min_m,
             high=self.radius_max_m,
-            tolerance=_RANGE_TOLERANCE_M,
             unit="m",
             hint="the operating range unit.radius_min_m to unit.radius_max_m",
+            tolerance=_RANGE_TOLERANCE_M,
         )
 
     def check_h(self, h_m: np.ndarray | float, *, name: str = "h_m") -> None:
@@ -111,32 +126,22 @@ class VariableDiameterUnit:
             h_m,
             low=self.h_min_m,
             high=self.h_max_m,
-            tolerance=_RANGE_TOLERANCE_M,
             unit="m",
             hint="h at unit.radius_max_m to h at unit.radius_min_m",
+            tolerance=_RANGE_TOLERANCE_M,
         )
 
     def radius_m(self, *, h_m: np.ndarray | float):
         """eq. (1) inside the operating range [m]."""
         self.check_h(h_m)
-        h = np.clip(h_m, 0.0, 2.0 * self.rod_length_m)
-        return radius_from_h(
-            h_m=h, rod_length_m=self.rod_length_m, disk_radius_m=self.disk_radius_m
-        )
+        return _radius(np.asarray(h_m, dtype=float), self.rod_length_m, self.disk_radius_m)
 
     def h_m(self, *, radius_m: np.ndarray | float):
         """Inverse of eq. (1) inside the operating range [m]."""
         self.check_radius(radius_m)
-        return self._h_unchecked(radius_m)
+        return _h(np.asarray(radius_m, dtype=float), self.rod_length_m, self.disk_radius_m)
 
     def dradius_dh(self, *, h_m: np.ndarray | float):
         """dr/dh of eq. (1) inside the operating range [m/m] (see ``dradius_dh``)."""
         self.check_h(h_m)
-        h = np.clip(h_m, 0.0, 2.0 * self.rod_length_m)
-        return dradius_dh(h_m=h, rod_length_m=self.rod_length_m)
-
-    def _h_unchecked(self, radius_m: np.ndarray | float):
-        r = np.clip(radius_m, self.disk_radius_m, self.disk_radius_m + self.rod_length_m)
-        return h_from_radius(
-            radius_m=r, rod_length_m=self.rod_length_m, disk_radius_m=self.disk_radius_m
-        )
+        return _slope(np.asarray(h_m, dtype=float), self.rod_length_m)

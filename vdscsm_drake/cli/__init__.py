@@ -1,0 +1,54 @@
+"""The vdscsm command line.
+
+Inputs and text output are in mm and deg (labelled); --json prints SI values under keys
+that carry their unit (radius_m, q_rad). Bad input prints one line and exits 2; an IK
+target that is not reached, or cable lengths that no pose produces, exit 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from vdscsm_drake import __version__
+from vdscsm_drake.cli import model, reproduce
+from vdscsm_drake.cli.common import Parser, common_options, join_negative_lists
+from vdscsm_drake.errors import InputError
+from vdscsm_drake.memory import keep_freed_memory
+from vdscsm_drake.params import load_params, override_from_assignment
+
+# Each module adds its commands with register(commands, common).
+COMMAND_MODULES = (model, reproduce)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``vdscsm`` console script; returns the exit code."""
+    keep_freed_memory()
+    args_list = join_negative_lists(list(sys.argv[1:] if argv is None else argv))
+    try:
+        args = build_parser().parse_args(args_list)
+        params = load_params(
+            scenario_file=args.scenario,
+            overrides=[override_from_assignment(item) for item in args.set],
+        )
+        return args.run(args, params)
+    except InputError as error:
+        print(f"vdscsm: error: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:  # e.g. an output folder that cannot be written
+        where = f"{error.filename}: " if error.filename else ""
+        print(f"vdscsm: error: {where}{error.strerror or error}", file=sys.stderr)
+        return 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = Parser(
+        prog="vdscsm", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--version", action="version", version=f"vdscsm {__version__}")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    common = common_options()
+    for module in COMMAND_MODULES:
+        module.register(commands, common)
+    return parser

@@ -1,0 +1,130 @@
+"""What every ``vdscsm`` command shares: the parser, input in user units, JSON output."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from vdscsm_drake.arm import Arm
+from vdscsm_drake.errors import InputError, check_in_range
+from vdscsm_drake.units import M_TO_MM
+
+# Options whose value is a comma-separated list that may start with a minus sign.
+LIST_OPTIONS = ("--q-deg", "--lengths-mm", "--target-mm", "--q0-deg")
+
+
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors become one-line InputErrors (exit 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise InputError(f"{message} (see {self.prog} --help)")
+
+
+def common_options() -> argparse.ArgumentParser:
+    """--scenario, --set and --json, shared by every command."""
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument(
+        "--scenario", type=Path, help="YAML file of parameters (see `vdscsm params`)"
+    )
+    common.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one parameter, e.g. --set chain.num_segments=3 (repeatable, SI units)",
+    )
+    common.add_argument(
+        "--json", action="store_true", help="print machine-readable JSON in SI units"
+    )
+    return common
+
+
+def emit(args: argparse.Namespace, data: dict, lines: list[str]) -> None:
+    """Prints ``data`` as strict JSON with --json, else the human-readable lines.
+
+    Unbounded values (an infinite force at a toggle) become null: JSON has no infinity.
+    """
+    if args.json:
+        print(json.dumps(_strict_json(data), indent=2, allow_nan=False))
+    else:
+        print("\n".join(lines))
+
+
+def _strict_json(value: object) -> object:
+    if isinstance(value, dict):
+        return {key: _strict_json(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_strict_json(item) for item in value]
+    if isinstance(value, float):
+        return None if not math.isfinite(value) else value + 0.0  # + 0.0 turns -0.0 into 0.0
+    return value
+
+
+def floats(text: str, *, name: str, count: int | None = None) -> np.ndarray:
+    """Comma-separated finite numbers."""
+    try:
+        values = np.array([float(item) for item in text.split(",")], dtype=float)
+    except ValueError:
+        raise InputError(f"{name} = {text!r}: expected comma-separated numbers") from None
+    if count is not None and values.size != count:
+        raise InputError(f"{name} has {values.size} values: expected {count}")
+    if not np.all(np.isfinite(values)):
+        raise InputError(f"{name} = {text!r}: every value must be finite")
+    return values
+
+
+def angles_rad(text: str, *, arm: Arm, name: str) -> np.ndarray:
+    """4m comma-separated angles in degrees, checked against the joint limit, in radians."""
+    degrees = floats(text, name=name, count=arm.num_angles)
+    limit_deg = math.degrees(arm.joint_limit_rad)
+    check_in_range(
+        name, degrees, low=-limit_deg, high=limit_deg, unit="deg", hint="chain.joint_limit_rad"
+    )
+    return np.radians(degrees)
+
+
+def radius_m(
+    value_mm: float | None, *, arm: Arm, default_m: float, name: str = "--radius-mm"
+) -> float:
+    """A radius given in mm (or the default), checked against the operating range, in m."""
+    if value_mm is None:
+        return default_m
+    unit = arm.unit
+    check_in_range(
+        name,
+        value_mm,
+        low=unit.radius_min_m * M_TO_MM,
+        high=unit.radius_max_m * M_TO_MM,
+        unit="mm",
+        hint="unit.radius_min_m to unit.radius_max_m",
+        tolerance=1e-9,
+    )
+    return value_mm / M_TO_MM
+
+
+def join_negative_lists(argv: list[str]) -> list[str]:
+    """Lets `--q-deg -5,0,...` through: argparse would take '-5,0,...' for an option."""
+    joined: list[str] = []
+    index = 0
+    while index < len(argv):
+        token = argv[index]
+        if token in LIST_OPTIONS and index + 1 < len(argv) and argv[index + 1].startswith("-"):
+            joined.append(f"{token}={argv[index + 1]}")
+            index += 2
+        else:
+            joined.append(token)
+            index += 1
+    return joined
+
+
+def mm(values: np.ndarray) -> str:
+    """Metres shown in millimetres with three decimals, as a bracketed list."""
+    return fixed(np.asarray(values) * M_TO_MM, 3)
+
+
+def fixed(values: np.ndarray, decimals: int) -> str:
+    return "[" + ", ".join(f"{v:.{decimals}f}" for v in np.asarray(values).ravel()) + "]"
