@@ -21,7 +21,7 @@ from vdscsm_drake.unit import VariableDiameterUnit
 
 @dataclass(frozen=True)
 class Arm:
-    """Geometry of an m-segment arm: 2m joints, 4m angles, 3m cables, 6m springs."""
+    """An m-segment arm: 2m joints, 4m angles, 3m cables, 6m springs."""
 
     num_segments: int
     d_a_m: float
@@ -44,6 +44,14 @@ class Arm:
     span_angle_sign: np.ndarray
     # (2m, 3m) 1.0 where cable (k, i) crosses joint j, i.e. j <= 2k (1-based), else 0.0.
     cable_crosses_joint: np.ndarray
+    # Mechanics (eq. 15-22): E A of a cable [N]; rate [N/m] and preload [N] of a spring;
+    # mass of a unit [kg] and its centre of mass along the unit from the joint before it,
+    # as a fraction of the joint pitch.
+    cable_axial_rigidity_N: float
+    spring_stiffness_N_per_m: float
+    spring_preload_N: float
+    unit_mass_kg: float
+    com_fraction: float
 
     @classmethod
     def from_params(cls, params: Params) -> Arm:
@@ -78,6 +86,11 @@ class Arm:
             cable_crosses_joint=(
                 (joint[:, None] + 1) <= 2 * np.repeat(np.arange(1, m + 1), 3)[None, :]
             ).astype(float),
+            cable_axial_rigidity_N=params.cables.axial_rigidity_N,
+            spring_stiffness_N_per_m=params.springs.axial_stiffness_N_per_m,
+            spring_preload_N=params.springs.preload_N,
+            unit_mass_kg=params.unit.mass_kg,
+            com_fraction=params.unit.com_fraction,
         )
 
     @property

@@ -35,8 +35,12 @@ class CableKinematics:
 
 
 def joint_spans(
-    *, q_rad: np.ndarray, radius_m: np.ndarray | float, arm: Arm
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    *,
+    q_rad: np.ndarray,
+    radius_m: np.ndarray | float,
+    arm: Arm,
+    second_derivatives: bool = False,
+) -> tuple[np.ndarray, ...]:
     """Spans of every joint at every cable hole angle, eq. (3)-(6).
 
     Each joint is evaluated in its own eq. (2) frame (see ``joint``): with angles
@@ -45,10 +49,12 @@ def joint_spans(
     Args:
         q_rad: (N, 4m) joint angles.
         radius_m: corner-block radius, a scalar or (N,) [m].
+        second_derivatives: also return the second derivatives.
     Returns:
         lengths (2m, 3m, N) [m] and their derivatives with respect to phi'_j and psi'_j,
-        each (2m, 3m, N) [m/rad]. The layout is configuration-last, so that every operation
-        runs over long contiguous rows.
+        each (2m, 3m, N) [m/rad]; with ``second_derivatives`` also d2/dphi'2,
+        d2/dphi'dpsi' and d2/dpsi'2 [m/rad^2]. The layout is configuration-last, so that
+        every operation runs over long contiguous rows.
     """
     q_prime = arm.span_angle_sign * q_rad.T[arm.span_angle_index]  # (2, 2m, N)
     sin, cos = np.sin(q_prime)[:, :, None, :], np.cos(q_prime)[:, :, None, :]
@@ -62,6 +68,7 @@ def joint_spans(
         hole_y_m=arm.span_hole_sin[:, :, None] * hole_radius,
         d_a_m=arm.d_a_m,
         d_b_m=arm.d_b_m,
+        second_derivatives=second_derivatives,
     )
 
 
@@ -73,7 +80,13 @@ def cable_kinematics(
     q is (4m,) or (N, 4m); the results always carry the batch axis (N = 1 for one q).
     """
     q = arm.check_angles(q_rad).reshape(-1, arm.num_angles)
-    spans, d_phi_prime, d_psi_prime = joint_spans(q_rad=q, radius_m=radius_m, arm=arm)
+    return assemble_cable_kinematics(*joint_spans(q_rad=q, radius_m=radius_m, arm=arm), arm=arm)
+
+
+def assemble_cable_kinematics(
+    spans: np.ndarray, d_phi_prime: np.ndarray, d_psi_prime: np.ndarray, *, arm: Arm
+) -> CableKinematics:
+    """Cable and spring lengths and Jacobians from the output of ``joint_spans``."""
     joints, cables, n = spans.shape
     crosses = arm.cable_crosses_joint[:, :, None]  # (2m, 3m, 1)
     cable_lengths = arm.box_length_m + (spans * crosses).sum(axis=0).T
@@ -97,6 +110,40 @@ def cable_kinematics(
         spring_lengths_m=spring_lengths,
         J_Ls=J_Ls.reshape(n, 3 * joints, 2 * joints),
     )
+
+
+def tension_hessian(
+    *,
+    span_second_derivatives: tuple[np.ndarray, np.ndarray, np.ndarray],
+    cable_tensions_N: np.ndarray,
+    spring_tensions_N: np.ndarray,
+    arm: Arm,
+) -> np.ndarray:
+    """H_Lc^T T_c + H_Ls^T T_s of eq. (19): sum_c T_c d2L_c/dq2 + sum_s T_s d2L_s/dq2.
+
+    Args:
+        span_second_derivatives: the last three outputs of ``joint_spans`` with
+            ``second_derivatives=True``, each (2m, 3m, N).
+        cable_tensions_N: (N, 3m); spring_tensions_N: (N, 6m).
+    Returns:
+        (N, 4m, 4m) [N m/rad^2 = N m]. Every length is a sum of spans, each of which depends
+        on one joint, so the result is block-diagonal with a 2 x 2 block per joint.
+    """
+    joints = arm.num_joints
+    n = cable_tensions_N.shape[0]
+    # The tension pulling on each span: the cables that cross the joint, plus the spring
+    # that sits over hole i of group 1 (the same hole angle as cable i).
+    weight = arm.cable_crosses_joint[:, :, None] * cable_tensions_N.T[None, :, :]
+    weight[:, :3] += spring_tensions_N.reshape(n, joints, 3).transpose(1, 2, 0)
+    d2_phi, d2_cross, d2_psi = ((weight * d2).sum(axis=1) for d2 in span_second_derivatives)
+    phi_index, psi_index = arm.span_angle_index
+    psi_sign = arm.span_angle_sign[1, :, 0]
+    hessian = np.zeros((n, 2 * joints, 2 * joints))
+    hessian[:, phi_index, phi_index] = d2_phi.T
+    hessian[:, phi_index, psi_index] = (psi_sign[:, None] * d2_cross).T
+    hessian[:, psi_index, phi_index] = (psi_sign[:, None] * d2_cross).T
+    hessian[:, psi_index, psi_index] = d2_psi.T  # sign^2 = 1
+    return hessian
 
 
 def straight_cable_lengths_m(*, arm: Arm) -> np.ndarray:

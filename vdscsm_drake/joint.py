@@ -133,18 +133,26 @@ def span_lengths_at_hole(
     hole_y_m: np.ndarray,
     d_a_m: float,
     d_b_m: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    second_derivatives: bool = False,
+) -> tuple[np.ndarray, ...]:
     """eq. (3) and its derivatives for a hole at [x, y, 0] of an eq. (2) (pitch-first) joint,
     given the sines and cosines of the joint angles.
 
     With Delta = ^1B - ^1A = X_H1H2 [x, y, 0, 1] - [x, y, 0, 1] from eq. (2), and
     u = d_B cos(psi) - x sin(psi), w = x cos(psi) + d_B sin(psi):
 
-        Delta = [w - x, y (cos(phi) - 1) - sin(phi) u, cos(phi) u + y sin(phi) + d_A],
-        dl/dphi = (d_A Delta_y + y Delta_z) / l,
-        dl/dpsi = (u Delta_x + w (sin(phi) Delta_y - cos(phi) Delta_z)) / l.
+        Delta     = [w - x, y (cos(phi) - 1) - sin(phi) u, cos(phi) u + y sin(phi) + d_A],
+        Delta_phi = [0, -(Delta_z - d_A), Delta_y + y],
+        Delta_psi = [u, sin(phi) w, -cos(phi) w],
+        dl/dphi   = (d_A Delta_y + y Delta_z) / l,
+        dl/dpsi   = (u Delta_x + w (sin(phi) Delta_y - cos(phi) Delta_z)) / l,
 
-    Returns (l, dl/dphi, dl/dpsi), broadcast over the inputs [m, m/rad, m/rad].
+    and, with Delta_phiphi = [0, -(Delta_y + y), -(Delta_z - d_A)],
+    Delta_phipsi = [0, cos(phi) w, sin(phi) w], Delta_psipsi = [-w, sin(phi) u, -cos(phi) u],
+    each second derivative is l_ab = (Delta_a . Delta_b + Delta . Delta_ab - l_a l_b) / l.
+
+    Returns (l, dl/dphi, dl/dpsi) [m, m/rad, m/rad], and with ``second_derivatives`` also
+    (d2l/dphi2, d2l/dphi dpsi, d2l/dpsi2) [m/rad^2]; all broadcast over the inputs.
     """
     sf, cf, ss, cs = sin_phi, cos_phi, sin_psi, cos_psi
     x, y = hole_x_m, hole_y_m
@@ -157,7 +165,13 @@ def span_lengths_at_hole(
     inverse = 1.0 / lengths
     dl_dphi = (d_a_m * dy + y * dz) * inverse
     dl_dpsi = (u * dx + w * (sf * dy - cf * dz)) * inverse
-    return lengths, dl_dphi, dl_dpsi
+    if not second_derivatives:
+        return lengths, dl_dphi, dl_dpsi
+    dz_a, dy_y = dz - d_a_m, dy + y
+    d2l_dphi2 = (dz_a * dz_a + dy_y * dy_y - dy * dy_y - dz * dz_a - dl_dphi * dl_dphi) * inverse
+    d2l_dphi_dpsi = (w * (dy * cf + dz * sf - dz_a * sf - dy_y * cf) - dl_dphi * dl_dpsi) * inverse
+    d2l_dpsi2 = (u * u + w * w - w * dx + u * (sf * dy - cf * dz) - dl_dpsi * dl_dpsi) * inverse
+    return lengths, dl_dphi, dl_dpsi, d2l_dphi2, d2l_dphi_dpsi, d2l_dpsi2
 
 
 def hole_group_angles(first_hole_angle_rad: float) -> np.ndarray:

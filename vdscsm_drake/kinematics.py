@@ -21,6 +21,7 @@ shape.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -182,15 +183,107 @@ def geometric_jacobian(*, pose: ChainPose, arm: Arm) -> np.ndarray:
     through o that q_k turns about.
     """
     X = pose.X_AD_rows
-    z = X[:-1, :, :3, 2].transpose(1, 2, 0)  # (N, 3, 4m): axis of D-H row i in column i
-    lever = X[-1, :, :3, 3, None] - X[:-1, :, :3, 3].transpose(1, 2, 0)  # (N, 3, 4m)
-    J_rows = np.empty((z.shape[0], 6, z.shape[2]))
-    J_rows[:, :3] = z
-    J_rows[:, 3] = z[:, 1] * lever[:, 2] - z[:, 2] * lever[:, 1]
-    J_rows[:, 4] = z[:, 2] * lever[:, 0] - z[:, 0] * lever[:, 2]
-    J_rows[:, 5] = z[:, 0] * lever[:, 1] - z[:, 1] * lever[:, 0]
-    return J_rows[:, :, arm.dh.row_of_angle]
+    z = X[:-1, :, :3, 2]  # (4m, N, 3): the axis of D-H row i
+    lever = X[-1, :, :3, 3] - X[:-1, :, :3, 3]
+    J_rows = np.concatenate([z, _cross(z, lever)], axis=2)  # (4m, N, 6)
+    return J_rows[arm.dh.row_of_angle].transpose(1, 2, 0)
 
 
 # X_DE: the end frame E is the last D-H frame D_4m turned by +90 deg about its x axis.
 R_DE = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+def unit_centres_of_mass(*, pose: ChainPose, arm: Arm) -> tuple[np.ndarray, np.ndarray]:
+    """Centres of mass of units 1 ... 2m: the D-H frames that carry them and their positions
+    in A, (N, 2m, 3) [m].
+
+    Unit k lies between joint centres k and k + 1, along the x axis of D-H frame D_{2k}
+    (whose origin is joint centre k + 1); its centre of mass is ``arm.com_fraction`` of the
+    pitch from joint centre k.
+    """
+    rows = 2 * np.arange(1, arm.num_joints + 1)
+    X = pose.X_AD_rows[rows]  # (2m, N, 4, 4)
+    back = (1.0 - arm.com_fraction) * arm.joint_pitch_m
+    return rows, (X[..., :3, 3] - back * X[..., :3, 0]).transpose(1, 0, 2)
+
+
+def external_load_terms(
+    *,
+    pose: ChainPose,
+    arm: Arm,
+    frame_rows: np.ndarray,
+    points_A_m: np.ndarray,
+    forces_A_N: np.ndarray,
+    end_torque_A_N_m: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Generalized forces of constant forces at points on the chain (eq. 14 and 17: J^T F)
+    and their stiffness K = -dQ/dq (the H_H G and H_X F_e terms of eq. 19).
+
+    Args:
+        frame_rows: (P,) the D-H frame D_i that carries each point.
+        points_A_m: (N, P, 3) the points in A [m].
+        forces_A_N: (N, P, 3) or broadcastable, the force on each point, in A [N].
+        end_torque_A_N_m: optional (3,) constant torque on the end frame, in A [N m].
+
+    For a force f at point p carried past the D-H axis z_b through o_b, with r = p - o_b,
+    Q_b = f . (z_b x r), and d2p/dtheta_a dtheta_b = z_a x (z_b x r) for a <= b, so
+
+        -K_ab = z_a . V_b,   V_b = sum_p (z_b x r) x f = sum_p r (z_b . f) - z_b (r . f),
+
+    with K symmetric. A constant torque M on the end frame gives Q_b = z_b . M and
+    dQ_b/dtheta_a = (z_a x z_b) . M for a < b, which is not symmetric: such a torque has no
+    potential.
+
+    Returns Q (N, 4m) [N m] and K (N, 4m, 4m) [N m/rad], in the order of q.
+    """
+    X = pose.X_AD_rows
+    z = X[:-1, :, :3, 2].transpose(1, 0, 2)  # (N, R, 3): axis of D-H row b
+    o = X[:-1, :, :3, 3].transpose(1, 0, 2)  # (N, R, 3): a point on that axis
+    rows = z.shape[1]
+    forces = np.broadcast_to(forces_A_N, points_A_m.shape)[:, :, None, :]  # (N, P, 1, 3)
+    carried = _carried(rows, tuple(int(row) for row in frame_rows))  # (P, R, 1)
+    lever = (points_A_m[:, :, None, :] - o[:, None, :, :]) * carried  # (N, P, R, 3)
+    z_p = z[:, None, :, :]
+    Q = (_cross(z_p, lever) * forces).sum(axis=(1, 3))
+    V = (lever * (z_p * forces).sum(axis=3, keepdims=True)).sum(axis=1) - z * (
+        (lever * forces).sum(axis=(1, 3))
+    )[:, :, None]
+    G = z @ V.transpose(0, 2, 1)  # G[a, b] = sum_p f . d2p/dtheta_a dtheta_b (a <= b)
+    upper = _upper_triangle(rows)
+    K = -np.where(upper, G, np.swapaxes(G, 1, 2))
+    if end_torque_A_N_m is not None:
+        torque = np.asarray(end_torque_A_N_m, dtype=float)
+        Q = Q + z @ torque
+        G_torque = z @ (z @ _skew(torque)).transpose(0, 2, 1)  # z_a . (z_b x M)
+        K = K - np.where(upper, 0.0, np.swapaxes(G_torque, 1, 2))  # K[b, a], a < b
+    order = arm.dh.row_of_angle
+    return Q[:, order], K[:, order][:, :, order]
+
+
+@functools.cache
+def _carried(rows: int, frame_rows: tuple[int, ...]) -> np.ndarray:
+    """(P, R, 1): 1.0 where D-H row b moves point p (b < the row of p's frame), else 0.0."""
+    carried = (np.arange(rows)[None, :] < np.array(frame_rows)[:, None]).astype(float)[:, :, None]
+    carried.flags.writeable = False
+    return carried
+
+
+@functools.cache
+def _upper_triangle(size: int) -> np.ndarray:
+    """Boolean (size, size) mask of the upper triangle with its diagonal."""
+    mask = np.triu(np.ones((size, size), dtype=bool))
+    mask.flags.writeable = False
+    return mask
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """[v]x with a @ [v]x = a x v for row vectors a."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+_NEXT, _AFTER_NEXT = np.array([1, 2, 0]), np.array([2, 0, 1])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis, broadcasting (np.cross costs several times more here)."""
+    return a[..., _NEXT] * b[..., _AFTER_NEXT] - a[..., _AFTER_NEXT] * b[..., _NEXT]
