@@ -8,30 +8,58 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TextIO
 
+from analysis.decoupling import write_decoupling
 from analysis.output import StudyOutput
+from analysis.spring_energy import write_fig11
+from analysis.stiffness_studies import (
+    write_fig12,
+    write_fig13,
+    write_fig14,
+    write_fig15,
+    write_scaling_law,
+)
 from analysis.unit_geometry import write_fig04b, write_fig05
 from vdscsm_drake.atomic import write_text_atomic
 from vdscsm_drake.params import Params, dump_params
 
 Study = Callable[..., StudyOutput]
 
-# In paper order. Later studies append themselves here.
-STUDIES: tuple[Study, ...] = (write_fig04b, write_fig05)
+# In paper order; the key of each is its name without "write_".
+STUDIES: tuple[Study, ...] = (
+    write_fig04b,
+    write_fig05,
+    write_decoupling,
+    write_fig11,
+    write_fig12,
+    write_fig13,
+    write_fig14,
+    write_fig15,
+    write_scaling_law,
+)
+
+
+def study_keys() -> list[str]:
+    return [study.__name__.removeprefix("write_") for study in STUDIES]
 
 
 def reproduce(
-    *, params: Params, out_dir: Path, progress: TextIO | None = None
+    *,
+    params: Params,
+    out_dir: Path,
+    only: list[str] | None = None,
+    progress: TextIO | None = None,
 ) -> list[StudyOutput]:
-    """Runs every study into ``out_dir``, printing one progress line per study to
-    ``progress`` (default: standard error), and writes ``report.md`` last so that it only
-    ever lists files that exist."""
+    """Runs every study (or those named in ``only``, see ``study_keys``) into ``out_dir``,
+    printing one progress line per study to ``progress`` (default: standard error), and
+    writes ``report.md`` last so that it only ever lists files that exist."""
     progress = progress or sys.stderr
+    chosen = [s for s in STUDIES if only is None or s.__name__.removeprefix("write_") in only]
     write_text_atomic(out_dir / "params.yaml", dump_params(params))
     outputs = []
-    for number, study in enumerate(STUDIES, start=1):
+    for number, study in enumerate(chosen, start=1):
         started = time.perf_counter()
         print(
-            f"[{number}/{len(STUDIES)}] {study.__name__.removeprefix('write_')} ...",
+            f"[{number}/{len(chosen)}] {study.__name__.removeprefix('write_')} ...",
             end=" ",
             file=progress,
             flush=True,

@@ -13,29 +13,14 @@ from vdscsm_drake.cables import (
     straight_cable_lengths_m,
 )
 from vdscsm_drake.errors import InputError
-from vdscsm_drake.joint import universal_joint_transform
-
-# Hole frame H of the driving box's exit in the arm frame A: z_H = X, x_H = Y, y_H = Z.
-R_AH = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+from vdscsm_drake.kinematics import hole_frames_by_eq2
 
 
 def _cable_lengths_from_hole_positions(arm, q: np.ndarray, hole_radius: float) -> np.ndarray:
     """Box length plus the hole-to-hole distances, with every hole frame taken from the
     product of eq. (2) transforms: independent of the span formulas and of the routing
     tables in Arm."""
-    X = np.eye(4)
-    X[:3, :3] = R_AH
-    X[0, 3] = -arm.d_a_m
-    frames = [X]
-    for joint in range(arm.num_joints):
-        X = X @ universal_joint_transform(
-            phi_rad=q[2 * joint],
-            psi_rad=q[2 * joint + 1],
-            d_a_m=arm.d_a_m,
-            d_b_m=arm.d_b_m,
-            yaw_first=joint % 2 == 1,
-        )
-        frames.append(X)
+    frames = hole_frames_by_eq2(q_rad=q, arm=arm)
     lengths = []
     for segment, angles in enumerate(arm.cable_hole_angles_rad, start=1):
         for beta in angles:

@@ -155,7 +155,17 @@ def test_console_script_exits_2_without_a_traceback() -> None:
 def test_reproduce_writes_every_figure_and_the_report(capsys, tmp_path) -> None:
     code, data, err = run(capsys, "reproduce", "--out", str(tmp_path), "--json")
     assert code == 0
-    assert {f["key"] for f in data["figures"]} >= {"fig04b", "fig05"}
+    assert {f["key"] for f in data["figures"]} == {
+        "fig04b",
+        "fig05",
+        "decoupling",
+        "fig11",
+        "fig12",
+        "fig13",
+        "fig14",
+        "fig15",
+        "scaling_law",
+    }
     for figure in data["figures"]:
         for key in ("csv", "png"):
             assert (tmp_path / figure[key].split("/")[-1]).stat().st_size > 0
@@ -164,3 +174,80 @@ def test_reproduce_writes_every_figure_and_the_report(capsys, tmp_path) -> None:
     assert (tmp_path / "params.yaml").exists()
     assert "[1/" in err  # progress
     assert not list(tmp_path.glob(".*.tmp"))  # no half-written files left behind
+
+
+def test_stiffness_command_reports_both_equations(capsys) -> None:
+    code, data, _ = run(
+        capsys, "stiffness", "--radius-mm", "45", "--theta-deg", "10", "--segments", "3", "--json"
+    )
+    assert code == 0 and data["equation"] == "20" and data["segments"] == 3
+    k = data["directional_stiffness_N_per_m"]
+    assert set(k) == {"x", "y", "z"} and all(value > 0 for value in k.values())
+    assert len(data["end_stiffness"]) == 6 and len(data["end_stiffness"][0]) == 6
+    assert data["dropped_term_ratio"] > 0
+    code, full, _ = run(
+        capsys,
+        "stiffness",
+        "--radius-mm",
+        "45",
+        "--theta-deg",
+        "10",
+        "--segments",
+        "3",
+        "--full",
+        "--json",
+    )
+    assert full["equation"] == "19"
+    assert full["directional_stiffness_N_per_m"] == full["directional_stiffness_eq19_N_per_m"]
+    # Straight: the axial direction is rigid, reported as null in JSON and named.
+    code, straight, _ = run(capsys, "stiffness", "--radius-mm", "45", "--json")
+    assert straight["directional_stiffness_N_per_m"]["x"] is None and straight[
+        "rigid_directions"
+    ] == ["x"]
+
+
+def test_statics_command_forward_and_holding(capsys) -> None:
+    code, data, _ = run(
+        capsys,
+        "statics",
+        "--payout-mm",
+        "-0.2,-0.2,-0.2,-0.2,-0.2,-0.2",
+        "--load-g",
+        "200",
+        "--json",
+    )
+    assert code == 0 and data["converged"] and data["stable"]
+    assert data["residual_N_m"] < 1e-9
+    assert min(data["cable_tensions_N"]) >= 0.0 and data["end_position_m"][2] < 0.0
+    q_deg = ",".join(f"{value:.12f}" for value in np.degrees(data["q_rad"]))
+    code, held, _ = run(capsys, "statics", "--hold-q-deg", q_deg, "--load-g", "200", "--json")
+    assert code == 0 and held["feasible"]
+    np.testing.assert_allclose(held["cable_tensions_N"], data["cable_tensions_N"], atol=1e-5)
+    code, text, _ = run(capsys, "statics", "--hold-q-deg", "0,0,0,0,0,0,0,0", "--load-g", "200")
+    assert code == 1 and "cannot be held: phi_1" in text
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (
+            ["stiffness", "--theta-deg", "45"],
+            "--theta-deg = 45 deg is out of range: must be in [-30, 30] deg",
+        ),
+        (["stiffness", "--segments", "13"], "--segments = 13 is out of range"),
+        (
+            ["statics", "--payout-mm", "-400,0,0,0,0,0"],
+            "(first: -400 mm): must be in (-325, inf) mm",
+        ),
+        (["statics", "--payout-mm", "0,0,0"], "--payout-mm has 3 values: expected 6"),
+        (
+            ["statics", "--payout-mm", "0,0,0,0,0,0", "--load-g", "-5"],
+            "--load-g = -5 g is out of range",
+        ),
+        (["reproduce", "--only", "fig99"], "unknown studies"),
+    ],
+)
+def test_bad_statics_and_stiffness_input(capsys, argv: list[str], message: str) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1

@@ -4,16 +4,14 @@ import numpy as np
 import pytest
 from conftest import arm_with_segments, random_angles
 
-from vdscsm_drake.joint import universal_joint_transform
 from vdscsm_drake.kinematics import (
+    R_AH0,
     dh_link_transform,
     dh_table,
     forward_kinematics,
     geometric_jacobian,
+    hole_frames_by_eq2,
 )
-
-# Hole frame H of the driving box's exit in the arm frame A: z_H = X, x_H = Y, y_H = Z.
-R_AH = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
 
 def test_table_one_for_three_segments() -> None:
@@ -41,23 +39,12 @@ def test_eq8_is_rz_then_x_translation_then_rx() -> None:
 
 
 def _end_pose_by_eq2(arm, q: np.ndarray) -> np.ndarray:
-    """X_AE as the product of eq. (2) transforms from the box's exit hole plane."""
-    X = np.eye(4)
-    X[:3, :3] = R_AH
-    X[0, 3] = -arm.d_a_m
-    for joint in range(arm.num_joints):
-        X = X @ universal_joint_transform(
-            phi_rad=q[2 * joint],
-            psi_rad=q[2 * joint + 1],
-            d_a_m=arm.d_a_m,
-            d_b_m=arm.d_b_m,
-            yaw_first=joint % 2 == 1,
-        )
+    """X_AE from the product of eq. (2) transforms: the end point lies d_A beyond the last
+    hole plane, and E has x along the unit axis, y its pitch and z its yaw axis."""
+    X = hole_frames_by_eq2(q_rad=q, arm=arm)[-1]
     X_end = X.copy()
-    X_end[:3, 3] = (
-        X[:3, 3] + arm.d_a_m * X[:3, 2]
-    )  # the end point lies d_A beyond the last hole plane
-    X_end[:3, :3] = X[:3, :3] @ R_AH.T  # E: x along the unit axis, y pitch, z yaw
+    X_end[:3, 3] = X[:3, 3] + arm.d_a_m * X[:3, 2]
+    X_end[:3, :3] = X[:3, :3] @ R_AH0.T
     return X_end
 
 

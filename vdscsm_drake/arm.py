@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vdscsm_drake.drive import cable_tension_limit_N
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.joint import (
     ORTHOGONAL_ANGLE_MAP,
@@ -52,6 +53,8 @@ class Arm:
     spring_preload_N: float
     unit_mass_kg: float
     com_fraction: float
+    # The largest continuous cable tension of the drives (``drive``) [N].
+    cable_tension_limit_N: float
 
     @classmethod
     def from_params(cls, params: Params) -> Arm:
@@ -91,6 +94,7 @@ class Arm:
             spring_preload_N=params.springs.preload_N,
             unit_mass_kg=params.unit.mass_kg,
             com_fraction=params.unit.com_fraction,
+            cable_tension_limit_N=cable_tension_limit_N(params),
         )
 
     @property

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vdscsm_drake.joint import is_yaw_first
+from vdscsm_drake.joint import is_yaw_first, universal_joint_transform
 
 if TYPE_CHECKING:
     from vdscsm_drake.arm import Arm
@@ -191,6 +191,33 @@ def geometric_jacobian(*, pose: ChainPose, arm: Arm) -> np.ndarray:
 
 # X_DE: the end frame E is the last D-H frame D_4m turned by +90 deg about its x axis.
 R_DE = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+# Hole frame H_0 of the driving box's exit in A: z_H = X, x_H = Y, y_H = Z, at x = -d_A.
+R_AH0 = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
+
+def hole_frames_by_eq2(*, q_rad: np.ndarray, arm: Arm) -> np.ndarray:
+    """Poses X_AH_k of the hole frames of the box exit (k = 0) and units 1 ... 2m in A, as
+    the product of eq. (2) transforms, (2m + 1, 4, 4) for one configuration q (4m,).
+
+    This is the chain of Fig. 8 written with eq. (2) instead of Table I; the two agree.
+    """
+    q = arm.check_angles(q_rad).reshape(arm.num_angles)
+    X = np.eye(4)
+    X[:3, :3] = R_AH0
+    X[0, 3] = -arm.d_a_m
+    frames = [X]
+    for joint in range(arm.num_joints):
+        X = X @ universal_joint_transform(
+            phi_rad=q[2 * joint],
+            psi_rad=q[2 * joint + 1],
+            d_a_m=arm.d_a_m,
+            d_b_m=arm.d_b_m,
+            yaw_first=bool(is_yaw_first(joint)),
+        )
+        frames.append(X)
+    return np.stack(frames)
 
 
 def unit_centres_of_mass(*, pose: ChainPose, arm: Arm) -> tuple[np.ndarray, np.ndarray]:

@@ -97,8 +97,11 @@ class CableParams:
 class SpringParams:
     """Axial springs over the cables of holes 1-3 at every joint (Fig. 10b, eq. 22)."""
 
-    # k_a: axial stiffness of one spring [N/m], [0, inf). Assumed: 2000 N/m.
-    axial_stiffness_N_per_m: float = 2000.0
+    # k_a: axial stiffness of one spring [N/m], [0, inf). Assumed: 5000 N/m, so that the
+    # paper's lightest load case (200 g at r = 32 mm) is a stable equilibrium: the cable
+    # tension that holds it softens the spring-held bending modes, and at 2000 N/m they
+    # buckle (``stiffness`` explains why).
+    axial_stiffness_N_per_m: float = 5000.0
     # Compression force of each spring at the straight span [N], [0, inf).
     # Assumed: 0 (free length equal to the straight span, no preload).
     preload_N: float = 0.0

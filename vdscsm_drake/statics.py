@@ -433,28 +433,36 @@ def holding_tensions(
     radius_m: float,
     loads: Loads,
     tension_min_N: float = 0.0,
-    tension_max_N: float = np.inf,
+    tension_max_N: float | None = None,
     tolerance_N_m: float = 1e-9,
 ) -> Holding:
     """Cable tensions in [tension_min_N, tension_max_N] that best hold the pose ``q_rad``.
 
     The pose fixes the spring forces, so the tensions must satisfy J_Lc^T T_c = b with
-    b = Q_loads - J_Ls^T T_s: 4m equations in 3m tensions. They are found by bounded least
-    squares. A pose is held when every angle's residual is below ``tolerance_N_m``;
-    otherwise the message names the angle with the largest residual. A pose that only a
-    pushing cable could hold comes back infeasible with T >= 0.
+    b = Q_loads - J_Ls^T T_s: 4m equations in 3m tensions, solved by bounded least squares.
+    Near the straight pose equal tensions in a group of three cables make almost no moment,
+    so least squares alone would pile on tension to shave the residual; a Tikhonov term of
+    1e-6 of the largest singular value of J_Lc picks the least tension instead (it moves an
+    exactly held pose's residual by about 1e-12 of the load). The default upper bound is
+    the drives' continuous limit ``arm.cable_tension_limit_N``.
+
+    A pose is held when every angle's residual is below ``tolerance_N_m``; otherwise the
+    message names the angle with the largest residual. A pose that only a pushing cable
+    could hold comes back infeasible.
     """
     q = arm.check_angles(q_rad).reshape(arm.num_angles)
+    upper = arm.cable_tension_limit_N if tension_max_N is None else tension_max_N
     check_in_range("tension_min_N", tension_min_N, low=0.0, unit="N")
-    check_in_range("tension_max_N", tension_max_N, low=tension_min_N, unit="N", low_open=True)
+    check_in_range("tension_max_N", upper, low=tension_min_N, unit="N", low_open=True)
     terms = statics_terms(
         q_rad=q, radius_m=radius_m, arm=arm, loads=loads, cable_tensions=np.zeros(arm.num_cables)
     )
     J_Lc = terms.cables.J_Lc[0]
     b = terms.generalized_force_N_m[0]  # loads minus springs, with zero cable tension
-    solution = lsq_linear(
-        J_Lc.T, b, bounds=(tension_min_N, tension_max_N), method="bvls", tol=1e-14
-    )
+    damping = 1e-6 * np.linalg.norm(J_Lc, 2)
+    system = np.vstack([J_Lc.T, damping * np.eye(arm.num_cables)])
+    target = np.concatenate([b, np.zeros(arm.num_cables)])
+    solution = lsq_linear(system, target, bounds=(tension_min_N, upper), method="bvls", tol=1e-14)
     tensions = solution.x
     residual = b - J_Lc.T @ tensions
     worst = int(np.argmax(np.abs(residual)))
@@ -463,8 +471,7 @@ def holding_tensions(
         message = f"held: largest residual {np.abs(residual).max():.2e} N m"
     else:
         at_bound = np.flatnonzero(
-            np.isclose(tensions, tension_min_N, atol=1e-9)
-            | np.isclose(tensions, tension_max_N, rtol=1e-9)
+            np.isclose(tensions, tension_min_N, atol=1e-9) | np.isclose(tensions, upper, rtol=1e-9)
         )
         message = (
             f"cannot be held: {angle_name(worst)} is left with {residual[worst]:+.4g} N m"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -13,8 +14,8 @@ from vdscsm_drake.arm import Arm
 from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.units import M_TO_MM
 
-# Options whose value is a comma-separated list that may start with a minus sign.
-LIST_OPTIONS = ("--q-deg", "--lengths-mm", "--target-mm", "--q0-deg")
+# A value that is a number or a comma-separated list of numbers, possibly negative.
+_NUMBER_LIST = re.compile(r"^-[0-9.]+([eE][-+]?[0-9]+)?(,-?[0-9.]+([eE][-+]?[0-9]+)?)*$")
 
 
 class Parser(argparse.ArgumentParser):
@@ -112,8 +113,9 @@ def join_negative_lists(argv: list[str]) -> list[str]:
     index = 0
     while index < len(argv):
         token = argv[index]
-        if token in LIST_OPTIONS and index + 1 < len(argv) and argv[index + 1].startswith("-"):
-            joined.append(f"{token}={argv[index + 1]}")
+        following = argv[index + 1] if index + 1 < len(argv) else ""
+        if token.startswith("--") and "=" not in token and _NUMBER_LIST.match(following):
+            joined.append(f"{token}={following}")
             index += 2
         else:
             joined.append(token)

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from vdscsm_drake.cli.common import emit
+from vdscsm_drake.errors import InputError
 from vdscsm_drake.params import Params
 
 
@@ -18,13 +19,30 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
     sub.add_argument(
         "--out", type=Path, default=Path("reproduce"), help="output folder (default: ./reproduce)"
     )
+    sub.add_argument(
+        "--only",
+        nargs="+",
+        metavar="STUDY",
+        help="run only these studies: " + ", ".join(_study_keys()),
+    )
     sub.set_defaults(run=run)
 
 
-def run(args: argparse.Namespace, params: Params) -> int:
-    from analysis.reproduce import reproduce  # analysis sits above the model layer
+def _study_keys() -> list[str]:
+    from analysis.reproduce import study_keys  # the CLI is the application over all layers
 
-    outputs = reproduce(params=params, out_dir=args.out)
+    return study_keys()
+
+
+def run(args: argparse.Namespace, params: Params) -> int:
+    from analysis.reproduce import reproduce
+
+    if args.only:
+        unknown = sorted(set(args.only) - set(_study_keys()))
+        if unknown:
+            known = ", ".join(_study_keys())
+            raise InputError(f"--only {unknown}: unknown studies; known: {known}")
+    outputs = reproduce(params=params, out_dir=args.out, only=args.only)
     data = {
         "out_dir": str(args.out),
         "report": str(args.out / "report.md"),

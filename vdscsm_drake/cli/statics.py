@@ -1,0 +1,255 @@
+"""``vdscsm stiffness | statics``: the statics and stiffness models on the command line."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+
+import numpy as np
+
+from vdscsm_drake.arm import Arm
+from vdscsm_drake.cables import straight_cable_lengths_m
+from vdscsm_drake.cli.common import angles_rad, emit, fixed, floats, mm, radius_m
+from vdscsm_drake.errors import check_in_range
+from vdscsm_drake.params import MAX_SEGMENTS, Params, validate_params
+from vdscsm_drake.statics import (
+    STANDARD_GRAVITY_M_PER_S2,
+    Loads,
+    angle_name,
+    forward_statics,
+    holding_tensions,
+    unstretched_lengths_from_payout_m,
+)
+from vdscsm_drake.stiffness import planar_bend, stiffness_report
+from vdscsm_drake.units import M_TO_MM
+
+G_TO_KG = 1e-3
+
+
+def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
+    loads = argparse.ArgumentParser(add_help=False)
+    loads.add_argument(
+        "--load-g", type=float, default=0.0, help="mass hung at the end [g] (default 0)"
+    )
+    loads.add_argument("--force-N", help="extra end force X,Y,Z in the arm frame [N]")
+    loads.add_argument("--torque-N-m", help="end torque X,Y,Z in the arm frame [N m]")
+    loads.add_argument(
+        "--gravity-m-per-s2",
+        help=f"gravity X,Y,Z in the arm frame [m/s^2] (default 0,0,-{STANDARD_GRAVITY_M_PER_S2})",
+    )
+    loads.add_argument(
+        "--radius-mm", type=float, help="corner-block radius r [mm] (default: unit.radius_m)"
+    )
+
+    sub = commands.add_parser(
+        "stiffness",
+        parents=[common, loads],
+        help="end stiffness along X, Y, Z by eq. (20) and eq. (19) at a planar bend",
+    )
+    sub.add_argument(
+        "--theta-deg", type=float, default=0.0, help="every pitch angle [deg] (default 0)"
+    )
+    sub.add_argument(
+        "--segments", type=int, help="number of segments m (default: chain.num_segments)"
+    )
+    sub.add_argument(
+        "--full", action="store_true", help="report eq. (19) (with the Hessian terms) as the result"
+    )
+    sub.set_defaults(run=run_stiffness)
+
+    sub = commands.add_parser(
+        "statics",
+        parents=[common, loads],
+        help="forward statics from spool pay-outs, or the tensions that hold a pose",
+    )
+    which = sub.add_mutually_exclusive_group(required=True)
+    which.add_argument(
+        "--payout-mm",
+        help="3m spool pay-outs [mm], released cable positive, 0 = just taut when straight",
+    )
+    which.add_argument(
+        "--hold-q-deg", help="4m joint angles [deg]: the tensions that hold this pose"
+    )
+    sub.add_argument(
+        "--bilateral",
+        action="store_true",
+        help="let cables push (rods), to see which would have to",
+    )
+    sub.set_defaults(run=run_statics)
+
+
+def _loads(args: argparse.Namespace) -> Loads:
+    check_in_range("--load-g", args.load_g, low=0.0, unit="g")
+    gravity = (
+        Loads().gravity_m_per_s2
+        if args.gravity_m_per_s2 is None
+        else floats(args.gravity_m_per_s2, name="--gravity-m-per-s2", count=3)
+    )
+    hanging = Loads.with_hanging_mass(mass_kg=args.load_g * G_TO_KG, gravity_m_per_s2=gravity)
+    extra = np.zeros(3) if args.force_N is None else floats(args.force_N, name="--force-N", count=3)
+    torque = (
+        np.zeros(3)
+        if args.torque_N_m is None
+        else floats(args.torque_N_m, name="--torque-N-m", count=3)
+    )
+    return Loads(
+        gravity_m_per_s2=gravity, end_force_N=hanging.end_force_N + extra, end_torque_N_m=torque
+    )
+
+
+def _loads_json(loads: Loads) -> dict:
+    return {
+        "gravity_m_per_s2": loads.gravity_m_per_s2.tolist(),
+        "end_force_N": loads.end_force_N.tolist(),
+        "end_torque_N_m": loads.end_torque_N_m.tolist(),
+    }
+
+
+def _xyz(values: np.ndarray) -> dict:
+    return {axis: float(value) for axis, value in zip("xyz", values, strict=True)}
+
+
+def run_stiffness(args: argparse.Namespace, params: Params) -> int:
+    if args.segments is not None:
+        check_in_range("--segments", args.segments, low=1, high=MAX_SEGMENTS)
+        params = dataclasses.replace(
+            params, chain=dataclasses.replace(params.chain, num_segments=args.segments)
+        )
+        validate_params(params)
+    arm = Arm.from_params(params)
+    limit_deg = math.degrees(arm.joint_limit_rad)
+    check_in_range(
+        "--theta-deg",
+        args.theta_deg,
+        low=-limit_deg,
+        high=limit_deg,
+        unit="deg",
+        hint="chain.joint_limit_rad",
+    )
+    radius = radius_m(args.radius_mm, arm=arm, default_m=params.unit.radius_m)
+    loads = _loads(args)
+    q = planar_bend(arm=arm, theta_rad=math.radians(args.theta_deg))
+    report = stiffness_report(arm=arm, q_rad=q, radius_m=radius, loads=loads)
+    chosen = report.directional_eq19_N_per_m if args.full else report.directional_eq20_N_per_m
+    K_r = report.end_stiffness_eq19 if args.full else report.end_stiffness_eq20
+    data = {
+        "equation": "19" if args.full else "20",
+        "segments": arm.num_segments,
+        "radius_m": radius,
+        "theta_rad": math.radians(args.theta_deg),
+        "directional_stiffness_N_per_m": _xyz(chosen),
+        "directional_stiffness_eq20_N_per_m": _xyz(report.directional_eq20_N_per_m),
+        "directional_stiffness_eq19_N_per_m": _xyz(report.directional_eq19_N_per_m),
+        "rigid_directions": [axis for axis, k in zip("xyz", chosen, strict=True) if np.isinf(k)],
+        "end_stiffness": K_r.tolist(),
+        "dropped_term_ratio": report.dropped_term_ratio,
+        "cable_tensions_N": report.cable_tensions_N.tolist(),
+        "tensions_hold_pose": report.tensions_hold_pose,
+        "loads": _loads_json(loads),
+    }
+    label = "eq. (19), with the Hessian terms" if args.full else "eq. (20)"
+    held = "hold the pose" if report.tensions_hold_pose else "best hold the pose (not exactly)"
+    emit(
+        args,
+        data,
+        [
+            f"m = {arm.num_segments}, r = {radius * M_TO_MM:.1f} mm,"
+            f" every pitch {args.theta_deg:g} deg",
+            f"directional end stiffness, {label}: "
+            + ", ".join(
+                f"{a.upper()} {_stiffness_text(k)}" for a, k in zip("xyz", chosen, strict=True)
+            ),
+            f"eq. (19) against eq. (20): the dropped terms change the joint stiffness by up to"
+            f" {100 * report.dropped_term_ratio:.1f} % (with the tensions that {held}:"
+            f" {fixed(report.cable_tensions_N, 1)} N)",
+            "end stiffness K_r (rows and columns [w; v]: N m/rad, N/rad, N m/m, N/m):",
+            *(f"  {fixed(row, 4)}" for row in K_r),
+        ],
+    )
+    return 0
+
+
+def _stiffness_text(value: float) -> str:
+    return "rigid (inf)" if np.isinf(value) else f"{value:.4g} N/m"
+
+
+def run_statics(args: argparse.Namespace, params: Params) -> int:
+    arm = Arm.from_params(params)
+    radius = radius_m(args.radius_mm, arm=arm, default_m=params.unit.radius_m)
+    loads = _loads(args)
+    if args.hold_q_deg is not None:
+        q = angles_rad(args.hold_q_deg, arm=arm, name="--hold-q-deg")
+        holding = holding_tensions(arm=arm, q_rad=q, radius_m=radius, loads=loads)
+        data = {
+            "radius_m": radius,
+            "q_rad": q.tolist(),
+            "cable_tensions_N": holding.cable_tensions_N.tolist(),
+            "spring_tensions_N": holding.spring_tensions_N.tolist(),
+            "residual_N_m": holding.residual_N_m.tolist(),
+            "feasible": holding.feasible,
+            "message": holding.message,
+            "tension_bounds_N": [0.0, arm.cable_tension_limit_N],
+            "loads": _loads_json(loads),
+        }
+        emit(
+            args,
+            data,
+            [
+                f"tensions {fixed(holding.cable_tensions_N, 2)} N"
+                f" (bounds 0 to {arm.cable_tension_limit_N:.1f} N)",
+                holding.message,
+            ],
+        )
+        return 0 if holding.feasible else 1
+    payout_mm = floats(args.payout_mm, name="--payout-mm", count=arm.num_cables)
+    shortest_path_mm = (straight_cable_lengths_m(arm=arm).min() - arm.box_length_m) * M_TO_MM
+    check_in_range(
+        "--payout-mm",
+        payout_mm,
+        low=-shortest_path_mm,
+        unit="mm",
+        low_open=True,
+        hint="a cable cannot be reeled in by more than its length outside the box",
+    )
+    u = unstretched_lengths_from_payout_m(payout_m=payout_mm / M_TO_MM, arm=arm)
+    eq = forward_statics(
+        arm=arm, radius_m=radius, unstretched_lengths_m=u, loads=loads, pull_only=not args.bilateral
+    )
+    converged = bool(eq.converged[0])
+    data = {
+        "radius_m": radius,
+        "payout_m": (payout_mm / M_TO_MM).tolist(),
+        "q_rad": eq.q_rad[0].tolist(),
+        "cable_tensions_N": eq.cable_tensions_N[0].tolist(),
+        "spring_tensions_N": eq.spring_tensions_N[0].tolist(),
+        "end_position_m": eq.p_AE_m[0].tolist(),
+        "slack": eq.slack[0].tolist(),
+        "residual_N_m": float(eq.residual_N_m[0]),
+        "iterations": int(eq.iterations[0]),
+        "converged": converged,
+        "stable": bool(eq.stable[0]),
+        "within_joint_limits": bool(eq.within_limits[0]),
+        "loads": _loads_json(loads),
+    }
+    outside = np.flatnonzero(np.abs(eq.q_rad[0]) > arm.joint_limit_rad)
+    notes = []
+    if not data["within_joint_limits"]:
+        notes.append("outside the joint limits: " + ", ".join(angle_name(i) for i in outside))
+    if not data["stable"]:
+        notes.append("NOT a stable equilibrium")
+    verdict = "equilibrium" if converged else "NOT converged: these angles are not an equilibrium"
+    emit(
+        args,
+        data,
+        [
+            f"{verdict} after {data['iterations']} iterations,"
+            f" residual {data['residual_N_m']:.2e} N m",
+            f"q = {fixed(np.degrees(eq.q_rad[0]), 3)} deg",
+            f"cable tensions {fixed(eq.cable_tensions_N[0], 2)} N"
+            + (f", slack: {np.flatnonzero(eq.slack[0]).tolist()}" if eq.slack[0].any() else ""),
+            f"end position {mm(eq.p_AE_m[0])} mm",
+            *notes,
+        ],
+    )
+    return 0 if converged else 1
