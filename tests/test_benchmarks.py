@@ -21,8 +21,9 @@ def test_quick_benchmarks_write_json_with_every_figure(tmp_path) -> None:
     report = json.loads(out.read_text())
     assert report["quick"] is True
     assert report["machine"]["versions"]["drake"]
-    figures = report["suites"]["kinematics"]
-    assert len(figures) == 10
+    assert len(report["suites"]["kinematics"]) == 10
+    assert len(report["suites"]["statics"]) == 6
+    figures = report["suites"]["kinematics"] + report["suites"]["statics"]
     for figure in figures:
         assert figure["median"] > 0 and figure["unit"]
         assert figure["target_met"] is None  # quick runs judge nothing

@@ -147,3 +147,30 @@ def test_eq7_reports_spans_that_no_pose_produces() -> None:
     )
     assert not solution.converged
     assert solution.residual > 1e-3
+
+
+def test_eq13_per_joint_adds_up_to_the_chain_j_lc_transpose(arm, rng) -> None:
+    """J_Lc^T T over the chain is the sum of eq. (13), J_d^T f, over the joints crossed."""
+    from vdscsm_drake.cables import cable_kinematics
+    from vdscsm_drake.joint import joint_torques_N_m
+
+    q = rng.uniform(-0.4, 0.4, arm.num_angles)
+    tensions = rng.uniform(0.0, 40.0, arm.num_cables)
+    chain = cable_kinematics(q_rad=q, radius_m=0.04, arm=arm).J_Lc[0].T @ tensions
+    beta = arm.cable_hole_angles_rad.reshape(-1)
+    for joint in range(arm.num_joints):
+        crossing = arm.cable_crosses_joint[joint] > 0
+        _, J_d = span_lengths(
+            phi_rad=q[2 * joint],
+            psi_rad=q[2 * joint + 1],
+            hole_angle_rad=beta[crossing],
+            hole_radius_m=0.04,
+            d_a_m=arm.d_a_m,
+            d_b_m=arm.d_b_m,
+            yaw_first=joint % 2 == 1,
+        )
+        np.testing.assert_allclose(
+            joint_torques_N_m(J_d=J_d, tensions_N=tensions[crossing]),
+            chain[2 * joint : 2 * joint + 2],
+            atol=1e-12,
+        )

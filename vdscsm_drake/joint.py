@@ -174,6 +174,17 @@ def span_lengths_at_hole(
     return lengths, dl_dphi, dl_dpsi, d2l_dphi2, d2l_dphi_dpsi, d2l_dpsi2
 
 
+def joint_torques_N_m(*, J_d: np.ndarray, tensions_N: np.ndarray) -> np.ndarray:
+    """eq. (13): tau = J_d^T f, the torques [tau_phi, tau_psi] that cable tensions f exert
+    on one joint, (..., 2) [N m] for J_d (..., k, 2) and f (..., k) [N].
+
+    A tension shortens its spans, so the torque is the one that J_d^T f opposes: in the
+    chain's equilibrium (``statics``) the cables enter as -J_Lc^T T_c, which is the sum of
+    these per-joint terms over the joints each cable crosses.
+    """
+    return np.einsum("...kj,...k->...j", J_d, tensions_N)
+
+
 def hole_group_angles(first_hole_angle_rad: float) -> np.ndarray:
     """The three hole angles of a group, beta, beta + 2 pi/3, beta + 4 pi/3 (eq. 3-5) [rad]."""
     return first_hole_angle_rad + 2.0 * math.pi / 3.0 * np.arange(3)

@@ -29,7 +29,8 @@ from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import (
     CableKinematics,
     assemble_cable_kinematics,
-    joint_angles_from_cable_lengths,
+    cable_kinematics,
+    equal_bend_matrix,
     joint_spans,
     straight_cable_lengths_m,
     tension_hessian,
@@ -248,11 +249,14 @@ def forward_statics(
 ) -> Equilibrium:
     """The equilibrium angles and tensions for given unstretched cable lengths and loads.
 
-    Newton's method on Q(q) = 0 with Levenberg-Marquardt damping: a step that does not
-    lower |Q| is refused and the damping grown. The start is the equal-bend pose whose cable
-    lengths are the unstretched ones (eq. 7), unless ``q_initial_rad`` is given. A problem
-    whose residual stays above ``tolerance_N_m`` is returned with ``converged = False``;
-    its angles are then not an equilibrium.
+    A Newton method on Q(q) = 0 that predicts which cables go slack (``_newton_step``) and
+    takes a step only if it lowers the potential energy enough (Armijo; the residual near
+    the solution or with a non-conservative end torque), halving it otherwise, so that it
+    converges to a stable equilibrium. The start is one linear eq. (7) step from the
+    straight pose towards the equal-bend pose whose cable lengths are the unstretched ones,
+    unless ``q_initial_rad`` is given. A problem whose residual stays above
+    ``tolerance_N_m`` is returned with ``converged = False``; its angles are then not an
+    equilibrium.
 
     Args:
         unstretched_lengths_m: (3m,) or (N, 3m), see ``unstretched_lengths_from_payout_m``.
@@ -265,12 +269,12 @@ def forward_statics(
     arm.unit.check_radius(radius_m)
     n = u.shape[0]
     if q_initial_rad is None:
-        # One step of eq. (7) from the straight pose gives the equal-bend pose with these
-        # cable lengths closely enough for Newton to start from.
-        start = joint_angles_from_cable_lengths(
-            cable_lengths_m=u, radius_m=radius_m, arm=arm, tolerance_m=1e-7, max_iterations=1
-        ).q_rad
-        q = np.clip(start, -arm.joint_limit_rad, arm.joint_limit_rad)
+        # One linear step of eq. (7) from the straight pose: the equal-bend pose whose cable
+        # lengths are u, closely enough for Newton to start from.
+        straight = cable_kinematics(q_rad=np.zeros(arm.num_angles), radius_m=radius_m, arm=arm)
+        S = equal_bend_matrix(arm=arm)
+        segment_angles = (u - straight.cable_lengths_m) @ np.linalg.pinv(straight.J_Lc[0] @ S).T
+        q = np.clip(segment_angles @ S.T, -arm.joint_limit_rad, arm.joint_limit_rad)
     else:
         q = np.array(np.broadcast_to(arm.check_angles(q_initial_rad), (n, arm.num_angles)))
 

@@ -15,6 +15,15 @@ bending against each other) that leave every cable length unchanged to first ord
 6m springs, three at every joint, give each joint its own stiffness, so J_Ls^T K_s J_Ls
 alone is positive definite and so is K_theta.
 
+What eq. (20) drops: a cable under tension T across a pin joint shortens as the joint
+bends either way (the span is concave in the joint angle: d2L/dtheta2 = -d_A d_B / j in
+the plane of the hole at the straight pose), so T d2L/dq2 is a negative stiffness, the
+tendon-driven analogue of a column under compression. It is small against E A / l_s r_c^2
+but not against the spring-held bending modes: the tensions that hold the arm against
+gravity can soften them by tens of per cent, and at a low enough spring rate buckle them
+(hence the default 5000 N/m). ``StiffnessReport.dropped_term_ratio`` measures it as the
+largest relative change of joint stiffness in any direction.
+
 End compliance and stiffness: C = J_AE K_theta^-1 J_AE^T (6 x 6, rows [w; v] as in
 ``kinematics``). The directional stiffness along a unit vector d of the arm frame is
 1 / (d^T C_p d) with C_p the translational block (the quantity that eq. 23 measures). In
