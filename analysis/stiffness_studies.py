@@ -5,10 +5,15 @@ pitch theta, every yaw 0, a planar bend in X-Z; ``stiffness.planar_bend``), eq. 
 the stiffness along X, Y and Z of the arm frame. Because the straight pose is singular
 along X, "theta ~ 0" is theta = 1e-3 rad, as the paper also takes an approximate value.
 
-Wherever stiffness is reported, eq. (19) is reported next to it: its Hessian terms use the
-cable tensions that best hold the pose against gravity (``holding_tensions``), and the
-column ``dropped_term_ratio`` is the largest relative change of joint stiffness that
-eq. (20) neglects (``stiffness.StiffnessReport``).
+Wherever stiffness is reported, eq. (19) is reported next to it. Its Hessian terms need
+tensions in equilibrium; the paper's bends under gravity are not equilibria (each
+segment's cables act equally on its two joints, gravity does not), so the study takes
+the paper's own setting, no gravity and no load, where the cables hold the bend against
+the springs exactly (``holding_tensions``). The columns record whether they do, the
+residual, whether eq. (19) is stable, and ``dropped_term_ratio``, the largest relative
+change of joint stiffness that eq. (20) neglects (``stiffness.StiffnessReport``). Under
+gravity, at real equilibria, the load test and the eq. (23) simulation of the Drake-plant
+issue report it.
 """
 
 from __future__ import annotations
@@ -48,6 +53,9 @@ class StiffnessSweep:
     eq20_N_per_m: np.ndarray  # (S, 3) along X, Y, Z
     eq19_N_per_m: np.ndarray  # (S, 3)
     dropped_term_ratio: np.ndarray  # (S,)
+    tensions_hold_pose: np.ndarray  # (S,) bool
+    holding_residual_N_m: np.ndarray  # (S,)
+    eq19_stable: np.ndarray  # (S,) bool
 
 
 def stiffness_sweep(*, arm: Arm, radius_m: np.ndarray, theta_rad: np.ndarray) -> StiffnessSweep:
@@ -55,8 +63,9 @@ def stiffness_sweep(*, arm: Arm, radius_m: np.ndarray, theta_rad: np.ndarray) ->
     radius, theta = np.broadcast_arrays(np.asarray(radius_m, float), np.asarray(theta_rad, float))
     q = np.stack([planar_bend(arm=arm, theta_rad=t) for t in theta])
     eq20 = directional_stiffness_eq20(q_rad=q, radius_m=radius, arm=arm)
+    no_load = Loads(gravity_m_per_s2=np.zeros(3))
     reports = [
-        stiffness_report(arm=arm, q_rad=qi, radius_m=float(ri), loads=Loads())
+        stiffness_report(arm=arm, q_rad=qi, radius_m=float(ri), loads=no_load)
         for qi, ri in zip(q, radius, strict=True)
     ]
     return StiffnessSweep(
@@ -65,6 +74,9 @@ def stiffness_sweep(*, arm: Arm, radius_m: np.ndarray, theta_rad: np.ndarray) ->
         eq20_N_per_m=eq20,
         eq19_N_per_m=np.stack([r.directional_eq19_N_per_m for r in reports]),
         dropped_term_ratio=np.array([r.dropped_term_ratio for r in reports]),
+        tensions_hold_pose=np.array([r.tensions_hold_pose for r in reports]),
+        holding_residual_N_m=np.array([r.holding_residual_N_m for r in reports]),
+        eq19_stable=np.array([r.eq19_stable for r in reports]),
     )
 
 
@@ -81,15 +93,19 @@ def _write_sweep(
 ) -> StudyOutput:
     header = ["radius_mm", "theta_deg"]
     header += [f"k_{a}_eq20_N_per_m" for a in AXES] + [f"k_{a}_eq19_N_per_m" for a in AXES]
-    header += ["dropped_term_ratio"]
+    header += ["dropped_term_ratio", "eq19_tensions_hold_pose", "eq19_holding_residual_N_m"]
+    header += ["eq19_stable"]
     rows = (
-        (r * M_TO_MM, np.degrees(t), *k20, *k19, d)
-        for r, t, k20, k19, d in zip(
+        (r * M_TO_MM, np.degrees(t), *k20, *k19, d, held, res, stable)
+        for r, t, k20, k19, d, held, res, stable in zip(
             sweep.radius_m,
             sweep.theta_rad,
             sweep.eq20_N_per_m,
             sweep.eq19_N_per_m,
             sweep.dropped_term_ratio,
+            sweep.tensions_hold_pose,
+            sweep.holding_residual_N_m,
+            sweep.eq19_stable,
             strict=True,
         )
     )
@@ -111,7 +127,7 @@ def _write_sweep(
             sweep.eq19_N_per_m[finite, axis],
             color=colour,
             linestyle="--",
-            label=f"{AXES[axis].upper()}, eq. (19) under gravity",
+            label=f"{AXES[axis].upper()}, eq. (19), no gravity",
         )
     stiffness_axes.set_xlabel("radius r [mm]" if against == "radius" else "joint angle theta [deg]")
     stiffness_axes.set_ylabel("end stiffness [N/m]")
@@ -240,8 +256,8 @@ class ScalingLaw:
 def scaling_law(*, params: Params, hole_inset_m: float = 0.010) -> tuple[ScalingLaw, ScalingLaw]:
     """The slopes for the configured hole inset and for holes ``hole_inset_m`` inside r.
 
-    With the holes at the corner-block radius (the default inset 0) both slopes are one;
-    an inset separates them and shows that the law is in r_c.
+    With the holes at the corner-block radius (the default inset 0) the two slopes are
+    equal; an inset separates them and shows that the law is in r_c.
     """
     laws = []
     for inset in (params.unit.hole_inset_m, hole_inset_m):

@@ -183,7 +183,7 @@ def test_stiffness_command_reports_both_equations(capsys) -> None:
     assert code == 0 and data["equation"] == "20" and data["segments"] == 3
     k = data["directional_stiffness_N_per_m"]
     assert set(k) == {"x", "y", "z"} and all(value > 0 for value in k.values())
-    assert len(data["end_stiffness"]) == 6 and len(data["end_stiffness"][0]) == 6
+    assert len(data["end_stiffness_6x6"]) == 6 and len(data["end_stiffness_6x6"][0]) == 6
     assert data["dropped_term_ratio"] > 0
     code, full, _ = run(
         capsys,
@@ -199,11 +199,10 @@ def test_stiffness_command_reports_both_equations(capsys) -> None:
     )
     assert full["equation"] == "19"
     assert full["directional_stiffness_N_per_m"] == full["directional_stiffness_eq19_N_per_m"]
-    # Straight: the axial direction is rigid, reported as null in JSON and named.
+    # Straight: the axial direction is rigid, reported as very large in JSON and named.
     code, straight, _ = run(capsys, "stiffness", "--radius-mm", "45", "--json")
-    assert straight["directional_stiffness_N_per_m"]["x"] is None and straight[
-        "rigid_directions"
-    ] == ["x"]
+    assert straight["directional_stiffness_N_per_m"]["x"] > 1e300  # "very large"
+    assert straight["rigid_directions"] == ["x"]
 
 
 def test_statics_command_forward_and_holding(capsys) -> None:

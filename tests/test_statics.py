@@ -17,7 +17,7 @@ from vdscsm_drake.statics import (
     statics_terms,
     unstretched_lengths_from_payout_m,
 )
-from vdscsm_drake.stiffness import directional_stiffness_N_per_m, end_compliance
+from vdscsm_drake.stiffness import directional_stiffness_N_per_m, end_compliance, stiffness_report
 
 
 def _payout(arm, value_m: float) -> np.ndarray:
@@ -226,3 +226,81 @@ def test_bad_statics_input_is_rejected(arm) -> None:
         Loads(end_force_N=[1.0, 2.0])
     with pytest.raises(InputError, match="mass_kg = -1 kg"):
         Loads.with_hanging_mass(mass_kg=-1.0)
+
+
+def test_stiffness_of_an_end_torque_is_its_non_symmetric_derivative(arm, rng) -> None:
+    loads = Loads(gravity_m_per_s2=[0.0, 0.0, -9.0], end_torque_N_m=[0.4, -0.3, 0.2])
+    q = rng.uniform(-0.3, 0.3, (3, arm.num_angles))
+    pose = forward_kinematics(q_rad=q, arm=arm)
+    _, K, _ = load_terms(pose=pose, arm=arm, loads=loads)
+    step = 1e-6
+    for k in range(arm.num_angles):
+        dq = np.zeros(arm.num_angles)
+        dq[k] = step
+        up, _, _ = load_terms(pose=forward_kinematics(q_rad=q + dq, arm=arm), arm=arm, loads=loads)
+        down, _, _ = load_terms(
+            pose=forward_kinematics(q_rad=q - dq, arm=arm), arm=arm, loads=loads
+        )
+        np.testing.assert_allclose(K[:, :, k], -(up - down) / (2 * step), atol=1e-7)
+    assert np.abs(K - np.swapaxes(K, 1, 2)).max() > 1e-3  # a torque has no potential
+
+
+@pytest.mark.parametrize(("segments", "count"), [(2, 30), (6, 4)])
+def test_forward_statics_with_large_pay_ins(rng, segments: int, count: int) -> None:
+    """Cables reeled in by up to 20 mm bend the arm far from straight and load the drives."""
+    arm = arm_with_segments(segments)
+    for _ in range(count):
+        u = unstretched_lengths_from_payout_m(
+            payout_m=rng.uniform(-0.02, 0.0, arm.num_cables), arm=arm
+        )
+        loads = Loads.with_hanging_mass(mass_kg=float(rng.uniform(0.0, 0.5)))
+        radius = float(rng.uniform(arm.unit.radius_min_m, arm.unit.radius_max_m))
+        eq = forward_statics(arm=arm, radius_m=radius, unstretched_lengths_m=u, loads=loads)
+        assert eq.converged[0] and eq.stable[0] and eq.residual_N_m[0] < 1e-9
+        np.testing.assert_array_equal(
+            eq.over_tension_limit[0], eq.cable_tensions_N[0] > arm.cable_tension_limit_N
+        )
+
+
+def test_the_reported_eq19_stiffness_equals_the_perturbed_response(arm) -> None:
+    """``stiffness_report`` with the equilibrium's tensions (what ``vdscsm stiffness`` and
+    the studies use) against eq. (23) on the model. Pre-tension keeps every cable taut, so
+    the only difference is K_c = E A / L_c against E A / u, a relative 1e-3 at most (the
+    strain); the tolerance 2e-3 allows for it."""
+    u = _payout(arm, -1e-3)
+    base = np.array([0.0, 0.0, -0.1 * STANDARD_GRAVITY_M_PER_S2])
+    loads = Loads(end_force_N=base)
+    eq = forward_statics(arm=arm, radius_m=0.05, unstretched_lengths_m=u, loads=loads)
+    assert not eq.slack.any()
+    report = stiffness_report(
+        arm=arm,
+        q_rad=eq.q_rad[0],
+        radius_m=0.05,
+        loads=loads,
+        cable_tensions_N=eq.cable_tensions_N[0],
+    )
+    assert report.eq19_stable
+    dF = 1e-3
+    for axis in range(3):
+        push = np.zeros(3)
+        push[axis] = dF
+        ends = [
+            forward_statics(
+                arm=arm,
+                radius_m=0.05,
+                unstretched_lengths_m=u,
+                loads=Loads(end_force_N=base + sign * push),
+            ).p_AE_m[0, axis]
+            for sign in (1.0, -1.0)
+        ]
+        assert 2 * dF / (ends[0] - ends[1]) == pytest.approx(
+            report.directional_eq19_N_per_m[axis], rel=2e-3
+        )
+
+
+def test_bilateral_cables_are_never_reported_slack(arm) -> None:
+    u = _group_one_paid_out(arm)
+    pushing = forward_statics(
+        arm=arm, radius_m=0.04, unstretched_lengths_m=u, loads=Loads(), pull_only=False
+    )
+    assert not pushing.slack.any()

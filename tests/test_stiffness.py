@@ -103,17 +103,38 @@ def test_eq19_reduces_to_eq20_without_tension_or_load(arm) -> None:
     np.testing.assert_allclose(report.K_theta_eq19, report.K_theta_eq20, atol=1e-9)
 
 
-def test_the_dropped_terms_soften_the_spring_held_modes_under_load(arm) -> None:
-    """Under gravity the tension terms of eq. (19) are small against the cable stiffness
-    but not against the bending modes that only the springs hold: report, do not assume."""
+def test_the_dropped_terms_soften_the_spring_held_modes(arm) -> None:
+    """Holding a bend against its springs (no gravity: the paper's setting, where the pose
+    is held exactly) takes tensions whose eq. (19) terms are small against the cable
+    stiffness but not against the bending modes that only the springs hold."""
     report = stiffness_report(
-        arm=arm, q_rad=planar_bend(arm=arm, theta_rad=np.pi / 18), radius_m=0.045, loads=Loads()
+        arm=arm,
+        q_rad=planar_bend(arm=arm, theta_rad=np.pi / 18),
+        radius_m=0.03,
+        loads=Loads(gravity_m_per_s2=[0, 0, 0]),
     )
-    assert report.dropped_term_ratio > 0.01
+    assert report.tensions_hold_pose and report.holding_residual_N_m < 1e-9
+    assert report.eq19_stable
+    assert 0.05 < report.dropped_term_ratio < 1.0
     assert np.linalg.norm(report.K_theta_eq19 - report.K_theta_eq20, 2) < 0.05 * np.linalg.norm(
         report.K_theta_eq20, 2
     )
-    assert report.cable_tensions_N.min() >= 0.0
+    assert np.all(report.directional_eq19_N_per_m < report.directional_eq20_N_per_m)
+
+
+def test_an_unstable_eq19_is_reported_as_negative_not_rigid(arm) -> None:
+    """Under gravity the planar bend is not an equilibrium; the best-fit tensions can make
+    eq. (19) indefinite, which must show as instability, never as infinite stiffness."""
+    report = stiffness_report(
+        arm=arm_with_segments(3),
+        q_rad=planar_bend(arm=arm_with_segments(3), theta_rad=np.pi / 18),
+        radius_m=0.03,
+        loads=Loads(),
+    )
+    assert not report.tensions_hold_pose and report.holding_residual_N_m > 0.1
+    assert not report.eq19_stable
+    assert np.all(np.isfinite(report.directional_eq19_N_per_m))
+    assert report.directional_eq19_N_per_m.min() < 0
 
 
 # The paper's stiffness study: m = 3, Section IV.

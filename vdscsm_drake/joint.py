@@ -175,12 +175,12 @@ def span_lengths_at_hole(
 
 
 def joint_torques_N_m(*, J_d: np.ndarray, tensions_N: np.ndarray) -> np.ndarray:
-    """eq. (13): tau = J_d^T f, the torques [tau_phi, tau_psi] that cable tensions f exert
-    on one joint, (..., 2) [N m] for J_d (..., k, 2) and f (..., k) [N].
+    """eq. (13): tau = J_d^T f, the joint torques [tau_phi, tau_psi] that balance cable
+    tensions f at one joint, (..., 2) [N m] for J_d (..., k, 2) and f (..., k) [N].
 
-    A tension shortens its spans, so the torque is the one that J_d^T f opposes: in the
-    chain's equilibrium (``statics``) the cables enter as -J_Lc^T T_c, which is the sum of
-    these per-joint terms over the joints each cable crosses.
+    The cables themselves act on the joint with -J_d^T f (a tension shortens its spans): in
+    the chain's equilibrium (``statics``) they enter as -J_Lc^T T_c, the sum of these
+    per-joint terms over the joints each cable crosses.
     """
     return np.einsum("...kj,...k->...j", J_d, tensions_N)
 

@@ -232,8 +232,9 @@ class Equilibrium:
     iterations: np.ndarray  # (N,)
     converged: np.ndarray  # (N,) residual below tolerance
     stable: np.ndarray  # (N,) K positive definite (symmetric part): a stable equilibrium
-    slack: np.ndarray  # (N, 3m) cables carrying no tension
+    slack: np.ndarray  # (N, 3m) pull-only cables gone slack (none for bilateral cables)
     within_limits: np.ndarray  # (N,) every angle inside the joint limits
+    over_tension_limit: np.ndarray  # (N, 3m) above the drives' continuous limit
 
 
 def forward_statics(
@@ -309,6 +310,7 @@ def forward_statics(
             rate=rate[active],
             stretch=stretch[active],
             pull_only=pull_only,
+            prefer_plain=fraction[active] < 0.5,
         )
         step *= fraction[active][:, None]
         trial = evaluate(q[active] + step, u[active])
@@ -317,10 +319,11 @@ def forward_statics(
         # Far from the solution the energy must fall by a fair share of what the step
         # promises (Armijo); close to it, where energy differences drown in round-off, or
         # with a torque that has no potential, the residual must fall.
-        promised = np.einsum("ni,ni->n", Q[active], step)
+        promised = np.maximum(np.einsum("ni,ni->n", Q[active], step), 0.0)
         by_energy = trial.potential_energy_J <= energy[active] - 1e-4 * promised
         by_residual = trial_residual < residual[active]
-        close = residual[active] < 1e-6
+        # "Close": the energy the step promises is near round-off of the energy itself.
+        close = promised < 1e-9 * (np.abs(energy[active]) + 1e-3)
         better = np.where(close | (not conservative), by_residual, by_energy)
         taken = active[better]
         q[taken] += step[better]
@@ -345,8 +348,9 @@ def forward_statics(
         iterations=iterations,
         converged=residual < tolerance_N_m,
         stable=np.linalg.eigvalsh(K_symmetric)[:, 0] > 0.0,
-        slack=tensions <= 0.0,
+        slack=(stretch <= 0.0) if pull_only else np.zeros_like(tensions, dtype=bool),
         within_limits=np.all(np.abs(q) <= arm.joint_limit_rad, axis=1),
+        over_tension_limit=np.abs(tensions) > arm.cable_tension_limit_N,
     )
 
 
@@ -362,6 +366,7 @@ def _newton_step(
     rate: np.ndarray,
     stretch: np.ndarray,
     pull_only: bool,
+    prefer_plain: np.ndarray,
 ) -> np.ndarray:
     """A Newton step for Q(q + dq) = 0 that predicts which cables go slack or taut.
 
@@ -374,12 +379,13 @@ def _newton_step(
     plain Newton step K^-1 Q.
     """
     taut = stretch > 0.0 if pull_only else np.ones_like(stretch, dtype=bool)
-    step = _saddle_free_solve(K, Q)  # with the cables that are taut now
+    plain = _saddle_free_solve(K, Q)  # with the cables that are taut now: always downhill
     if not pull_only:
-        return _shorten(step)
+        return _shorten(plain)
     J_T = np.swapaxes(J_Lc, 1, 2)
     K_rest = K - (J_T * (rate * taut)[:, None, :]) @ J_Lc
     Q_rest = Q + (J_T @ (rate * taut * stretch)[:, :, None])[:, :, 0]
+    step = plain
     for _ in range(2 * stretch.shape[1]):
         predicted = stretch + (J_Lc @ step[:, :, None])[:, :, 0] > 0.0
         if np.array_equal(predicted, taut):
@@ -388,7 +394,10 @@ def _newton_step(
         matrix = K_rest + (J_T * (rate * taut)[:, None, :]) @ J_Lc
         rhs = Q_rest - (J_T @ (rate * taut * stretch)[:, :, None])[:, :, 0]
         step = _saddle_free_solve(matrix, rhs)
-    return _shorten(step)
+    # The predicted set can make the step point uphill in energy; then, or where the
+    # caller asks for it after refused steps, fall back to the plain step.
+    uphill = np.einsum("ni,ni->n", Q, step) <= 0.0
+    return _shorten(np.where((uphill | prefer_plain)[:, None], plain, step))
 
 
 def _shorten(step: np.ndarray) -> np.ndarray:
@@ -445,10 +454,11 @@ def holding_tensions(
     The pose fixes the spring forces, so the tensions must satisfy J_Lc^T T_c = b with
     b = Q_loads - J_Ls^T T_s: 4m equations in 3m tensions, solved by bounded least squares.
     Near the straight pose equal tensions in a group of three cables make almost no moment,
-    so least squares alone would pile on tension to shave the residual; a Tikhonov term of
-    1e-6 of the largest singular value of J_Lc picks the least tension instead (it moves an
-    exactly held pose's residual by about 1e-12 of the load). The default upper bound is
-    the drives' continuous limit ``arm.cable_tension_limit_N``.
+    so the pose says almost nothing about them (a pre-tension is invisible in it) and least
+    squares alone would pile on tension to shave the residual: a pose that cannot be held
+    gets the least-tension fit (``_least_tension_fits``), one that can gets its exact
+    tensions, and ``tension_min_N`` sets a pre-tension floor. The
+    default upper bound is the drives' continuous limit ``arm.cable_tension_limit_N``.
 
     A pose is held when every angle's residual is below ``tolerance_N_m``; otherwise the
     message names the angle with the largest residual. A pose that only a pushing cable
@@ -463,11 +473,11 @@ def holding_tensions(
     )
     J_Lc = terms.cables.J_Lc[0]
     b = terms.generalized_force_N_m[0]  # loads minus springs, with zero cable tension
-    damping = 1e-6 * np.linalg.norm(J_Lc, 2)
-    system = np.vstack([J_Lc.T, damping * np.eye(arm.num_cables)])
-    target = np.concatenate([b, np.zeros(arm.num_cables)])
-    solution = lsq_linear(system, target, bounds=(tension_min_N, upper), method="bvls", tol=1e-14)
-    tensions = solution.x
+    # If some tensions hold the pose exactly, they are unique (J_Lc has full rank away
+    # from the straight pose) and are the answer; if none do, the least-tension fit is.
+    least, exact = _least_tension_fits(J_Lc.T, b, low=tension_min_N, high=upper)
+    held_exactly = np.abs(b - J_Lc.T @ exact).max() < tolerance_N_m
+    tensions = exact if held_exactly else least
     residual = b - J_Lc.T @ tensions
     worst = int(np.argmax(np.abs(residual)))
     feasible = bool(np.abs(residual).max() < tolerance_N_m)
@@ -488,6 +498,28 @@ def holding_tensions(
         feasible=feasible,
         message=message,
     )
+
+
+def _least_tension_fits(
+    A: np.ndarray, b: np.ndarray, *, low: float, high: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Two bounded least-squares solutions of A x = b: one that prefers small x where A
+    barely constrains it (a Tikhonov term of 1e-6 of A's largest singular value), and that
+    one corrected by an undamped solve, which removes what the damping left of the
+    residual wherever the bounds allow."""
+    n = A.shape[1]
+    damping = 1e-6 * np.linalg.norm(A, 2)
+    least = lsq_linear(
+        np.vstack([A, damping * np.eye(n)]),
+        np.concatenate([b, np.zeros(n)]),
+        bounds=(low, high),
+        method="bvls",
+        tol=1e-14,
+    ).x
+    correction = lsq_linear(
+        A, b - A @ least, bounds=(low - least, high - least), method="bvls", tol=1e-14
+    ).x
+    return least, least + correction
 
 
 def angle_name(index: int) -> str:

@@ -73,14 +73,17 @@ def directional_stiffness_N_per_m(
 ) -> np.ndarray:
     """1 / (d^T C_p d) for each unit direction d (rows of ``directions``), (N, D) [N/m].
 
-    A direction the end cannot move in (d^T C_p d <= 0 up to round-off of 1e-12 of the
-    largest compliance) has infinite stiffness.
+    A direction the end cannot move in (|d^T C_p d| below 1e-12 of the largest compliance)
+    has infinite stiffness. A negative value means the joint stiffness is not positive
+    definite and the end is unstable along d (possible for eq. 19 under load, never for
+    eq. 20).
     """
     C_p = compliance[:, 3:, 3:]
     along = np.einsum("di,nij,dj->nd", directions, C_p, directions)
     scale = np.abs(C_p).max(axis=(1, 2), keepdims=True)[:, :, 0]
+    rigid = np.abs(along) <= 1e-12 * scale
     with np.errstate(divide="ignore"):
-        return np.where(along > 1e-12 * scale, 1.0 / np.where(along > 0, along, 1.0), np.inf)
+        return np.where(rigid, np.inf, 1.0 / np.where(rigid, 1.0, along))
 
 
 def end_stiffness(compliance: np.ndarray) -> np.ndarray:
@@ -112,7 +115,11 @@ class StiffnessReport:
     end_stiffness_eq20: np.ndarray  # (6, 6) K_r, rows and columns [w; v]
     end_stiffness_eq19: np.ndarray  # (6, 6)
     directional_eq20_N_per_m: np.ndarray  # (3,) along X, Y, Z
-    directional_eq19_N_per_m: np.ndarray  # (3,)
+    directional_eq19_N_per_m: np.ndarray  # (3,); negative where eq19_stable is False
+    # Whether K_theta of eq. (19) is positive definite (its symmetric part): a pose and
+    # tensions whose Hessian terms make it indefinite are unstable.
+    eq19_stable: bool
+    holding_residual_N_m: float  # max |residual| of the tensions used, 0 when given
     # The size of the terms eq. (20) drops: the largest |lambda| of K20^-1 (K19 - K20), i.e.
     # the largest relative change of joint stiffness in any direction of q. (A spectral-norm
     # ratio ||K19 - K20|| / ||K20|| hides them: they act mostly on the soft bending modes
@@ -133,16 +140,20 @@ def stiffness_report(
 
     The Hessian terms of eq. (19) need the cable tensions. Without ``cable_tensions_N``
     they are the tensions that best hold the pose under the loads (``holding_tensions``
-    with tensions >= ``tension_min_N``), and ``tensions_hold_pose`` says whether they hold
-    it exactly. Both equations use K_c = E A / L_c(q) for every cable.
+    with tensions >= ``tension_min_N``); ``tensions_hold_pose`` and
+    ``holding_residual_N_m`` say whether they hold it exactly. eq. (19) away from an
+    equilibrium describes no physical state, so read it only where they do. Both equations
+    use K_c = E A / L_c(q) for every cable, also for one at zero tension (taken as just
+    taut).
     """
     q = arm.check_angles(q_rad).reshape(arm.num_angles)
-    held = True
+    held, residual = True, 0.0
     if cable_tensions_N is None:
         holding = holding_tensions(
             arm=arm, q_rad=q, radius_m=radius_m, loads=loads, tension_min_N=tension_min_N
         )
         cable_tensions_N, held = holding.cable_tensions_N, holding.feasible
+        residual = float(np.abs(holding.residual_N_m).max())
     terms = statics_terms(
         q_rad=q, radius_m=radius_m, arm=arm, loads=loads, cable_tensions=cable_tensions_N
     )
@@ -163,6 +174,8 @@ def stiffness_report(
         end_stiffness_eq19=end_stiffness(0.5 * (C19 + np.swapaxes(C19, 1, 2)))[0],
         directional_eq20_N_per_m=directional_stiffness_N_per_m(compliance=C20)[0],
         directional_eq19_N_per_m=directional_stiffness_N_per_m(compliance=C19)[0],
+        eq19_stable=bool(np.linalg.eigvalsh(0.5 * (K19[0] + K19[0].T))[0] > 0.0),
+        holding_residual_N_m=residual,
         dropped_term_ratio=float(ratio),
     )
 

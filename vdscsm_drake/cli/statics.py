@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import sys
 
 import numpy as np
 
@@ -17,6 +18,7 @@ from vdscsm_drake.statics import (
     STANDARD_GRAVITY_M_PER_S2,
     Loads,
     angle_name,
+    cable_name,
     forward_statics,
     holding_tensions,
     unstretched_lengths_from_payout_m,
@@ -36,10 +38,14 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
     loads.add_argument("--torque-N-m", help="end torque X,Y,Z in the arm frame [N m]")
     loads.add_argument(
         "--gravity-m-per-s2",
-        help=f"gravity X,Y,Z in the arm frame [m/s^2] (default 0,0,-{STANDARD_GRAVITY_M_PER_S2})",
+        help=f"gravity X,Y,Z in the arm frame [m/s^2] (default: 0,0,-{STANDARD_GRAVITY_M_PER_S2}"
+        " for statics; none for stiffness, as in the paper's study)",
     )
     loads.add_argument(
         "--radius-mm", type=float, help="corner-block radius r [mm] (default: unit.radius_m)"
+    )
+    loads.add_argument(
+        "--segments", type=int, help="number of segments m (default: chain.num_segments)"
     )
 
     sub = commands.add_parser(
@@ -49,9 +55,6 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
     )
     sub.add_argument(
         "--theta-deg", type=float, default=0.0, help="every pitch angle [deg] (default 0)"
-    )
-    sub.add_argument(
-        "--segments", type=int, help="number of segments m (default: chain.num_segments)"
     )
     sub.add_argument(
         "--full", action="store_true", help="report eq. (19) (with the Hessian terms) as the result"
@@ -79,10 +82,10 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
     sub.set_defaults(run=run_statics)
 
 
-def _loads(args: argparse.Namespace) -> Loads:
+def _loads(args: argparse.Namespace, *, default_gravity: np.ndarray) -> Loads:
     check_in_range("--load-g", args.load_g, low=0.0, unit="g")
     gravity = (
-        Loads().gravity_m_per_s2
+        default_gravity
         if args.gravity_m_per_s2 is None
         else floats(args.gravity_m_per_s2, name="--gravity-m-per-s2", count=3)
     )
@@ -107,16 +110,27 @@ def _loads_json(loads: Loads) -> dict:
 
 
 def _xyz(values: np.ndarray) -> dict:
-    return {axis: float(value) for axis, value in zip("xyz", values, strict=True)}
+    """Stiffness along X, Y, Z; a rigid direction (inf) as the largest float, "very large",
+    since JSON has no infinity (``rigid_directions`` names them)."""
+    return {
+        axis: sys.float_info.max if np.isinf(value) else float(value)
+        for axis, value in zip("xyz", values, strict=True)
+    }
+
+
+def _with_segments(args: argparse.Namespace, params: Params) -> Params:
+    """The parameters with --segments applied (and validated again)."""
+    if args.segments is None:
+        return params
+    check_in_range("--segments", args.segments, low=1, high=MAX_SEGMENTS)
+    chain = dataclasses.replace(params.chain, num_segments=args.segments)
+    params = dataclasses.replace(params, chain=chain)
+    validate_params(params)
+    return params
 
 
 def run_stiffness(args: argparse.Namespace, params: Params) -> int:
-    if args.segments is not None:
-        check_in_range("--segments", args.segments, low=1, high=MAX_SEGMENTS)
-        params = dataclasses.replace(
-            params, chain=dataclasses.replace(params.chain, num_segments=args.segments)
-        )
-        validate_params(params)
+    params = _with_segments(args, params)
     arm = Arm.from_params(params)
     limit_deg = math.degrees(arm.joint_limit_rad)
     check_in_range(
@@ -128,7 +142,8 @@ def run_stiffness(args: argparse.Namespace, params: Params) -> int:
         hint="chain.joint_limit_rad",
     )
     radius = radius_m(args.radius_mm, arm=arm, default_m=params.unit.radius_m)
-    loads = _loads(args)
+    # The paper's stiffness study has no gravity: its bends are then held exactly.
+    loads = _loads(args, default_gravity=np.zeros(3))
     q = planar_bend(arm=arm, theta_rad=math.radians(args.theta_deg))
     report = stiffness_report(arm=arm, q_rad=q, radius_m=radius, loads=loads)
     chosen = report.directional_eq19_N_per_m if args.full else report.directional_eq20_N_per_m
@@ -142,14 +157,21 @@ def run_stiffness(args: argparse.Namespace, params: Params) -> int:
         "directional_stiffness_eq20_N_per_m": _xyz(report.directional_eq20_N_per_m),
         "directional_stiffness_eq19_N_per_m": _xyz(report.directional_eq19_N_per_m),
         "rigid_directions": [axis for axis, k in zip("xyz", chosen, strict=True) if np.isinf(k)],
-        "end_stiffness": K_r.tolist(),
+        "end_stiffness_6x6": K_r.tolist(),
         "dropped_term_ratio": report.dropped_term_ratio,
+        "eq19_stable": report.eq19_stable,
         "cable_tensions_N": report.cable_tensions_N.tolist(),
         "tensions_hold_pose": report.tensions_hold_pose,
+        "holding_residual_N_m": report.holding_residual_N_m,
         "loads": _loads_json(loads),
     }
     label = "eq. (19), with the Hessian terms" if args.full else "eq. (20)"
-    held = "hold the pose" if report.tensions_hold_pose else "best hold the pose (not exactly)"
+    held = (
+        "hold the pose"
+        if report.tensions_hold_pose
+        else f"best hold the pose, leaving {report.holding_residual_N_m:.3g} N m unbalanced"
+    )
+    stability = "" if report.eq19_stable else "; eq. (19) is NOT positive definite: unstable"
     emit(
         args,
         data,
@@ -162,7 +184,7 @@ def run_stiffness(args: argparse.Namespace, params: Params) -> int:
             ),
             f"eq. (19) against eq. (20): the dropped terms change the joint stiffness by up to"
             f" {100 * report.dropped_term_ratio:.1f} % (with the tensions that {held}:"
-            f" {fixed(report.cable_tensions_N, 1)} N)",
+            f" {fixed(report.cable_tensions_N, 1)} N){stability}",
             "end stiffness K_r (rows and columns [w; v]: N m/rad, N/rad, N m/m, N/m):",
             *(f"  {fixed(row, 4)}" for row in K_r),
         ],
@@ -171,13 +193,15 @@ def run_stiffness(args: argparse.Namespace, params: Params) -> int:
 
 
 def _stiffness_text(value: float) -> str:
-    return "rigid (inf)" if np.isinf(value) else f"{value:.4g} N/m"
+    if np.isinf(value):
+        return "rigid (no compliance)"
+    return f"{value:.4g} N/m" if value > 0 else f"unstable ({value:.4g} N/m)"
 
 
 def run_statics(args: argparse.Namespace, params: Params) -> int:
-    arm = Arm.from_params(params)
+    arm = Arm.from_params(_with_segments(args, params))
     radius = radius_m(args.radius_mm, arm=arm, default_m=params.unit.radius_m)
-    loads = _loads(args)
+    loads = _loads(args, default_gravity=Loads().gravity_m_per_s2)
     if args.hold_q_deg is not None:
         q = angles_rad(args.hold_q_deg, arm=arm, name="--hold-q-deg")
         holding = holding_tensions(arm=arm, q_rad=q, radius_m=radius, loads=loads)
@@ -230,6 +254,8 @@ def run_statics(args: argparse.Namespace, params: Params) -> int:
         "converged": converged,
         "stable": bool(eq.stable[0]),
         "within_joint_limits": bool(eq.within_limits[0]),
+        "over_tension_limit": eq.over_tension_limit[0].tolist(),
+        "tension_limit_N": arm.cable_tension_limit_N,
         "loads": _loads_json(loads),
     }
     outside = np.flatnonzero(np.abs(eq.q_rad[0]) > arm.joint_limit_rad)
@@ -238,6 +264,11 @@ def run_statics(args: argparse.Namespace, params: Params) -> int:
         notes.append("outside the joint limits: " + ", ".join(angle_name(i) for i in outside))
     if not data["stable"]:
         notes.append("NOT a stable equilibrium")
+    if eq.over_tension_limit[0].any():
+        notes.append(
+            f"cables above the drives' continuous limit of {arm.cable_tension_limit_N:.1f} N: "
+            + ", ".join(cable_name(i) for i in np.flatnonzero(eq.over_tension_limit[0]))
+        )
     verdict = "equilibrium" if converged else "NOT converged: these angles are not an equilibrium"
     emit(
         args,
