@@ -57,15 +57,30 @@ def joint_spans(
         every operation runs over long contiguous rows.
     """
     q_prime = arm.span_angle_sign * q_rad.T[arm.span_angle_index]  # (2, 2m, N)
-    sin, cos = np.sin(q_prime)[:, :, None, :], np.cos(q_prime)[:, :, None, :]
+    return spans_in_joint_frames(
+        q_prime_rad=q_prime, radius_m=radius_m, arm=arm, second_derivatives=second_derivatives
+    )
+
+
+def spans_in_joint_frames(
+    *,
+    q_prime_rad: np.ndarray,
+    radius_m: np.ndarray | float,
+    arm: Arm,
+    holes: slice = slice(None),
+    second_derivatives: bool = False,
+) -> tuple[np.ndarray, ...]:
+    """``joint_spans`` from the joints' own angles q' (2, 2m, N), the Drake plant's
+    positions, for the hole columns ``holes`` (all 3m by default; springs use the first 3)."""
+    sin, cos = np.sin(q_prime_rad)[:, :, None, :], np.cos(q_prime_rad)[:, :, None, :]
     hole_radius = arm.hole_radius_m(radius_m=radius_m)
     return span_lengths_at_hole(
         sin_phi=sin[0],
         cos_phi=cos[0],
         sin_psi=sin[1],
         cos_psi=cos[1],
-        hole_x_m=arm.span_hole_cos[:, :, None] * hole_radius,
-        hole_y_m=arm.span_hole_sin[:, :, None] * hole_radius,
+        hole_x_m=arm.span_hole_cos[:, holes, None] * hole_radius,
+        hole_y_m=arm.span_hole_sin[:, holes, None] * hole_radius,
         d_a_m=arm.d_a_m,
         d_b_m=arm.d_b_m,
         second_derivatives=second_derivatives,
@@ -83,13 +98,25 @@ def cable_kinematics(
     return assemble_cable_kinematics(*joint_spans(q_rad=q, radius_m=radius_m, arm=arm), arm=arm)
 
 
+def cable_lengths_m(*, q_rad: np.ndarray, radius_m: float, arm: Arm) -> np.ndarray:
+    """L_c alone (N, 3m) [m]: the box length plus the spans of the joints each cable
+    crosses, eq. (3)-(5); what a controller needs without the Jacobians."""
+    q = arm.check_angles(q_rad).reshape(-1, arm.num_angles)
+    return _cable_lengths(joint_spans(q_rad=q, radius_m=radius_m, arm=arm)[0], arm=arm)
+
+
+def _cable_lengths(spans: np.ndarray, *, arm: Arm) -> np.ndarray:
+    """(N, 3m) cable lengths from the spans (2m, 3m, N) of ``joint_spans``."""
+    return arm.box_length_m + (spans * arm.cable_crosses_joint[:, :, None]).sum(axis=0).T
+
+
 def assemble_cable_kinematics(
     spans: np.ndarray, d_phi_prime: np.ndarray, d_psi_prime: np.ndarray, *, arm: Arm
 ) -> CableKinematics:
     """Cable and spring lengths and Jacobians from the output of ``joint_spans``."""
     joints, cables, n = spans.shape
     crosses = arm.cable_crosses_joint[:, :, None]  # (2m, 3m, 1)
-    cable_lengths = arm.box_length_m + (spans * crosses).sum(axis=0).T
+    cable_lengths = _cable_lengths(spans, arm=arm)
     # q'_j = (q[phi_index_j], sign_j q[psi_index_j]), so dL/dq[phi_index_j] = dL/dphi'_j and
     # dL/dq[psi_index_j] = sign_j dL/dpsi'_j. A cable feels only the joints it crosses.
     phi_index, psi_index = arm.span_angle_index

@@ -3,9 +3,14 @@
 A cable tension T needs the motor torque T r_s / (N eta) through the gearhead (ratio N,
 efficiency eta) and the spool (radius r_s). The continuous tension limit is set by the
 smaller of the motor's rated torque through the gearhead and the gearhead's own limit.
+``CableDriveModel`` is the drive's dynamics under its driver's position loop.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
 
 from vdscsm_drake.params import Params
 
@@ -18,3 +23,79 @@ def cable_tension_limit_N(params: Params) -> float:
         motor.gearhead_max_torque_N_m,
     )
     return gearhead_output / params.cables.spool_radius_m
+
+
+@dataclass(frozen=True)
+class DriveStep:
+    """The drives after one period: spool angles [rad], speeds [rad/s], coil currents [A]."""
+
+    angle_rad: np.ndarray
+    speed_rad_per_s: np.ndarray
+    current_A: np.ndarray
+
+
+@dataclass(frozen=True)
+class CableDriveModel:
+    """A cable drive (DCX22S + GPX22 A + spool) under its RMDS driver's position loop, in
+    current-velocity-position mode (a current cap, a speed cap and an absolute target),
+    reflected to the spool.
+
+    The spool angle theta is positive when it reels cable in (pay-out = -r_s theta). Over a
+    period h the loop's torque is tau = K (theta_target - theta) - D omega, the coil
+    current i = tau / (N eta k_t), and the spool obeys J omega' = tau - T r_s (the cable
+    tension T pulls cable out), with J = J_rotor N^2. ``step`` integrates this by backward
+    Euler, stable at any period, then applies the caps: the speed to the motor's rated
+    speed (the current becomes what holds that speed), the current to the driver's limit
+    (the speed becomes what that current gives: a tension above N eta k_t i_max / r_s
+    pulls cable off the spool). Holding still, i = T r_s / (N eta k_t).
+    """
+
+    spool_radius_m: float
+    torque_per_amp_N_m_per_A: float  # N eta k_t, spool torque per coil ampere
+    inertia_kg_m2: float  # J_rotor N^2, at the spool
+    stiffness_N_m_per_rad: float
+    damping_N_m_s_per_rad: float
+    current_limit_A: float
+    speed_limit_rad_per_s: float  # the motor's rated speed over N, at the spool
+
+    @classmethod
+    def from_params(cls, params: Params) -> CableDriveModel:
+        motor, station = params.cable_motor, params.station
+        return cls(
+            spool_radius_m=params.cables.spool_radius_m,
+            torque_per_amp_N_m_per_A=(
+                motor.gear_ratio * motor.gearhead_efficiency * motor.torque_constant_N_m_per_A
+            ),
+            inertia_kg_m2=motor.rotor_inertia_kg_m2 * motor.gear_ratio**2,
+            stiffness_N_m_per_rad=station.drive_stiffness_N_m_per_rad,
+            damping_N_m_s_per_rad=station.drive_damping_N_m_s_per_rad,
+            current_limit_A=station.drive_current_limit_A,
+            speed_limit_rad_per_s=motor.rated_speed_rad_per_s / motor.gear_ratio,
+        )
+
+    def step(
+        self,
+        *,
+        angle_rad: np.ndarray,
+        speed_rad_per_s: np.ndarray,
+        target_angle_rad: np.ndarray,
+        tension_N: np.ndarray,
+        period_s: float,
+    ) -> DriveStep:
+        """One period h of the loop for every drive (arrays of one shape)."""
+        h, J = period_s, self.inertia_kg_m2
+        K, D = self.stiffness_N_m_per_rad, self.damping_N_m_s_per_rad
+        load = tension_N * self.spool_radius_m
+        error = target_angle_rad - angle_rad
+        speed = (speed_rad_per_s + h / J * (K * error - load)) / (1.0 + h * D / J + h * h * K / J)
+        limit = self.speed_limit_rad_per_s
+        capped = np.minimum(np.maximum(speed, -limit), limit)
+        torque = np.where(
+            capped == speed,
+            K * (error - h * speed) - D * speed,
+            J / h * (capped - speed_rad_per_s) + load,
+        )
+        per_amp, i_max = self.torque_per_amp_N_m_per_A, self.current_limit_A
+        current = np.minimum(np.maximum(torque / per_amp, -i_max), i_max)
+        speed = speed_rad_per_s + h / J * (per_amp * current - load)
+        return DriveStep(angle_rad=angle_rad + h * speed, speed_rad_per_s=speed, current_A=current)

@@ -123,6 +123,10 @@ class MotorParams:
     gearhead_efficiency: float = 0.74
     # Maximum continuous gearhead output torque [N m], (0, inf). Data sheet: 1.2 Nm.
     gearhead_max_torque_N_m: float = 1.2
+    # Rotor inertia [kg m^2], (0, inf). Data sheet: 5.55 g cm^2.
+    rotor_inertia_kg_m2: float = 5.55e-7
+    # No-load current [A], [0, inf). Data sheet: 35.9 mA.
+    no_load_current_A: float = 0.0359
 
 
 @dataclass
@@ -140,6 +144,57 @@ class ScrewParams:
 
 
 @dataclass
+class StationParams:
+    """The simulated station: the Drake plant, the drives and the controller."""
+
+    # Time step of the discrete MultibodyPlant [s], (0, 0.01]. Cables and springs are
+    # explicit forces (Drake integrates the joint damping implicitly), so the step must keep
+    # the cable-held modes stable: ``build_station`` checks it (see the README's
+    # performance section). 5 ms: transients within 2 % of a 1 ms run.
+    plant_time_step_s: float = 0.005
+    # Period of the controller and the drives, the CAN loop [s], a whole multiple of
+    # plant_time_step_s up to 0.05. 10 ms (100 Hz), the drivers' recommended command
+    # interval.
+    control_period_s: float = 0.01
+    # Viscous damping of every universal-joint angle [N m s/rad], [0, inf). Assumed: 1.0,
+    # so that the prototype settles under its heaviest load test within about a second.
+    joint_damping_N_m_s_per_rad: float = 1.0
+    # Viscous damping of a cable along its length [N s/m], [0, inf). Assumed: 0.
+    cable_damping_N_s_per_m: float = 0.0
+    # Tension the controller keeps in every cable on top of what holds the pose [N],
+    # [0, inf). Assumed: 5 N, enough to keep every cable taut in the straight pose.
+    pretension_N: float = 5.0
+    # Proportional gain of the segment-angle loop [-], [0, inf). Assumed.
+    segment_kp: float = 0.5
+    # Integral gain of the segment-angle loop [1/s], [0, inf). Assumed.
+    segment_ki_per_s: float = 4.0
+    # Stiffness and damping of the drives' position loops, at the spool [N m/rad], (0, inf),
+    # and [N m s/rad], [0, inf). Assumed: stiff against the cable (k_c r_s^2 ~ 1.4 N m/rad).
+    drive_stiffness_N_m_per_rad: float = 100.0
+    drive_damping_N_m_s_per_rad: float = 2.0
+    # Current limit of the drives [A], (0, inf). Assumed: 1.5 A, above the DCX22S's
+    # 0.869 A rated current for peaks, below its 6.51 A stall current.
+    drive_current_limit_A: float = 1.5
+    # Gain of the radius loop: rod speed per rod-angle error [1/s], (0, inf). Assumed.
+    radius_gain_per_s: float = 5.0
+    # Mass hung at the end by default [kg], [0, inf). Assumed: 0.2 kg (the paper's lightest).
+    payload_kg: float = 0.2
+
+
+@dataclass
+class SimulationParams:
+    """One simulated run (``vdscsm simulate``)."""
+
+    # Simulated time [s], (0, inf).
+    duration_s: float = 2.0
+    # Segment bend targets [phi_1, psi_1, ..., phi_m, psi_m] [rad], each within the joint
+    # limit; empty for the straight (horizontal) arm.
+    segment_targets_rad: list[float] = field(default_factory=list)
+    # Radius the screw is driven to [m], inside the operating range; empty for unit.radius_m.
+    radius_target_m: list[float] = field(default_factory=list)
+
+
+@dataclass
 class Params:
     """Everything the model needs to know about one arm."""
 
@@ -150,6 +205,8 @@ class Params:
     # The motors at the back of the driving box, one per cable.
     cable_motor: MotorParams = field(default_factory=MotorParams)
     screw: ScrewParams = field(default_factory=ScrewParams)
+    station: StationParams = field(default_factory=StationParams)
+    simulation: SimulationParams = field(default_factory=SimulationParams)
 
 
 def load_params(
@@ -278,6 +335,9 @@ def _check_structure(tree: object, schema: type, *, prefix: str, source: str) ->
 def _scalar_matches(value: object, expected: object) -> bool:
     if isinstance(expected, types.UnionType) or typing.get_origin(expected) is typing.Union:
         return any(_scalar_matches(value, option) for option in typing.get_args(expected))
+    if typing.get_origin(expected) is list:
+        (item,) = typing.get_args(expected)
+        return isinstance(value, list) and all(_scalar_matches(v, item) for v in value)
     if expected is type(None):
         return value is None
     if isinstance(value, bool):
@@ -288,6 +348,8 @@ def _scalar_matches(value: object, expected: object) -> bool:
 
 
 def _type_name(expected: object) -> str:
+    if typing.get_origin(expected) is list:
+        return f"a list of {_type_name(typing.get_args(expected)[0]).removeprefix('a ')}s"
     return {float: "a number", int: "an integer", bool: "true or false", str: "a string"}.get(
         expected,  # type: ignore[arg-type]
         str(expected),
@@ -300,13 +362,19 @@ def validate_params(params: Params) -> None:
     Fields are checked in an order where every bound taken from another field has already
     been checked itself.
     """
-    check = check_in_range
-    chain, unit, cables, springs = params.chain, params.unit, params.cables, params.springs
+
+    def positive(name: str, value: float, unit: str = "") -> None:
+        check_in_range(name, value, low=0.0, unit=unit, low_open=True)
+
+    def non_negative(name: str, value: float, unit: str = "") -> None:
+        check_in_range(name, value, low=0.0, unit=unit)
+
+    chain, unit, cables = params.chain, params.unit, params.cables
     m = chain.num_segments
-    check("chain.num_segments", m, low=1, high=MAX_SEGMENTS)
-    check("chain.d_a_m", chain.d_a_m, low=0.0, unit="m", low_open=True)
-    check("chain.d_b_m", chain.d_b_m, low=0.0, unit="m", low_open=True)
-    check(
+    check_in_range("chain.num_segments", m, low=1, high=MAX_SEGMENTS)
+    positive("chain.d_a_m", chain.d_a_m, "m")
+    positive("chain.d_b_m", chain.d_b_m, "m")
+    check_in_range(
         "chain.joint_limit_rad",
         chain.joint_limit_rad,
         low=0.0,
@@ -317,9 +385,9 @@ def validate_params(params: Params) -> None:
     )
 
     rod, b = unit.rod_length_m, unit.disk_radius_m
-    check("unit.rod_length_m", rod, low=0.0, unit="m", low_open=True)
-    check("unit.disk_radius_m", b, low=0.0, unit="m")
-    check(
+    positive("unit.rod_length_m", rod, "m")
+    non_negative("unit.disk_radius_m", b, "m")
+    check_in_range(
         "unit.radius_max_m",
         unit.radius_max_m,
         low=b,
@@ -327,7 +395,7 @@ def validate_params(params: Params) -> None:
         unit="m",
         hint="eq. (1) gives b + l at h = 0: change it together with l or b",
     )
-    check(
+    check_in_range(
         "unit.radius_min_m",
         unit.radius_min_m,
         low=b,
@@ -335,7 +403,7 @@ def validate_params(params: Params) -> None:
         unit="m",
         hint="from b up to unit.radius_max_m",
     )
-    check(
+    check_in_range(
         "unit.radius_m",
         unit.radius_m,
         low=unit.radius_min_m,
@@ -343,7 +411,7 @@ def validate_params(params: Params) -> None:
         unit="m",
         hint="the operating range",
     )
-    check(
+    check_in_range(
         "unit.hole_inset_m",
         unit.hole_inset_m,
         low=0.0,
@@ -352,18 +420,18 @@ def validate_params(params: Params) -> None:
         high_open=True,
         hint="the holes must stay outside the axis at the smallest radius",
     )
-    check("unit.mass_kg", unit.mass_kg, low=0.0, unit="kg", low_open=True)
-    check("unit.com_fraction", unit.com_fraction, low=0.0, high=1.0)
+    positive("unit.mass_kg", unit.mass_kg, "kg")
+    check_in_range("unit.com_fraction", unit.com_fraction, low=0.0, high=1.0)
 
-    check("cables.box_length_m", cables.box_length_m, low=0.0, unit="m", low_open=True)
-    check(
+    positive("cables.box_length_m", cables.box_length_m, "m")
+    check_in_range(
         "cables.first_hole_angle_rad",
         cables.first_hole_angle_rad,
         low=-math.pi,
         high=math.pi,
         unit="rad",
     )
-    check(
+    check_in_range(
         "cables.group_offset_rad",
         cables.group_offset_rad,
         low=0.0,
@@ -380,45 +448,93 @@ def validate_params(params: Params) -> None:
             f" spreads the hole groups over {math.degrees(spread):.4g} deg, but they must fit"
             f" in less than 120 deg: use at most {fits} segments or a smaller group offset"
         )
-    check("cables.axial_rigidity_N", cables.axial_rigidity_N, low=0.0, unit="N", low_open=True)
-    check("cables.spool_radius_m", cables.spool_radius_m, low=0.0, unit="m", low_open=True)
+    positive("cables.axial_rigidity_N", cables.axial_rigidity_N, "N")
+    positive("cables.spool_radius_m", cables.spool_radius_m, "m")
 
-    check("springs.axial_stiffness_N_per_m", springs.axial_stiffness_N_per_m, low=0.0, unit="N/m")
-    check("springs.preload_N", springs.preload_N, low=0.0, unit="N")
+    non_negative("springs.axial_stiffness_N_per_m", params.springs.axial_stiffness_N_per_m, "N/m")
+    non_negative("springs.preload_N", params.springs.preload_N, "N")
 
     for prefix, motor in (("cable_motor", params.cable_motor), ("screw.motor", params.screw.motor)):
-        check(
-            f"{prefix}.torque_constant_N_m_per_A",
-            motor.torque_constant_N_m_per_A,
-            low=0.0,
-            unit="N m/A",
-            low_open=True,
-        )
-        check(
-            f"{prefix}.rated_torque_N_m", motor.rated_torque_N_m, low=0.0, unit="N m", low_open=True
-        )
-        check(
-            f"{prefix}.rated_speed_rad_per_s",
-            motor.rated_speed_rad_per_s,
-            low=0.0,
-            unit="rad/s",
-            low_open=True,
-        )
-        check(f"{prefix}.gear_ratio", motor.gear_ratio, low=1.0)
-        check(
+        positive(f"{prefix}.torque_constant_N_m_per_A", motor.torque_constant_N_m_per_A, "N m/A")
+        positive(f"{prefix}.rated_torque_N_m", motor.rated_torque_N_m, "N m")
+        positive(f"{prefix}.rated_speed_rad_per_s", motor.rated_speed_rad_per_s, "rad/s")
+        check_in_range(f"{prefix}.gear_ratio", motor.gear_ratio, low=1.0)
+        check_in_range(
             f"{prefix}.gearhead_efficiency",
             motor.gearhead_efficiency,
             low=0.0,
             high=1.0,
             low_open=True,
         )
-        check(
-            f"{prefix}.gearhead_max_torque_N_m",
-            motor.gearhead_max_torque_N_m,
-            low=0.0,
-            unit="N m",
-            low_open=True,
-        )
+        positive(f"{prefix}.gearhead_max_torque_N_m", motor.gearhead_max_torque_N_m, "N m")
+        positive(f"{prefix}.rotor_inertia_kg_m2", motor.rotor_inertia_kg_m2, "kg m^2")
+        non_negative(f"{prefix}.no_load_current_A", motor.no_load_current_A, "A")
 
-    check("screw.lead_m", params.screw.lead_m, low=0.0, unit="m", low_open=True)
-    check("screw.efficiency", params.screw.efficiency, low=0.0, high=1.0, low_open=True)
+    positive("screw.lead_m", params.screw.lead_m, "m")
+    check_in_range("screw.efficiency", params.screw.efficiency, low=0.0, high=1.0, low_open=True)
+
+    station = params.station
+    check_in_range(
+        "station.plant_time_step_s",
+        station.plant_time_step_s,
+        low=0.0,
+        high=0.01,
+        unit="s",
+        low_open=True,
+    )
+    check_in_range(
+        "station.control_period_s",
+        station.control_period_s,
+        low=station.plant_time_step_s,
+        high=0.05,
+        unit="s",
+        hint="from the plant time step up to 50 ms",
+    )
+    steps = station.control_period_s / station.plant_time_step_s
+    if abs(steps - round(steps)) > 1e-9 * steps:
+        raise InputError(
+            f"station.control_period_s = {station.control_period_s:g} s is not a whole"
+            f" multiple of station.plant_time_step_s = {station.plant_time_step_s:g} s:"
+            " the controller and the drives act on plant steps"
+        )
+    non_negative(
+        "station.joint_damping_N_m_s_per_rad", station.joint_damping_N_m_s_per_rad, "N m s/rad"
+    )
+    non_negative("station.cable_damping_N_s_per_m", station.cable_damping_N_s_per_m, "N s/m")
+    non_negative("station.pretension_N", station.pretension_N, "N")
+    non_negative("station.segment_kp", station.segment_kp)
+    non_negative("station.segment_ki_per_s", station.segment_ki_per_s, "1/s")
+    positive("station.drive_stiffness_N_m_per_rad", station.drive_stiffness_N_m_per_rad, "N m/rad")
+    non_negative(
+        "station.drive_damping_N_m_s_per_rad", station.drive_damping_N_m_s_per_rad, "N m s/rad"
+    )
+    positive("station.drive_current_limit_A", station.drive_current_limit_A, "A")
+    positive("station.radius_gain_per_s", station.radius_gain_per_s, "1/s")
+    non_negative("station.payload_kg", station.payload_kg, "kg")
+
+    simulation = params.simulation
+    positive("simulation.duration_s", simulation.duration_s, "s")
+    targets = simulation.segment_targets_rad
+    if targets and len(targets) != 2 * m:
+        raise InputError(
+            f"simulation.segment_targets_rad has {len(targets)} values: expected 2m = {2 * m}"
+            " ([phi_1, psi_1, ..., phi_m, psi_m]) or none"
+        )
+    check_in_range(
+        "simulation.segment_targets_rad",
+        targets,
+        low=-chain.joint_limit_rad,
+        high=chain.joint_limit_rad,
+        unit="rad",
+        hint="chain.joint_limit_rad",
+    )
+    if len(simulation.radius_target_m) > 1:
+        raise InputError("simulation.radius_target_m takes one value or none")
+    check_in_range(
+        "simulation.radius_target_m",
+        simulation.radius_target_m,
+        low=unit.radius_min_m,
+        high=unit.radius_max_m,
+        unit="m",
+        hint="the operating range",
+    )

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -58,7 +59,7 @@ class ScrewMechanism:
             num_units=2 * params.chain.num_segments,
         )
 
-    @property
+    @cached_property
     def rod_angle_max_rad(self) -> float:
         """Rod angle at the open end of the range [rad]."""
         return self.rod_angle_rad(h_m=self.unit.h_min_m)

@@ -12,6 +12,7 @@ The module functions check the geometric domain 0 <= h <= 2 l (b <= r <= b + l);
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -97,12 +98,12 @@ class VariableDiameterUnit:
             radius_max_m=unit.radius_max_m,
         )
 
-    @property
+    @cached_property
     def h_min_m(self) -> float:
         """h at the open end of the range (largest radius) [m]."""
         return float(_h(np.asarray(self.radius_max_m), self.rod_length_m, self.disk_radius_m))
 
-    @property
+    @cached_property
     def h_max_m(self) -> float:
         """h at the closed end of the range (smallest radius) [m]."""
         return float(_h(np.asarray(self.radius_min_m), self.rod_length_m, self.disk_radius_m))

@@ -1,0 +1,243 @@
+"""Running the station: commands, loads, holding, settling, logs, progress and replays.
+
+``StationSimulation`` wraps ``build_station`` in a diagram that logs every exported output
+(``systems.station.OUTPUT_PORTS``) every ``log_period_s``, and drives it through a Drake
+``Simulator``. Experiments change its inputs between calls to ``advance``: the commands
+(``command``), the payload (``set_payload_mass``) and the controller's holding
+(``hold``). ``run_scenario`` is the ``vdscsm simulate`` job.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatParams
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from systems.station import INPUT_PORTS, OUTPUT_PORTS, build_station
+from vdscsm_drake.atomic import write_text_atomic
+from vdscsm_drake.errors import check_in_range
+from vdscsm_drake.params import Params
+
+# Simulated time per call of the simulator between progress reports and settling checks [s].
+_CHUNK_S = 0.1
+
+Progress = Callable[[float, float], None]  # (simulated time [s], end time [s])
+
+
+@dataclass(frozen=True)
+class Log:
+    """The station's outputs at every log sample (SI, model order; rows are samples)."""
+
+    time_s: np.ndarray  # (K,)
+    joint_state: np.ndarray  # (K, 8m) [q; v]
+    radius_m: np.ndarray  # (K,)
+    cable_tensions_N: np.ndarray  # (K, 3m)
+    spool_payouts_m: np.ndarray  # (K, 3m)
+    motor_currents_A: np.ndarray  # (K, 3m + 1), the screw motor's last
+    end_position_m: np.ndarray  # (K, 3)
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The station's outputs now."""
+
+    time_s: float
+    q_rad: np.ndarray  # (4m,)
+    v_rad_per_s: np.ndarray  # (4m,)
+    radius_m: float
+    cable_tensions_N: np.ndarray  # (3m,)
+    spool_payouts_m: np.ndarray  # (3m,)
+    motor_currents_A: np.ndarray  # (3m + 1,)
+    end_position_m: np.ndarray  # (3,)
+
+
+class StationSimulation:
+    """A simulated station with loggers and a simulator, commanded between ``advance`` calls.
+
+    It starts straight and at rest at ``unit.radius_m``, commanded to the scenario's
+    targets (``simulation.segment_targets_rad``, ``simulation.radius_target_m``; straight
+    and the starting radius when they are empty) with ``station.payload_kg`` hung at the
+    end.
+    """
+
+    def __init__(
+        self, params: Params, *, meshcat: Meshcat | None = None, log_period_s: float = 0.01
+    ) -> None:
+        check_in_range("log_period_s", log_period_s, low=0.0, unit="s", low_open=True)
+        self.params = params
+        self.station = build_station(params, meshcat=meshcat)
+        builder = DiagramBuilder()
+        diagram = builder.AddSystem(self.station.diagram)
+        for name in INPUT_PORTS:
+            builder.ExportInput(diagram.GetInputPort(name), name)
+        self._loggers = {
+            name: LogVectorOutput(diagram.GetOutputPort(name), builder, log_period_s)
+            for name in OUTPUT_PORTS
+        }
+        self.diagram = builder.Build()
+        self.simulator = Simulator(self.diagram)
+        self.context = self.simulator.get_mutable_context()
+        self._num_angles = self.station.arm_plant.arm.num_angles
+        self.set_payload_mass(params.station.payload_kg)
+        simulation = params.simulation
+        self.command(
+            segment_targets_rad=simulation.segment_targets_rad or None,
+            radius_m=(simulation.radius_target_m or [params.unit.radius_m])[0],
+        )
+        self.simulator.Initialize()
+
+    def command(
+        self, *, segment_targets_rad: np.ndarray | None = None, radius_m: float | None = None
+    ) -> None:
+        """Sets the commands; ``segment_targets_rad`` None is the straight arm."""
+        arm = self.station.arm_plant.arm
+        targets = (
+            np.zeros(2 * arm.num_segments) if segment_targets_rad is None else segment_targets_rad
+        )
+        targets = np.asarray(targets, dtype=float)
+        check_in_range(
+            "segment_targets_rad",
+            targets,
+            low=-arm.joint_limit_rad,
+            high=arm.joint_limit_rad,
+            unit="rad",
+            hint="chain.joint_limit_rad",
+        )
+        self.diagram.GetInputPort("segment_targets").FixValue(self.context, targets)
+        if radius_m is not None:
+            arm.unit.check_radius(radius_m, name="radius_m")
+            self.diagram.GetInputPort("radius_target").FixValue(self.context, [radius_m])
+
+    def set_payload_mass(self, mass_kg: float) -> None:
+        """Hangs ``mass_kg`` at the end (from now on)."""
+        check_in_range("mass_kg", mass_kg, low=0.0, unit="kg")
+        self.station.arm_plant.set_payload_mass(self.station.plant_context(self.context), mass_kg)
+
+    def hold(self, holding: bool) -> None:
+        """Holds the spools and the screw where they are (True), or resumes control."""
+        self.station.controller.set_holding(self.station.controller_context(self.context), holding)
+
+    @property
+    def time_s(self) -> float:
+        return self.context.get_time()
+
+    def advance(self, duration_s: float, *, progress: Progress | None = None) -> None:
+        """Simulates ``duration_s`` more, reporting progress after every chunk."""
+        check_in_range("duration_s", duration_s, low=0.0, unit="s")
+        end = self.time_s + duration_s
+        while self.time_s < end - 1e-12:
+            self.simulator.AdvanceTo(min(self.time_s + _CHUNK_S, end))
+            if progress is not None:
+                progress(self.time_s, end)
+
+    def settle(
+        self,
+        *,
+        timeout_s: float,
+        speed_tolerance_rad_per_s: float = 1e-6,
+        motion_tolerance_rad: float = 1e-7,
+    ) -> bool:
+        """Advances until a whole chunk moved no angle by more than ``motion_tolerance_rad``
+        and ends with every joint speed below ``speed_tolerance_rad_per_s``, or until
+        ``timeout_s`` has passed; returns whether it settled."""
+        end = self.time_s + timeout_s
+        previous = self.snapshot().q_rad
+        while self.time_s < end - 1e-12:
+            self.simulator.AdvanceTo(min(self.time_s + _CHUNK_S, end))
+            now = self.snapshot()
+            if (
+                np.abs(now.q_rad - previous).max() < motion_tolerance_rad
+                and np.abs(now.v_rad_per_s).max() < speed_tolerance_rad_per_s
+            ):
+                return True
+            previous = now.q_rad
+        return False
+
+    def snapshot(self) -> Snapshot:
+        """The exported outputs at the current time."""
+        root = self.station.diagram.GetMyContextFromRoot(self.context)
+        value = {name: self.station.diagram.GetOutputPort(name).Eval(root) for name in OUTPUT_PORTS}
+        n = self._num_angles
+        return Snapshot(
+            time_s=self.time_s,
+            q_rad=value["joint_state_measured"][:n].copy(),
+            v_rad_per_s=value["joint_state_measured"][n:].copy(),
+            radius_m=float(value["radius_measured"][0]),
+            cable_tensions_N=value["cable_tensions"].copy(),
+            spool_payouts_m=value["spool_payouts_measured"].copy(),
+            motor_currents_A=value["motor_currents"].copy(),
+            end_position_m=value["end_position"].copy(),
+        )
+
+    def log(self) -> Log:
+        """Every sample logged so far."""
+        data = {name: logger.FindLog(self.context) for name, logger in self._loggers.items()}
+        return Log(
+            time_s=data["end_position"].sample_times().copy(),
+            joint_state=data["joint_state_measured"].data().T.copy(),
+            radius_m=data["radius_measured"].data()[0].copy(),
+            cable_tensions_N=data["cable_tensions"].data().T.copy(),
+            spool_payouts_m=data["spool_payouts_measured"].data().T.copy(),
+            motor_currents_A=data["motor_currents"].data().T.copy(),
+            end_position_m=data["end_position"].data().T.copy(),
+        )
+
+
+@dataclass(frozen=True)
+class ScenarioRun:
+    """What ``run_scenario`` simulated and how fast."""
+
+    log: Log
+    final: Snapshot
+    wall_time_s: float
+    real_time_factor: float
+    html_path: Path | None
+
+
+def run_scenario(
+    params: Params,
+    *,
+    duration_s: float | None = None,
+    meshcat: Meshcat | None = None,
+    html_path: Path | None = None,
+    realtime: bool = False,
+    progress: Progress | None = None,
+) -> ScenarioRun:
+    """The scenario of ``params`` for ``duration_s`` (default ``simulation.duration_s``).
+
+    With ``meshcat`` the run is drawn and recorded; ``html_path`` saves the recording as a
+    self-contained replay, written atomically (recorded into a Meshcat of its own on
+    localhost if none is given). ``realtime`` paces the simulation at real time, for
+    watching it live.
+    """
+    duration = params.simulation.duration_s if duration_s is None else duration_s
+    check_in_range("duration_s", duration, low=0.0, unit="s", low_open=True)
+    if html_path is not None and meshcat is None:
+        meshcat = Meshcat(MeshcatParams(host="localhost"))
+    simulation = StationSimulation(params, meshcat=meshcat)
+    if realtime:
+        simulation.simulator.set_target_realtime_rate(1.0)
+    if meshcat is not None:
+        meshcat.StartRecording(set_visualizations_while_recording=True)
+    started = time.perf_counter()
+    simulation.advance(duration, progress=progress)
+    wall = time.perf_counter() - started
+    if meshcat is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+        if html_path is not None:
+            write_text_atomic(html_path, meshcat.StaticHtml())
+    return ScenarioRun(
+        log=simulation.log(),
+        final=simulation.snapshot(),
+        wall_time_s=wall,
+        real_time_factor=duration / wall,
+        html_path=html_path,
+    )

@@ -1,0 +1,214 @@
+"""``build_station``: the arm, its drives and its controller as one Drake diagram.
+
+Modelled on ``MakeHardwareStation`` of RussTedrake/manipulation: one factory, the same
+exported ports whether the station simulates the arm (``hardware=False``) or drives the
+prototype over CAN (``hardware=True``, provided by the CAN hardware interface). A controller
+or test written against these ports runs on either.
+
+Exported ports (SI, model order: q = [phi_1, psi_1, phi_2, psi_2, ...]):
+
+=========================  =====  ===================================================
+port                       size   meaning
+=========================  =====  ===================================================
+``segment_targets``  (in)  2m     bend of each segment [phi_s, psi_s] [rad]
+``radius_target``    (in)  1      corner-block radius to drive the screw to [m]
+``joint_state_measured``   8m     [q; v] [rad, rad/s]
+``radius_measured``        1      corner-block radius [m]
+``cable_tensions``         3m     [N]
+``spool_payouts_measured`` 3m     cable released from each spool (the drives' encoders) [m]
+``motor_currents``         3m+1   the cable motors' coil currents, then the screw motor's [A]
+``end_position``           3      the end point in the arm frame [m]
+=========================  =====  ===================================================
+
+Rates: the plant steps every ``station.plant_time_step_s``, and the cables and springs
+are evaluated once per plant step, each in one vectorized evaluation; the controller, the
+drives and the screw run every ``station.control_period_s`` (the CAN loop). The plant step
+is checked against ``stable_time_step_s`` when the station is built.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import Meshcat
+from pydrake.systems.framework import BasicVector, Context, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Adder, MatrixGain, Multiplexer
+
+from systems.cable_actuation import CableActuation
+from systems.controller import ArmController
+from systems.drives import CableDrives
+from systems.screw import VariableDiameterScrew
+from systems.spring_forces import SpringForces
+from vdscsm_drake.arm import Arm
+from vdscsm_drake.drive import CableDriveModel
+from vdscsm_drake.errors import InputError
+from vdscsm_drake.kinematics import forward_kinematics
+from vdscsm_drake.params import Params
+from vdscsm_drake.plant import ArmPlant, add_arm_plant, stable_time_step_s
+from vdscsm_drake.screw import ScrewMechanism
+
+INPUT_PORTS = ("segment_targets", "radius_target")
+OUTPUT_PORTS = (
+    "joint_state_measured",
+    "radius_measured",
+    "cable_tensions",
+    "spool_payouts_measured",
+    "motor_currents",
+    "end_position",
+)
+# The plant step may use this fraction of the longest stable step at most (the linear
+# analysis holds near the straight pose; poses and tensions move it).
+_STABILITY_MARGIN = 0.8
+# Motor speed below which the screw motor counts as stopped [rad/s] (0.01 rpm: what is left
+# of the radius loop's command at its target is round-off).
+_SCREW_TURNING_RAD_PER_S = 1e-3
+
+
+@dataclass(frozen=True)
+class Station:
+    """The diagram and handles on its parts (for experiments and tests)."""
+
+    diagram: Diagram
+    params: Params
+    arm_plant: ArmPlant | None  # None on the hardware build
+    controller: ArmController
+
+    def plant_context(self, root: Context) -> Context:
+        """The plant's context inside a context of the station's diagram."""
+        return self.arm_plant.plant.GetMyMutableContextFromRoot(root)
+
+    def controller_context(self, root: Context) -> Context:
+        """The controller's context inside a context of the station's diagram."""
+        return self.controller.GetMyMutableContextFromRoot(root)
+
+
+def build_station(
+    params: Params, *, meshcat: Meshcat | None = None, hardware: bool = False
+) -> Station:
+    """The station for ``params``; with ``meshcat``, drawn there as it runs."""
+    if hardware:
+        raise InputError(
+            "build_station(hardware=True) needs the CAN hardware interface, which is not part"
+            " of this version yet; use hardware=False"
+        )
+    station = params.station
+    radius0 = params.unit.radius_m
+    builder = DiagramBuilder()
+    arm_plant = add_arm_plant(builder, params=params, time_step_s=station.plant_time_step_s)
+    arm, plant = arm_plant.arm, arm_plant.plant
+    _check_time_step(arm_plant, params)
+    P = arm_plant.model_to_plant
+    to_model = builder.AddNamedSystem("to_model_order", MatrixGain(np.kron(np.eye(2), P.T)))
+    controller = builder.AddNamedSystem(
+        "controller",
+        ArmController(params=params, period_s=station.control_period_s, initial_radius_m=radius0),
+    )
+    screw = builder.AddNamedSystem(
+        "screw",
+        VariableDiameterScrew(
+            screw=ScrewMechanism.from_params(params),
+            initial_radius_m=radius0,
+            period_s=station.control_period_s,
+        ),
+    )
+    initial_payouts = controller.payouts_for(np.zeros(2 * arm.num_segments), radius_m=radius0)
+    drives = builder.AddNamedSystem(
+        "drives",
+        CableDrives(
+            model=CableDriveModel.from_params(params),
+            initial_payouts_m=initial_payouts,
+            period_s=station.control_period_s,
+        ),
+    )
+    cables = builder.AddNamedSystem(
+        "cables", CableActuation(arm=arm, damping_N_s_per_m=station.cable_damping_N_s_per_m)
+    )
+    springs = builder.AddNamedSystem("springs", SpringForces(arm=arm))
+    forces = builder.AddNamedSystem("applied_forces", Adder(2, arm.num_angles))
+    currents = builder.AddNamedSystem("currents", Multiplexer([arm.num_cables, 1]))
+    screw_current = builder.AddNamedSystem(
+        "screw_current", _ScrewCurrent(no_load_current_A=params.screw.motor.no_load_current_A)
+    )
+    end = builder.AddNamedSystem("end_position", _EndPosition(arm=arm))
+
+    state = plant.get_state_output_port()
+    builder.Connect(state, to_model.get_input_port())
+    for system in (cables, springs):
+        builder.Connect(state, system.plant_state)
+        builder.Connect(screw.radius, system.radius)
+    builder.Connect(drives.spool_payouts, cables.spool_payouts)
+    builder.Connect(cables.tensions, drives.tensions)
+    builder.Connect(cables.generalized_force, forces.get_input_port(0))
+    builder.Connect(springs.generalized_force, forces.get_input_port(1))
+    builder.Connect(forces.get_output_port(), plant.get_applied_generalized_force_input_port())
+    builder.Connect(controller.payout_targets, drives.payout_targets)
+    builder.Connect(controller.screw_motor_speed, screw.motor_speed_command)
+    builder.Connect(to_model.get_output_port(), controller.joint_state)
+    builder.Connect(screw.radius, controller.radius)
+    builder.Connect(controller.screw_motor_speed, screw_current.get_input_port())
+    builder.Connect(drives.motor_currents, currents.get_input_port(0))
+    builder.Connect(screw_current.get_output_port(), currents.get_input_port(1))
+    builder.Connect(to_model.get_output_port(), end.get_input_port())
+
+    builder.ExportInput(controller.segment_targets, "segment_targets")
+    builder.ExportInput(controller.radius_target, "radius_target")
+    builder.ExportOutput(to_model.get_output_port(), "joint_state_measured")
+    builder.ExportOutput(screw.radius, "radius_measured")
+    builder.ExportOutput(cables.tensions, "cable_tensions")
+    builder.ExportOutput(drives.spool_payouts, "spool_payouts_measured")
+    builder.ExportOutput(currents.get_output_port(), "motor_currents")
+    builder.ExportOutput(end.get_output_port(), "end_position")
+
+    if meshcat is not None:
+        from systems.visualization import add_visualization
+
+        add_visualization(
+            builder, arm_plant=arm_plant, params=params, meshcat=meshcat, radius=screw.radius
+        )
+    diagram = builder.Build()
+    diagram.set_name("vdscsm_station")
+    return Station(diagram=diagram, params=params, arm_plant=arm_plant, controller=controller)
+
+
+def _check_time_step(arm_plant: ArmPlant, params: Params) -> None:
+    step = params.station.plant_time_step_s
+    stable = stable_time_step_s(arm_plant=arm_plant, params=params)
+    if step > _STABILITY_MARGIN * stable:
+        raise InputError(
+            f"station.plant_time_step_s = {step:g} s is too long for this arm: its cable-held"
+            f" modes are stable up to {stable:.3g} s (at unit.radius_max_m, with"
+            " station.joint_damping_N_m_s_per_rad ="
+            f" {params.station.joint_damping_N_m_s_per_rad:g}); use at most"
+            f" {_STABILITY_MARGIN * stable:.3g} s or more joint damping"
+        )
+
+
+class _ScrewCurrent(LeafSystem):
+    """The screw motor's current: its no-load current while it turns (the model has no load
+    on the screw), else zero [A]."""
+
+    def __init__(self, *, no_load_current_A: float) -> None:
+        super().__init__()
+        self._current = no_load_current_A
+        self.DeclareVectorInputPort("motor_speed", 1)
+        self.DeclareVectorOutputPort("current", 1, self._Calc)
+
+    def _Calc(self, context: Context, output: BasicVector) -> None:
+        speed = self.get_input_port().Eval(context)[0]
+        turning = abs(speed) > _SCREW_TURNING_RAD_PER_S
+        output.SetAtIndex(0, float(np.sign(speed)) * self._current if turning else 0.0)
+
+
+class _EndPosition(LeafSystem):
+    """The end point p_AE from the measured joint angles (the model's forward kinematics)."""
+
+    def __init__(self, *, arm: Arm) -> None:
+        super().__init__()
+        self._arm = arm
+        self.DeclareVectorInputPort("joint_state", 2 * arm.num_angles)
+        self.DeclareVectorOutputPort("end_position", 3, self._Calc)
+
+    def _Calc(self, context: Context, output: BasicVector) -> None:
+        q = self.get_input_port().Eval(context)[: self._arm.num_angles]
+        output.SetFromVector(forward_kinematics(q_rad=q, arm=self._arm).p_AE[0])
