@@ -9,6 +9,8 @@ from pathlib import Path
 from typing import TextIO
 
 from analysis.decoupling import write_decoupling
+from analysis.diameter_change import write_diameter_change
+from analysis.load_tests import write_load_test, write_stiffness_measurement
 from analysis.output import StudyOutput
 from analysis.spring_energy import write_fig11
 from analysis.stiffness_studies import (
@@ -35,6 +37,9 @@ STUDIES: tuple[Study, ...] = (
     write_fig14,
     write_fig15,
     write_scaling_law,
+    write_load_test,
+    write_stiffness_measurement,
+    write_diameter_change,
 )
 
 

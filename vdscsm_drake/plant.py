@@ -1,6 +1,7 @@
 """The universal-joint chain as a Drake MultibodyPlant (the model's geometry, in Drake).
 
-World frame W = the arm frame A (X along the arm, Z up, gravity along -Z). Body B_k of
+World frame W = the arm frame A (X along the arm, Z up, standard gravity along -Z, as in
+``statics``). Body B_k of
 unit k has its origin at joint centre k and the orientation of the unit's hole frame H_k
 (z along the unit, x its pitch axis, y its yaw axis; see ``joint``). Joint k is a
 ``UniversalJoint`` between the parent's frame at joint centre k (the world's origin for
@@ -42,7 +43,7 @@ from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import cable_lengths_m
 from vdscsm_drake.kinematics import R_AH0
 from vdscsm_drake.params import Params
-from vdscsm_drake.statics import Loads, statics_terms
+from vdscsm_drake.statics import STANDARD_GRAVITY_M_PER_S2, Loads, statics_terms
 
 # The payload: a small sphere whose mass the context sets [m].
 _PAYLOAD_RADIUS_M = 0.01
@@ -89,6 +90,7 @@ def add_arm_plant(builder: DiagramBuilder, *, params: Params, time_step_s: float
     # Live output ports: the plant's state output is its state, so the cable and spring
     # forces are computed once per step (sampled ports add an update that invalidates them).
     plant.SetUseSampledOutputPorts(False)
+    plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -STANDARD_GRAVITY_M_PER_S2])
     pitch = arm.joint_pitch_m
     inertia = SpatialInertia.MakeFromCentralInertia(
         arm.unit_mass_kg,

@@ -185,3 +185,29 @@ def planar_bend(*, arm: Arm, theta_rad: float) -> np.ndarray:
     q = np.zeros(arm.num_angles)
     q[0::2] = theta_rad
     return q
+
+
+def directional_stiffness_held(
+    *,
+    arm: Arm,
+    q_rad: np.ndarray,
+    radius_m: float,
+    unstretched_lengths_m: np.ndarray,
+    loads: Loads,
+) -> np.ndarray:
+    """eq. (19) for an arm whose spools are held: directional end stiffness along X, Y, Z
+    (3,) [N/m] from K = -dQ/dq of ``statics_terms`` with elastic cables of unstretched
+    lengths u, so a taut cable stiffens with E A / u and a slack one not at all, with the
+    Hessian terms of its tensions, the springs and the loads. This is what an eq. (23)
+    measurement on a held arm sees at an equilibrium."""
+    terms = statics_terms(
+        q_rad=q_rad,
+        radius_m=radius_m,
+        arm=arm,
+        loads=loads,
+        unstretched_lengths_m=unstretched_lengths_m,
+    )
+    K = terms.stiffness_N_m_per_rad
+    J = geometric_jacobian(pose=terms.pose, arm=arm)
+    C = end_compliance(K_theta=0.5 * (K + np.swapaxes(K, 1, 2)), J_AE=J)
+    return directional_stiffness_N_per_m(compliance=C)[0]

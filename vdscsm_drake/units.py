@@ -1,3 +1,5 @@
 """Conversions used at the edges (CLI, plots); everything inside is SI."""
 
 M_TO_MM = 1e3  # millimetres per metre
+KG_TO_G = 1e3  # grams per kilogram
+A_TO_MA = 1e3  # milliamperes per ampere

@@ -1,0 +1,168 @@
+"""``vdscsm simulate | loadtest``: the Drake station on the command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from vdscsm_drake.cli.common import emit, fixed, radius_m
+from vdscsm_drake.errors import check_in_range
+from vdscsm_drake.params import Params
+from vdscsm_drake.units import A_TO_MA, M_TO_MM
+
+G_TO_KG = 1e-3
+
+
+def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
+    sub = commands.add_parser(
+        "simulate",
+        parents=[common],
+        help="simulate the station on the scenario (simulation.*) and print where it ends",
+    )
+    sub.add_argument(
+        "--duration", type=float, help="simulated time [s] (default: simulation.duration_s)"
+    )
+    sub.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="draw it live in Meshcat on localhost at real time (prints the URL)",
+    )
+    sub.add_argument("--html", type=Path, help="save a self-contained Meshcat replay here")
+    sub.add_argument("--csv", type=Path, help="save the logged outputs here (SI units)")
+    sub.set_defaults(run=run_simulate)
+
+    sub = commands.add_parser(
+        "loadtest",
+        parents=[common],
+        help="hang a mass at the horizontal arm, settle, and measure the eq. (23) stiffness",
+    )
+    sub.add_argument("--radius-mm", type=float, required=True, help="corner-block radius r [mm]")
+    sub.add_argument("--mass-g", type=float, required=True, help="mass hung at the end [g]")
+    sub.set_defaults(run=run_loadtest)
+
+
+def _progress(time_s: float, end_s: float) -> None:
+    """One line on standard error, redrawn in place on a terminal."""
+    text = f"simulating: {time_s:6.2f} / {end_s:.2f} s ({100 * time_s / end_s:3.0f} %)"
+    if sys.stderr.isatty():
+        print(f"\r{text}", end="\n" if time_s >= end_s - 1e-9 else "", file=sys.stderr, flush=True)
+    elif round(10 * time_s / end_s) != round(10 * (time_s - 0.1) / end_s) or time_s >= end_s - 1e-9:
+        print(text, file=sys.stderr, flush=True)
+
+
+def run_simulate(args: argparse.Namespace, params: Params) -> int:
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    from systems.simulation import run_scenario
+    from vdscsm_drake.atomic import atomic_path
+
+    if args.duration is not None:
+        check_in_range("--duration", args.duration, low=0.0, unit="s", low_open=True)
+    meshcat = Meshcat(MeshcatParams(host="localhost")) if args.meshcat else None
+    if meshcat is not None:
+        print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr, flush=True)
+    run = run_scenario(
+        params,
+        duration_s=args.duration,
+        meshcat=meshcat,
+        html_path=args.html,
+        realtime=args.meshcat,
+        progress=_progress,
+    )
+    if args.csv is not None:
+        log = run.log
+        n = log.joint_state.shape[1] // 2
+        header = (
+            ["time_s", "radius_m"]
+            + [f"q{i + 1}_rad" for i in range(n)]
+            + [f"v{i + 1}_rad_per_s" for i in range(n)]
+            + [f"tension_{i + 1}_N" for i in range(log.cable_tensions_N.shape[1])]
+            + [f"payout_{i + 1}_m" for i in range(log.spool_payouts_m.shape[1])]
+            + [f"current_{i + 1}_A" for i in range(log.motor_currents_A.shape[1])]
+            + ["end_x_m", "end_y_m", "end_z_m"]
+        )
+        table = np.column_stack(
+            [
+                log.time_s,
+                log.radius_m,
+                log.joint_state,
+                log.cable_tensions_N,
+                log.spool_payouts_m,
+                log.motor_currents_A,
+                log.end_position_m,
+            ]
+        )
+        with atomic_path(args.csv) as temporary:
+            np.savetxt(temporary, table, delimiter=",", header=",".join(header), comments="")
+    final = run.final
+    data = {
+        "duration_s": final.time_s,
+        "real_time_factor": run.real_time_factor,
+        "final": {
+            "q_rad": final.q_rad.tolist(),
+            "radius_m": final.radius_m,
+            "end_position_m": final.end_position_m.tolist(),
+            "cable_tensions_N": final.cable_tensions_N.tolist(),
+            "motor_currents_A": final.motor_currents_A.tolist(),
+        },
+        "html": None if args.html is None else str(args.html),
+        "csv": None if args.csv is None else str(args.csv),
+    }
+    lines = [
+        f"simulated {final.time_s:.2f} s in {run.wall_time_s:.2f} s (real-time factor"
+        f" {run.real_time_factor:.1f})",
+        f"end position [mm]: {fixed(final.end_position_m * M_TO_MM, 2)} at r ="
+        f" {final.radius_m * M_TO_MM:.2f} mm",
+        f"joint angles [deg]: {fixed(np.degrees(final.q_rad), 3)}",
+        f"cable tensions [N]: {fixed(final.cable_tensions_N, 2)}",
+        f"motor currents [mA] (cables, then screw): {fixed(final.motor_currents_A * A_TO_MA, 1)}",
+    ]
+    lines += [f"wrote {path}" for path in (args.html, args.csv) if path is not None]
+    emit(args, data, lines)
+    if meshcat is not None and sys.stdin.isatty():
+        input("The replay is in Meshcat; press Enter to quit. ")
+    return 0
+
+
+def run_loadtest(args: argparse.Namespace, params: Params) -> int:
+    from analysis.load_tests import run_load_case
+    from vdscsm_drake.arm import Arm
+
+    arm = Arm.from_params(params)
+    radius = radius_m(args.radius_mm, arm=arm, default_m=params.unit.radius_m)
+    check_in_range("--mass-g", args.mass_g, low=0.0, unit="g")
+    case = run_load_case(params=params, radius_m=radius, mass_kg=args.mass_g * G_TO_KG)
+    state = case.state
+    data = {
+        "radius_m": radius,
+        "mass_kg": case.mass_kg,
+        "settled": case.settled,
+        "settle_time_s": state.time_s,
+        "q_rad": state.q_rad.tolist(),
+        "end_position_m": state.end_position_m.tolist(),
+        "end_deflection_z_m": float(state.end_position_m[2]),
+        "cable_tensions_N": state.cable_tensions_N.tolist(),
+        "motor_currents_A": state.motor_currents_A.tolist(),
+        "peak_cable_motor_current_A": case.peak_current_A,
+        "simulated_stiffness_z_N_per_m": case.simulated_stiffness_z_N_per_m,
+        "model_stiffness_z_N_per_m": case.eq19_stiffness_z_N_per_m,
+        "eq20_stiffness_z_N_per_m": case.eq20_stiffness_z_N_per_m,
+    }
+    error = 100 * (case.simulated_stiffness_z_N_per_m / case.eq19_stiffness_z_N_per_m - 1)
+    lines = [
+        f"r = {radius * M_TO_MM:.1f} mm, {args.mass_g:g} g hung at the end: "
+        + (f"settled after {state.time_s:.1f} s" if case.settled else "DID NOT SETTLE"),
+        f"end deflection z: {state.end_position_m[2] * M_TO_MM:.2f} mm",
+        f"cable tensions [N]: {fixed(state.cable_tensions_N, 2)}",
+        f"motor currents [mA] (cables, then screw): {fixed(state.motor_currents_A * A_TO_MA, 1)};"
+        f" peak during the run {case.peak_current_A * A_TO_MA:.0f} mA",
+        f"end stiffness along Z: simulated K_p (eq. 23, dF/dz held) "
+        f"{case.simulated_stiffness_z_N_per_m:.2f} N/m; model eq. (19)"
+        f" {case.eq19_stiffness_z_N_per_m:.2f} N/m ({error:+.2f} %); eq. (20)"
+        f" {case.eq20_stiffness_z_N_per_m:.2f} N/m",
+    ]
+    emit(args, data, lines)
+    return 0 if case.settled else 1
