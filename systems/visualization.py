@@ -72,6 +72,22 @@ def add_visualization(
     return visualizer
 
 
+def hole_points_W(
+    *, arm: Arm, poses: list[RigidTransform], unit_body_indices: list[int], radius_m: float
+) -> np.ndarray:
+    """Every cable hole in W, (2m + 1, 3m, 3): hole plane k = 0 (box exit) ... 2m, cable
+    order, from the plant's body poses (indexed by body index)."""
+    r_c = float(arm.hole_radius_m(radius_m=radius_m))
+    beta = arm.cable_hole_angles_rad.reshape(-1)  # cable order (3m,)
+    holes_H = np.stack(
+        [r_c * np.cos(beta), r_c * np.sin(beta), np.zeros_like(beta), np.ones_like(beta)]
+    )
+    X_WH0 = RigidTransform(RotationMatrix(R_AH0), [-arm.d_a_m, 0.0, 0.0])
+    X_BH = RigidTransform([0.0, 0.0, arm.d_b_m])
+    planes = [X_WH0] + [poses[i] @ X_BH for i in unit_body_indices]
+    return np.stack([(X_WH.GetAsMatrix34() @ holes_H).T for X_WH in planes])
+
+
 class ArmDrawing(LeafSystem):
     """Corner blocks at radius r and cable spans, drawn in Meshcat at every publish."""
 
@@ -106,20 +122,6 @@ class ArmDrawing(LeafSystem):
         """The plant's body indices of units 1 ... 2m (set once, by ``add_visualization``)."""
         self._body_indices = indices
 
-    def hole_points_W(self, *, poses: list[RigidTransform], radius_m: float) -> np.ndarray:
-        """Every cable hole in W, (2m + 1, 3m, 3): hole plane k = 0 (box exit) ... 2m."""
-        arm = self._arm
-        r_c = float(arm.hole_radius_m(radius_m=radius_m))
-        beta = arm.cable_hole_angles_rad.reshape(-1)  # cable order (3m,)
-        holes = np.stack([r_c * np.cos(beta), r_c * np.sin(beta), np.zeros_like(beta)], axis=1)
-        X_WH0 = RigidTransform(RotationMatrix(R_AH0), [-arm.d_a_m, 0.0, 0.0])
-        planes = [X_WH0] + [
-            poses[i] @ RigidTransform([0.0, 0.0, arm.d_b_m]) for i in self._body_indices
-        ]
-        return np.stack(
-            [(X.GetAsMatrix34() @ np.vstack([holes.T, np.ones(len(beta))])).T for X in planes]
-        )
-
     def _Draw(self, context: Context) -> None:
         arm, meshcat, time = self._arm, self._meshcat, context.get_time()
         poses = self.body_poses.Eval(context)
@@ -132,7 +134,9 @@ class ArmDrawing(LeafSystem):
                     [radius * np.cos(angle), radius * np.sin(angle), 0.0],
                 )
                 meshcat.SetTransform(self._block_path(unit, corner), X_WP @ X_PB, time)
-        points = self.hole_points_W(poses=poses, radius_m=radius)
+        points = hole_points_W(
+            arm=arm, poses=poses, unit_body_indices=self._body_indices, radius_m=radius
+        )
         for cable in range(arm.num_cables):
             for joint in range(self._joints_crossed(cable)):
                 start, end = points[joint, cable], points[joint + 1, cable]

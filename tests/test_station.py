@@ -1,0 +1,172 @@
+"""The LeafSystems and the simulated station: physics and contracts."""
+
+import base64
+import re
+
+import numpy as np
+import pytest
+from pydrake.geometry import Meshcat, MeshcatParams
+from pydrake.systems.analysis import Simulator
+
+from analysis.load_tests import STIFFNESS_MASS_KG, STIFFNESS_RADII_M, run_load_case
+from systems.cable_actuation import CableActuation
+from systems.screw import VariableDiameterScrew
+from systems.simulation import StationSimulation, run_scenario
+from vdscsm_drake.cables import cable_kinematics, straight_cable_lengths_m
+from vdscsm_drake.drive import CableDriveModel
+from vdscsm_drake.params import load_params
+from vdscsm_drake.screw import ScrewMechanism
+
+
+@pytest.fixture(scope="module")
+def stiffness_cases():
+    """The eq. (23) cases: 200 g at r = 30, 40, 50 mm, settled and measured."""
+    params = load_params()
+    return [
+        run_load_case(params=params, radius_m=r, mass_kg=STIFFNESS_MASS_KG)
+        for r in STIFFNESS_RADII_M
+    ]
+
+
+def test_settled_simulation_agrees_with_forward_statics(stiffness_cases) -> None:
+    """The settled plant is the model's equilibrium for the spools' actual pay-outs."""
+    for case in stiffness_cases:
+        assert case.settled
+        assert case.statics.converged[0] and case.statics.stable[0]
+        np.testing.assert_allclose(case.state.q_rad, case.statics.q_rad[0], atol=1e-4)
+        tensions = case.statics.cable_tensions_N[0]
+        np.testing.assert_allclose(
+            case.state.cable_tensions_N, tensions, rtol=0.01, atol=0.01 * tensions.max()
+        )
+        # The controller held each segment's mean bend at zero (the horizontal arm).
+        q = case.state.q_rad.reshape(-1, 2, 2)  # (segment, joint, angle)
+        np.testing.assert_allclose(q.mean(axis=1), 0.0, atol=1e-6)
+
+
+def test_simulated_stiffness_matches_eq19_within_5_percent(stiffness_cases) -> None:
+    for case in stiffness_cases:
+        ratio = case.simulated_stiffness_z_N_per_m / case.eq19_stiffness_z_N_per_m
+        assert abs(ratio - 1.0) < 0.05, (case.radius_m, ratio)
+        # The held drives are compliant, so the simulation is a little softer, never stiffer.
+        assert ratio < 1.0
+    # Stiffness grows with the radius (Section IV).
+    stiffness = [case.simulated_stiffness_z_N_per_m for case in stiffness_cases]
+    assert stiffness == sorted(stiffness)
+
+
+def test_a_slack_cable_carries_no_tension_and_a_taut_one_is_elastic(arm) -> None:
+    system = CableActuation(arm=arm)
+    context = system.CreateDefaultContext()
+    radius = 0.04
+    q = np.zeros(arm.num_angles)
+    q[0] = 0.1  # bend joint 1: some cables lengthen, the opposite ones shorten
+    system.plant_state.FixValue(context, np.concatenate([q, np.zeros(arm.num_angles)]))
+    system.radius.FixValue(context, [radius])
+    lengths = cable_kinematics(q_rad=q, radius_m=radius, arm=arm).cable_lengths_m[0]
+    payouts = lengths - straight_cable_lengths_m(arm=arm) - 1e-4  # 0.1 mm stretch each
+    payouts[0] += 2e-3  # cable 1 released by 2 mm: slack
+    system.spool_payouts.FixValue(context, payouts)
+    tensions = system.tensions.Eval(context)
+    assert tensions[0] == 0.0
+    unstretched = straight_cable_lengths_m(arm=arm) + payouts
+    expected = arm.cable_axial_rigidity_N / unstretched[1:] * (lengths[1:] - unstretched[1:])
+    np.testing.assert_allclose(tensions[1:], expected, rtol=1e-12)
+    # The generalized force is -J_Lc^T T (in the plant's order, here with q' = q at joint 1
+    # and the generalized force checked through the slack cable having no part in it).
+    system.spool_payouts.FixValue(context, np.where(np.arange(arm.num_cables) == 0, payouts, 1.0))
+    assert np.all(system.tensions.Eval(context)[1:] == 0.0)
+    np.testing.assert_array_equal(system.generalized_force.Eval(context), 0.0)
+
+
+@pytest.mark.parametrize("direction", [1.0, -1.0])
+def test_the_screw_stops_at_the_ends_of_its_range(params, direction) -> None:
+    screw = ScrewMechanism.from_params(params)
+    system = VariableDiameterScrew(screw=screw, initial_radius_m=0.045, period_s=0.01)
+    context = system.CreateDefaultContext()
+    system.motor_speed_command.FixValue(context, [direction * 1e4])  # far beyond the range
+    simulator = Simulator(system, context)
+    simulator.AdvanceTo(60.0)
+    end = params.unit.radius_max_m if direction > 0 else params.unit.radius_min_m
+    assert system.radius.Eval(context)[0] == pytest.approx(end, abs=1e-12)
+    assert system.radius_rate.Eval(context)[0] == 0.0
+    h_end = screw.unit.h_min_m if direction > 0 else screw.unit.h_max_m
+    assert system.h.Eval(context)[0] == pytest.approx(h_end, abs=1e-12)
+
+
+def test_the_screw_follows_its_command_inside_the_range(params) -> None:
+    screw = ScrewMechanism.from_params(params)
+    system = VariableDiameterScrew(screw=screw, initial_radius_m=0.04, period_s=0.01)
+    context = system.CreateDefaultContext()
+    motor_speed = 100.0  # rad/s
+    system.motor_speed_command.FixValue(context, [motor_speed])
+    Simulator(system, context).AdvanceTo(1.0)
+    rod_angle = (
+        screw.rod_angle_rad(h_m=screw.unit.h_m(radius_m=0.04))
+        + motor_speed / screw.motor_gear_ratio
+    )
+    np.testing.assert_allclose(
+        system.h.Eval(context)[0], screw.h_m(rod_angle_rad=rod_angle), rtol=1e-12
+    )
+
+
+def test_a_damped_arm_held_by_its_drives_comes_to_rest(params) -> None:
+    simulation = StationSimulation(params)
+    simulation.hold(True)
+    plant = simulation.station.arm_plant.plant
+    plant.SetVelocities(simulation.station.plant_context(simulation.context), np.full(8, 0.5))
+    simulation.advance(0.2)
+    moving = np.abs(simulation.snapshot().v_rad_per_s).max()
+    assert moving > 1e-3
+    assert simulation.settle(timeout_s=5.0, speed_tolerance_rad_per_s=1e-6)
+
+
+def test_drive_holds_a_tension_with_its_rated_current_ratio(params) -> None:
+    drive = CableDriveModel.from_params(params)
+    tension = np.array([0.0, 20.0, 60.0])
+    angle, speed = np.zeros(3), np.zeros(3)
+    for _ in range(2000):  # backward Euler at 10 ms: stable and settled
+        step = drive.step(
+            angle_rad=angle,
+            speed_rad_per_s=speed,
+            target_angle_rad=np.zeros(3),
+            tension_N=tension,
+            period_s=0.01,
+        )
+        angle, speed = step.angle_rad, step.speed_rad_per_s
+    np.testing.assert_allclose(
+        step.current_A, tension * drive.spool_radius_m / drive.torque_per_amp_N_m_per_A, rtol=1e-9
+    )
+    np.testing.assert_allclose(
+        angle, -tension * drive.spool_radius_m / drive.stiffness_N_m_per_rad, rtol=1e-9
+    )
+
+
+def test_drive_current_limit_lets_a_large_tension_pull_cable_out(params) -> None:
+    drive = CableDriveModel.from_params(params)
+    limit_tension = drive.torque_per_amp_N_m_per_A * drive.current_limit_A / drive.spool_radius_m
+    step = drive.step(
+        angle_rad=np.zeros(1),
+        speed_rad_per_s=np.zeros(1),
+        target_angle_rad=np.zeros(1),
+        tension_N=np.array([2.0 * limit_tension]),
+        period_s=0.01,
+    )
+    assert step.current_A[0] == pytest.approx(drive.current_limit_A)
+    assert step.speed_rad_per_s[0] < 0.0  # reeling out
+
+
+def test_meshcat_on_localhost_records_a_replay(params, tmp_path) -> None:
+    meshcat = Meshcat(MeshcatParams(host="localhost"))
+    assert "localhost" in meshcat.web_url()
+    html = tmp_path / "replay.html"
+    run = run_scenario(params, duration_s=0.2, meshcat=meshcat, html_path=html)
+    text = html.read_text()
+    assert text.startswith("<!DOCTYPE html>")
+    # The replay's commands are embedded as base64 msgpack; the animation must move the
+    # cables and corner blocks, not only the plant's bodies.
+    commands = [base64.b64decode(b) for b in re.findall(r"base64,([A-Za-z0-9+/=]+)\"", text)]
+    animation = b"".join(c for c in commands if b"set_animation" in c)
+    assert b"/vdscsm/cables/cable_1_1/joint_1" in animation and b".scale" in animation
+    assert b"/vdscsm/corner_blocks/unit_1/block_1" in animation
+    assert run.final.time_s == pytest.approx(0.2)
+    assert not list(tmp_path.glob(".*.tmp"))  # written atomically
