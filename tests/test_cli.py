@@ -165,6 +165,9 @@ def test_reproduce_writes_every_figure_and_the_report(capsys, tmp_path) -> None:
         "fig14",
         "fig15",
         "scaling_law",
+        "load_test",
+        "stiffness_measurement",
+        "diameter_change",
     }
     for figure in data["figures"]:
         for key in ("csv", "png"):
@@ -250,3 +253,32 @@ def test_bad_statics_and_stiffness_input(capsys, argv: list[str], message: str) 
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
+
+
+def test_loadtest_reports_simulated_and_model_stiffness(capsys) -> None:
+    code, data, _ = run(capsys, "loadtest", "--radius-mm", "40", "--mass-g", "200", "--json")
+    assert code == 0 and data["settled"]
+    simulated, model = data["simulated_stiffness_z_N_per_m"], data["model_stiffness_z_N_per_m"]
+    assert abs(simulated / model - 1.0) < 0.05
+    assert data["end_deflection_z_m"] < 0.0  # it sags under the load
+    assert len(data["cable_tensions_N"]) == 6 and len(data["motor_currents_A"]) == 7
+
+
+def test_loadtest_rejects_a_radius_outside_the_range(capsys) -> None:
+    code = main(["loadtest", "--radius-mm", "80", "--mass-g", "200"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1 and "--radius-mm = 80 mm" in err and "[29.6, 60] mm" in err
+
+
+def test_simulate_writes_the_log_and_the_replay(capsys, tmp_path) -> None:
+    csv, html = tmp_path / "run.csv", tmp_path / "run.html"
+    code, data, err = run(
+        capsys, "simulate", "--duration", "0.3", "--csv", str(csv), "--html", str(html), "--json"
+    )
+    assert code == 0
+    assert data["duration_s"] == pytest.approx(0.3)
+    assert "simulating:" in err  # progress
+    table = np.loadtxt(csv, delimiter=",", skiprows=1)
+    assert table.shape[0] == 31  # every 10 ms, both ends
+    assert html.stat().st_size > 100_000
