@@ -16,12 +16,12 @@ import sys
 import time
 from pathlib import Path
 
-from benchmarks import kinematics, statics
+from benchmarks import kinematics, statics, station
 from benchmarks.timing import machine
 from vdscsm_drake.atomic import write_text_atomic
 from vdscsm_drake.memory import keep_freed_memory
 
-SUITES = {"kinematics": kinematics.run, "statics": statics.run}
+SUITES = {"kinematics": kinematics.run, "statics": statics.run, "station": station.run}
 
 
 def main(argv: list[str] | None = None) -> int:

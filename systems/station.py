@@ -31,7 +31,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.geometry import Meshcat
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, MatrixGain, Multiplexer
 
@@ -40,10 +42,8 @@ from systems.controller import ArmController
 from systems.drives import CableDrives
 from systems.screw import VariableDiameterScrew
 from systems.spring_forces import SpringForces
-from vdscsm_drake.arm import Arm
 from vdscsm_drake.drive import CableDriveModel
 from vdscsm_drake.errors import InputError
-from vdscsm_drake.kinematics import forward_kinematics
 from vdscsm_drake.params import Params
 from vdscsm_drake.plant import ArmPlant, add_arm_plant, stable_time_step_s
 from vdscsm_drake.screw import ScrewMechanism
@@ -130,7 +130,7 @@ def build_station(
     screw_current = builder.AddNamedSystem(
         "screw_current", _ScrewCurrent(no_load_current_A=params.screw.motor.no_load_current_A)
     )
-    end = builder.AddNamedSystem("end_position", _EndPosition(arm=arm))
+    end = builder.AddNamedSystem("end_position", _EndPosition(arm_plant=arm_plant))
 
     state = plant.get_state_output_port()
     builder.Connect(state, to_model.get_input_port())
@@ -149,7 +149,7 @@ def build_station(
     builder.Connect(controller.screw_motor_speed, screw_current.get_input_port())
     builder.Connect(drives.motor_currents, currents.get_input_port(0))
     builder.Connect(screw_current.get_output_port(), currents.get_input_port(1))
-    builder.Connect(to_model.get_output_port(), end.get_input_port())
+    builder.Connect(plant.get_body_poses_output_port(), end.get_input_port())
 
     builder.ExportInput(controller.segment_targets, "segment_targets")
     builder.ExportInput(controller.radius_target, "radius_target")
@@ -201,14 +201,17 @@ class _ScrewCurrent(LeafSystem):
 
 
 class _EndPosition(LeafSystem):
-    """The end point p_AE from the measured joint angles (the model's forward kinematics)."""
+    """The end point p_WE from the plant's body poses: the last unit's pose applied to the
+    end frame's offset (what the model's eq. (8)-(10) gives, checked in the tests)."""
 
-    def __init__(self, *, arm: Arm) -> None:
+    def __init__(self, *, arm_plant: ArmPlant) -> None:
         super().__init__()
-        self._arm = arm
-        self.DeclareVectorInputPort("joint_state", 2 * arm.num_angles)
+        end = arm_plant.end_frame()
+        self._body_index = int(end.body().index())
+        self._p_BE = end.GetFixedPoseInBodyFrame().translation()
+        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareVectorOutputPort("end_position", 3, self._Calc)
 
     def _Calc(self, context: Context, output: BasicVector) -> None:
-        q = self.get_input_port().Eval(context)[: self._arm.num_angles]
-        output.SetFromVector(forward_kinematics(q_rad=q, arm=self._arm).p_AE[0])
+        X_WB = self.get_input_port().Eval(context)[self._body_index]
+        output.SetFromVector(X_WB.multiply(self._p_BE))

@@ -23,7 +23,11 @@ def test_quick_benchmarks_write_json_with_every_figure(tmp_path) -> None:
     assert report["machine"]["versions"]["drake"]
     assert len(report["suites"]["kinematics"]) == 10
     assert len(report["suites"]["statics"]) == 6
-    figures = report["suites"]["kinematics"] + report["suites"]["statics"]
+    assert len(report["suites"]["station"]) == 2
+    assert all(f["profile"] for f in report["suites"]["station"])
+    figures = (
+        report["suites"]["kinematics"] + report["suites"]["statics"] + report["suites"]["station"]
+    )
     for figure in figures:
         assert figure["median"] > 0 and figure["unit"]
         assert figure["target_met"] is None  # quick runs judge nothing

@@ -93,3 +93,18 @@ def test_stable_time_step_needs_damping_and_is_checked() -> None:
 def test_control_period_must_be_a_whole_number_of_plant_steps() -> None:
     with pytest.raises(InputError, match="whole multiple"):
         load_params(overrides=["station: {plant_time_step_s: 0.004, control_period_s: 0.01}"])
+
+
+def test_station_end_position_is_the_model_end_point(params, rng) -> None:
+    station = build_station(params)
+    context = station.diagram.CreateDefaultContext()
+    arm_plant = station.arm_plant
+    q = random_angles(arm_plant.arm, rng, 1)[0]
+    arm_plant.plant.SetPositions(station.plant_context(context), arm_plant.plant_positions(q))
+    np.testing.assert_allclose(
+        station.diagram.GetOutputPort("end_position").Eval(context),
+        forward_kinematics(q_rad=q, arm=arm_plant.arm).p_AE[0],
+        atol=1e-12,
+    )
+    state = station.diagram.GetOutputPort("joint_state_measured").Eval(context)
+    np.testing.assert_allclose(state[: arm_plant.arm.num_angles], q, atol=1e-15)

@@ -1,0 +1,83 @@
+"""Real-time factor of the simulated station holding a load (the Drake-plant issue).
+
+Each run builds the default station (not timed), hangs ``station.payload_kg`` at the end
+of the straight arm and simulates 2 s while the controller holds it horizontal: the drop,
+the swing and the settling. m = 2 at the default radius has the target (RTF >= 20); m = 6
+is measured at the largest radius, where the prototype's springs still hold a six-segment
+arm horizontal (at 40 mm its S-shaped bends fold). One more run under cProfile gives the
+profile: the functions that take the most time, as shares of the run.
+"""
+
+from __future__ import annotations
+
+import cProfile
+import pstats
+import time
+
+import numpy as np
+
+from benchmarks.timing import figure
+from systems.simulation import StationSimulation
+from vdscsm_drake.params import load_params
+
+SIMULATED_S = 2.0
+
+
+def run(*, quick: bool) -> list[dict]:
+    repeats = 1 if quick else 7
+    duration = 0.2 if quick else SIMULATED_S
+    results = []
+    for segments, radius, target in ((2, None, True), (6, 0.06, False)):
+        overrides = [f"chain: {{num_segments: {segments}}}"]
+        if radius is not None:
+            overrides.append(f"unit: {{radius_m: {radius}}}")
+        params = load_params(overrides=overrides)
+        factors = []
+        for _ in range(repeats):
+            simulation = StationSimulation(params)
+            started = time.perf_counter()
+            simulation.advance(duration)
+            factors.append(duration / (time.perf_counter() - started))
+        stats = {
+            "median": float(np.median(factors)),
+            "min": float(np.min(factors)),
+            "max": float(np.max(factors)),
+            "runs": repeats,
+        }
+        name = (
+            f"station real-time factor, m={segments}, r={params.unit.radius_m * 1e3:.0f} mm,"
+            f" {params.station.payload_kg * 1e3:.0f} g, {duration:g} s"
+        )
+        results.append(
+            figure(
+                name,
+                "x real time",
+                stats,
+                target=">= 20 (m = 2)" if target else None,
+                met=stats["median"] >= 20 if target and not quick else None,
+                plant_time_step_s=params.station.plant_time_step_s,
+                control_period_s=params.station.control_period_s,
+                profile=_profile(params, duration),
+            )
+        )
+    return results
+
+
+def _profile(params, duration: float, top: int = 8) -> list[dict]:
+    """The ``top`` functions by own time in one run, with their share and call counts."""
+    simulation = StationSimulation(params)
+    profiler = cProfile.Profile()
+    profiler.enable()
+    simulation.advance(duration)
+    profiler.disable()
+    stats = pstats.Stats(profiler)
+    total = sum(entry[2] for entry in stats.stats.values())  # own time of every function
+    rows = sorted(stats.stats.items(), key=lambda item: item[1][2], reverse=True)[:top]
+    return [
+        {
+            "function": f"{func[0].split('/')[-1]}:{func[1]}({func[2]})",
+            "calls": int(entry[1]),
+            "own_time_share": entry[2] / total,
+        }
+        for func, entry in rows
+    ]
