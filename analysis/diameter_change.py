@@ -49,7 +49,7 @@ def run_diameter_change(*, params: Params) -> DiameterChange:
     rod_turns_per_s = (
         params.screw.motor.rated_speed_rad_per_s / screw.motor_gear_ratio / (2 * np.pi)
     )
-    simulation.advance(float(turns / rod_turns_per_s) + SETTLE_AFTER_S)
+    simulation.advance(duration_s=float(turns / rod_turns_per_s) + SETTLE_AFTER_S)
     log = simulation.log()
     near = (log.time_s >= command_time) & (abs(log.radius_m - END_RADIUS_M) < 1e-4)
     return DiameterChange(
@@ -109,12 +109,16 @@ def write_diameter_change(*, params: Params, out_dir: Path) -> StudyOutput:
         csv_path=csv_path,
         png_path=png_path,
         summary=(
-            f"The radius reached {END_RADIUS_M * M_TO_MM:.0f} mm"
-            f" {run.reached_time_s - run.command_time_s:.2f} s after the command. End z"
+            (
+                f"The radius reached {END_RADIUS_M * M_TO_MM:.0f} mm"
+                f" {run.reached_time_s - run.command_time_s:.2f} s after the command."
+                if np.isfinite(run.reached_time_s)
+                else f"The radius did NOT reach {END_RADIUS_M * M_TO_MM:.0f} mm."
+            )
+            + " End z"
             f" {log.end_position_m[before][-1, 2] * M_TO_MM:.1f} ->"
             f" {log.end_position_m[-1, 2] * M_TO_MM:.1f} mm,"
             f" largest tension {log.cable_tensions_N[before][-1].max():.1f} ->"
-            f" {log.cable_tensions_N[-1].max():.1f} N: the larger radius holds the load with"
-            " less tension and less sag."
+            f" {log.cable_tensions_N[-1].max():.1f} N."
         ),
     )

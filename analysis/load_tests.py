@@ -5,9 +5,10 @@ controller hold it (segment bends at zero) until it settles. Then it measures th
 stiffness as eq. (23) does, K_p = dF / dz: the controller holds the spools where they are
 (``StationSimulation.hold``), the hung mass changes by +-``delta_mass_kg`` and the arm
 settles each time; K_p = 2 delta_m g / (z(-delta) - z(+delta)), a central difference at
-the loaded state. The model's stiffness at the same state is eq. (19) of the held arm
-(``stiffness.directional_stiffness_held``: taut cables at E A / u, the Hessian terms of
-the settled tensions, the springs and gravity) and, for comparison, the paper's eq. (20).
+the loaded state (one-sided below ``delta_mass_kg``). The model's stiffness at the same
+state is eq. (19) of the held arm (``stiffness.directional_stiffness_held``: taut cables
+at E A / u, the Hessian terms of the settled tensions, the springs and gravity) and, for
+comparison, the paper's eq. (20).
 The held drives are position loops of finite stiffness, so the simulated K_p includes
 their compliance (about 1 % of the cables').
 
@@ -56,7 +57,7 @@ class LoadCase:
     settled: bool  # the controlled arm and every held measurement settled
     log: Log  # from the start until the controlled arm settled
     state: Snapshot  # settled, loaded, controlled
-    peak_current_A: float  # the largest cable-motor current of the whole run
+    peak_current_A: float  # the largest cable-motor current until the arm settled
     simulated_stiffness_z_N_per_m: float  # eq. (23), dF/dz of the held arm
     eq19_stiffness_z_N_per_m: float  # eq. (19) of the held arm at the settled state
     eq20_stiffness_z_N_per_m: float
@@ -82,13 +83,15 @@ def run_load_case(
     settled = simulation.settle(timeout_s=CONTROLLED_SETTLE_S)
     state = simulation.snapshot()
     log = simulation.log()
-    simulation.hold(True)
+    simulation.hold(holding=True)
+    # Central about mass_kg, one-sided where mass_kg < delta_mass_kg (no negative mass).
+    masses = (mass_kg + delta_mass_kg, max(mass_kg - delta_mass_kg, 0.0))
     heights = []
-    for mass in (mass_kg + delta_mass_kg, mass_kg - delta_mass_kg):
-        simulation.set_payload_mass(mass)
+    for mass in masses:
+        simulation.set_payload_mass(mass_kg=mass)
         settled &= simulation.settle(timeout_s=HELD_SETTLE_S)
         heights.append(simulation.snapshot().end_position_m[2])
-    simulated = 2.0 * delta_mass_kg * STANDARD_GRAVITY_M_PER_S2 / (heights[1] - heights[0])
+    simulated = (masses[0] - masses[1]) * STANDARD_GRAVITY_M_PER_S2 / (heights[1] - heights[0])
     loads = Loads.with_hanging_mass(mass_kg=mass_kg)
     unstretched = unstretched_lengths_from_payout_m(payout_m=state.spool_payouts_m, arm=arm)
     held = directional_stiffness_held(
@@ -104,7 +107,6 @@ def run_load_case(
         radius_m=radius_m,
         unstretched_lengths_m=unstretched,
         loads=loads,
-        q_initial_rad=state.q_rad,
     )
     return LoadCase(
         radius_m=radius_m,
@@ -126,8 +128,8 @@ def paper_protocol(*, params: Params, radius_m: float, mass_kg: float) -> float:
     simulation = StationSimulation(case_params(params, radius_m=radius_m, mass_kg=0.0))
     simulation.settle(timeout_s=CONTROLLED_SETTLE_S)
     unloaded = simulation.snapshot().end_position_m[2]
-    simulation.hold(True)
-    simulation.set_payload_mass(mass_kg)
+    simulation.hold(holding=True)
+    simulation.set_payload_mass(mass_kg=mass_kg)
     simulation.settle(timeout_s=HELD_SETTLE_S)
     loaded = simulation.snapshot().end_position_m[2]
     return float(mass_kg * STANDARD_GRAVITY_M_PER_S2 / (unloaded - loaded))
@@ -179,6 +181,7 @@ def write_load_test(*, params: Params, out_dir: Path) -> StudyOutput:
     png_path = save_png(figure, out_dir / f"{stem}.png")
     light, heavy = cases[0], cases[-1]
     ratio = heavy.state.motor_currents_A[:-1].max() / light.state.motor_currents_A[:-1].max()
+    peak_ratio = heavy.peak_current_A / light.peak_current_A
     paper_ratio = PAPER_PEAK_CURRENTS_A[1] / PAPER_PEAK_CURRENTS_A[0]
     described = "; ".join(
         f"r = {c.radius_m * M_TO_MM:.0f} mm, {c.mass_kg * KG_TO_G:.0f} g: end z"
@@ -194,8 +197,8 @@ def write_load_test(*, params: Params, out_dir: Path) -> StudyOutput:
         csv_path=csv_path,
         png_path=png_path,
         summary=(
-            f"{described}. Settled current ratio heaviest/lightest {ratio:.2f} (the paper's peak"
-            f" currents 109 -> 175 mA: {paper_ratio:.2f})."
+            f"{described}. Current ratio heaviest/lightest: settled {ratio:.2f}, peak"
+            f" {peak_ratio:.2f} (the paper's peak currents 109 -> 175 mA: {paper_ratio:.2f})."
         ),
     )
 

@@ -49,6 +49,10 @@ def main(argv: list[str] | None = None) -> int:
         report["suites"][name] = SUITES[name](quick=args.quick)
     write_text_atomic(args.out, json.dumps(report, indent=2) + "\n")
     print(format_table(report))
+    print(
+        f"calibration: {report['machine']['calibration_us']:.1f} us for 100 small numpy"
+        " operations (divide by it to compare runs)"
+    )
     print(f"saved {args.out}", file=sys.stderr)
     return 0
 

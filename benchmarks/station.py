@@ -2,10 +2,13 @@
 
 Each run builds the default station (not timed), hangs ``station.payload_kg`` at the end
 of the straight arm and simulates 2 s while the controller holds it horizontal: the drop,
-the swing and the settling. m = 2 at the default radius has the target (RTF >= 20); m = 6
-is measured at the largest radius, where the prototype's springs still hold a six-segment
-arm horizontal (at 40 mm its S-shaped bends fold). One more run under cProfile gives the
-profile: the functions that take the most time, as shares of the run.
+the swing and the settling. m = 2 at the default radius has the target (RTF >= 20); the
+same with a 10 ms plant step shows the trade of accuracy for speed; m = 6 is measured at
+the largest radius, where the prototype's springs still hold a six-segment arm
+horizontal (at 40 mm its S-shaped bends fold). Besides the wall-clock RTF, the RTF in the
+process's CPU time is saved: on a shared VM it leaves out the time the machine ran other
+work. One more run under cProfile gives the profile: the functions that take the most
+time, as shares of the run.
 """
 
 from __future__ import annotations
@@ -27,17 +30,20 @@ def run(*, quick: bool) -> list[dict]:
     repeats = 1 if quick else 7
     duration = 0.2 if quick else SIMULATED_S
     results = []
-    for segments, radius, target in ((2, None, True), (6, 0.06, False)):
-        overrides = [f"chain: {{num_segments: {segments}}}"]
-        if radius is not None:
-            overrides.append(f"unit: {{radius_m: {radius}}}")
+    cases = (
+        ([], True),
+        (["station: {plant_time_step_s: 0.01}"], False),
+        (["chain: {num_segments: 6}", "unit: {radius_m: 0.06}"], False),
+    )
+    for overrides, target in cases:
         params = load_params(overrides=overrides)
-        factors = []
+        factors, cpu_factors = [], []
         for _ in range(repeats):
             simulation = StationSimulation(params)
-            started = time.perf_counter()
-            simulation.advance(duration)
+            started, started_cpu = time.perf_counter(), time.process_time()
+            simulation.advance(duration_s=duration)
             factors.append(duration / (time.perf_counter() - started))
+            cpu_factors.append(duration / (time.process_time() - started_cpu))
         stats = {
             "median": float(np.median(factors)),
             "min": float(np.min(factors)),
@@ -45,8 +51,9 @@ def run(*, quick: bool) -> list[dict]:
             "runs": repeats,
         }
         name = (
-            f"station real-time factor, m={segments}, r={params.unit.radius_m * 1e3:.0f} mm,"
-            f" {params.station.payload_kg * 1e3:.0f} g, {duration:g} s"
+            f"station real-time factor, m={params.chain.num_segments},"
+            f" r={params.unit.radius_m * 1e3:.0f} mm, {params.station.payload_kg * 1e3:.0f} g,"
+            f" plant step {params.station.plant_time_step_s * 1e3:g} ms, {duration:g} s"
         )
         results.append(
             figure(
@@ -57,6 +64,7 @@ def run(*, quick: bool) -> list[dict]:
                 met=stats["median"] >= 20 if target and not quick else None,
                 plant_time_step_s=params.station.plant_time_step_s,
                 control_period_s=params.station.control_period_s,
+                cpu_time_real_time_factor_median=float(np.median(cpu_factors)),
                 profile=_profile(params, duration),
             )
         )
@@ -68,7 +76,7 @@ def _profile(params, duration: float, top: int = 8) -> list[dict]:
     simulation = StationSimulation(params)
     profiler = cProfile.Profile()
     profiler.enable()
-    simulation.advance(duration)
+    simulation.advance(duration_s=duration)
     profiler.disable()
     stats = pstats.Stats(profiler)
     total = sum(entry[2] for entry in stats.stats.values())  # own time of every function

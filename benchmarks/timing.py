@@ -58,6 +58,21 @@ def figure(
     return {"name": name, "unit": unit, **stats, "target": target, "target_met": met, **extra}
 
 
+def calibration_us() -> float:
+    """The median time of a fixed workload of 100 numpy operations on small arrays [us]:
+    this VM's speed drifts, so figures from two runs compare after dividing by it."""
+    a, b = np.linspace(0.0, 1.0, 24).reshape(4, 6), np.linspace(1.0, 2.0, 4)[:, None]
+
+    def workload() -> None:
+        for _ in range(25):
+            c = a * b
+            c = c + a
+            c = np.sqrt(c)
+            c.sum(axis=0)
+
+    return latency_us(workload, calls=2000)["median"]
+
+
 def machine() -> dict[str, object]:
     """The facts a reader needs to compare two benchmark files."""
     versions = {}
@@ -74,4 +89,5 @@ def machine() -> dict[str, object]:
         "cpu_count": os.cpu_count(),
         "cpus_used": affinity,
         "versions": versions,
+        "calibration_us": calibration_us(),
     }

@@ -58,15 +58,13 @@ class ArmController(LeafSystem):
         self._S = equal_bend_matrix(arm=arm)
         self._mean = 0.5 * self._S.T  # segment bends from q: the mean of the two joints
         self._straight = straight_cable_lengths_m(arm=arm)
-        self._segments = segments = 2 * arm.num_segments
-        initial = self.payouts_for(np.zeros(segments), radius_m=initial_radius_m)
+        self._num_bends = bends = 2 * arm.num_segments  # [phi_s, psi_s] per segment
+        initial = self.payouts_m_for(np.zeros(bends), radius_m=initial_radius_m)
         # [integral of the segment error [rad s]; pay-out targets [m]; screw motor speed]
-        self._state = self.DeclareDiscreteState(
-            np.concatenate([np.zeros(segments), initial, [0.0]])
-        )
+        self._state = self.DeclareDiscreteState(np.concatenate([np.zeros(bends), initial, [0.0]]))
         self._holding = self.DeclareNumericParameter(BasicVector([0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._Update)
-        self.segment_targets = self.DeclareVectorInputPort("segment_targets", segments)
+        self.segment_targets = self.DeclareVectorInputPort("segment_targets", bends)
         self.radius_target = self.DeclareVectorInputPort("radius_target", 1)
         self.joint_state = self.DeclareVectorInputPort("joint_state", 2 * arm.num_angles)
         self.radius = self.DeclareVectorInputPort("radius", 1)
@@ -78,11 +76,11 @@ class ArmController(LeafSystem):
             "screw_motor_speed", 1, self._CalcScrewSpeed, prerequisites_of_calc=ticket
         )
 
-    def set_holding(self, context: Context, holding: bool) -> None:
+    def set_holding(self, context: Context, *, holding: bool) -> None:
         """Holds (True) or releases (False) the spools and the screw in this context."""
         context.get_mutable_numeric_parameter(self._holding).SetAtIndex(0, float(holding))
 
-    def payouts_for(self, segment_bends_rad: np.ndarray, *, radius_m: float) -> np.ndarray:
+    def payouts_m_for(self, segment_bends_rad: np.ndarray, *, radius_m: float) -> np.ndarray:
         """The pay-outs that pose the arm at these segment bends with the pre-tension [m]."""
         lengths = cable_lengths_m(
             q_rad=self._S @ segment_bends_rad, radius_m=radius_m, arm=self._arm
@@ -96,11 +94,11 @@ class ArmController(LeafSystem):
             held[-1] = 0.0
             discrete.get_mutable_vector(self._state).SetFromVector(held)
             return
-        segments, limit = self._segments, self._arm.joint_limit_rad
+        bends, limit = self._num_bends, self._arm.joint_limit_rad
         target = self.segment_targets.Eval(context)
         error = target - self._mean @ self.joint_state.Eval(context)[: self._arm.num_angles]
         integral = np.minimum(
-            np.maximum(state[:segments] + self._period * error, -self._integral_limit),
+            np.maximum(state[:bends] + self._period * error, -self._integral_limit),
             self._integral_limit,
         )
         command = np.minimum(
@@ -118,12 +116,12 @@ class ArmController(LeafSystem):
             max(rod_speed * screw.motor_gear_ratio, -self._speed_limit), self._speed_limit
         )
         discrete.get_mutable_vector(self._state).SetFromVector(
-            np.concatenate([integral, self.payouts_for(command, radius_m=radius), [motor_speed]])
+            np.concatenate([integral, self.payouts_m_for(command, radius_m=radius), [motor_speed]])
         )
 
     def _CalcPayouts(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(
-            context.get_discrete_state(self._state).get_value()[self._segments : -1]
+            context.get_discrete_state(self._state).get_value()[self._num_bends : -1]
         )
 
     def _CalcScrewSpeed(self, context: Context, output: BasicVector) -> None:

@@ -22,7 +22,7 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from systems.station import INPUT_PORTS, OUTPUT_PORTS, build_station
 from vdscsm_drake.atomic import write_text_atomic
-from vdscsm_drake.errors import check_in_range
+from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.params import Params
 
 # Simulated time per call of the simulator between progress reports and settling checks [s].
@@ -85,7 +85,7 @@ class StationSimulation:
         self.simulator = Simulator(self.diagram)
         self.context = self.simulator.get_mutable_context()
         self._num_angles = self.station.arm_plant.arm.num_angles
-        self.set_payload_mass(params.station.payload_kg)
+        self.set_payload_mass(mass_kg=params.station.payload_kg)
         simulation = params.simulation
         self.command(
             segment_targets_rad=simulation.segment_targets_rad or None,
@@ -102,6 +102,11 @@ class StationSimulation:
             np.zeros(2 * arm.num_segments) if segment_targets_rad is None else segment_targets_rad
         )
         targets = np.asarray(targets, dtype=float)
+        if targets.shape != (2 * arm.num_segments,):
+            raise InputError(
+                f"segment_targets_rad has shape {targets.shape}: expected"
+                f" ({2 * arm.num_segments},), [phi_1, psi_1, ..., phi_m, psi_m]"
+            )
         check_in_range(
             "segment_targets_rad",
             targets,
@@ -115,20 +120,24 @@ class StationSimulation:
             arm.unit.check_radius(radius_m, name="radius_m")
             self.diagram.GetInputPort("radius_target").FixValue(self.context, [radius_m])
 
-    def set_payload_mass(self, mass_kg: float) -> None:
+    def set_payload_mass(self, *, mass_kg: float) -> None:
         """Hangs ``mass_kg`` at the end (from now on)."""
         check_in_range("mass_kg", mass_kg, low=0.0, unit="kg")
-        self.station.arm_plant.set_payload_mass(self.station.plant_context(self.context), mass_kg)
+        self.station.arm_plant.set_payload_mass(
+            self.station.plant_context(self.context), mass_kg=mass_kg
+        )
 
-    def hold(self, holding: bool) -> None:
+    def hold(self, *, holding: bool) -> None:
         """Holds the spools and the screw where they are (True), or resumes control."""
-        self.station.controller.set_holding(self.station.controller_context(self.context), holding)
+        self.station.controller.set_holding(
+            self.station.controller_context(self.context), holding=holding
+        )
 
     @property
     def time_s(self) -> float:
         return self.context.get_time()
 
-    def advance(self, duration_s: float, *, progress: Progress | None = None) -> None:
+    def advance(self, *, duration_s: float, progress: Progress | None = None) -> None:
         """Simulates ``duration_s`` more, reporting progress after every chunk."""
         check_in_range("duration_s", duration_s, low=0.0, unit="s")
         end = self.time_s + duration_s
@@ -227,7 +236,7 @@ def run_scenario(
     if meshcat is not None:
         meshcat.StartRecording(set_visualizations_while_recording=True)
     started = time.perf_counter()
-    simulation.advance(duration, progress=progress)
+    simulation.advance(duration_s=duration, progress=progress)
     wall = time.perf_counter() - started
     if meshcat is not None:
         meshcat.StopRecording()

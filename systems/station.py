@@ -70,7 +70,6 @@ class Station:
     """The diagram and handles on its parts (for experiments and tests)."""
 
     diagram: Diagram
-    params: Params
     arm_plant: ArmPlant | None  # None on the hardware build
     controller: ArmController
 
@@ -112,7 +111,7 @@ def build_station(
             period_s=station.control_period_s,
         ),
     )
-    initial_payouts = controller.payouts_for(np.zeros(2 * arm.num_segments), radius_m=radius0)
+    initial_payouts = controller.payouts_m_for(np.zeros(2 * arm.num_segments), radius_m=radius0)
     drives = builder.AddNamedSystem(
         "drives",
         CableDrives(
@@ -168,7 +167,7 @@ def build_station(
         )
     diagram = builder.Build()
     diagram.set_name("vdscsm_station")
-    return Station(diagram=diagram, params=params, arm_plant=arm_plant, controller=controller)
+    return Station(diagram=diagram, arm_plant=arm_plant, controller=controller)
 
 
 def _check_time_step(arm_plant: ArmPlant, params: Params) -> None:

@@ -64,11 +64,16 @@ def add_visualization(
     )
     drawing = builder.AddNamedSystem(
         "arm_drawing",
-        ArmDrawing(arm=arm_plant.arm, params=params, meshcat=meshcat, period_s=publish_period_s),
+        ArmDrawing(
+            arm=arm_plant.arm,
+            params=params,
+            meshcat=meshcat,
+            unit_body_indices=[int(body.index()) for body in arm_plant.units],
+            period_s=publish_period_s,
+        ),
     )
     builder.Connect(arm_plant.plant.get_body_poses_output_port(), drawing.body_poses)
     builder.Connect(radius, drawing.radius)
-    drawing.set_body_indices([int(body.index()) for body in arm_plant.units])
     return visualizer
 
 
@@ -91,10 +96,18 @@ def hole_points_W(
 class ArmDrawing(LeafSystem):
     """Corner blocks at radius r and cable spans, drawn in Meshcat at every publish."""
 
-    def __init__(self, *, arm: Arm, params: Params, meshcat: Meshcat, period_s: float) -> None:
+    def __init__(
+        self,
+        *,
+        arm: Arm,
+        params: Params,
+        meshcat: Meshcat,
+        unit_body_indices: list[int],
+        period_s: float,
+    ) -> None:
         super().__init__()
         self._arm, self._meshcat = arm, meshcat
-        self._body_indices: list[int] = []
+        self._body_indices = unit_body_indices  # the plant's bodies of units 1 ... 2m
         self.body_poses = self.DeclareAbstractInputPort(
             "body_poses", AbstractValue.Make([RigidTransform()])
         )
@@ -117,10 +130,6 @@ class ArmDrawing(LeafSystem):
         meshcat.SetTransform(
             f"{PREFIX}/driving_box", RigidTransform([-arm.d_a_m - 0.5 * box_length, 0.0, 0.0])
         )
-
-    def set_body_indices(self, indices: list[int]) -> None:
-        """The plant's body indices of units 1 ... 2m (set once, by ``add_visualization``)."""
-        self._body_indices = indices
 
     def _Draw(self, context: Context) -> None:
         arm, meshcat, time = self._arm, self._meshcat, context.get_time()

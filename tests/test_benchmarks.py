@@ -23,7 +23,7 @@ def test_quick_benchmarks_write_json_with_every_figure(tmp_path) -> None:
     assert report["machine"]["versions"]["drake"]
     assert len(report["suites"]["kinematics"]) == 10
     assert len(report["suites"]["statics"]) == 6
-    assert len(report["suites"]["station"]) == 2
+    assert len(report["suites"]["station"]) == 3
     assert all(f["profile"] for f in report["suites"]["station"])
     figures = (
         report["suites"]["kinematics"] + report["suites"]["statics"] + report["suites"]["station"]

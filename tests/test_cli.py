@@ -282,3 +282,10 @@ def test_simulate_writes_the_log_and_the_replay(capsys, tmp_path) -> None:
     table = np.loadtxt(csv, delimiter=",", skiprows=1)
     assert table.shape[0] == 31  # every 10 ms, both ends
     assert html.stat().st_size > 100_000
+
+
+def test_simulate_serves_meshcat_on_localhost_only(capsys) -> None:
+    code, _, err = run(capsys, "simulate", "--duration", "0.1", "--meshcat", "--json")
+    assert code == 0
+    (line,) = [line for line in err.splitlines() if line.startswith("Meshcat: ")]
+    assert line.startswith("Meshcat: http://localhost:")

@@ -69,10 +69,25 @@ def test_drawn_cable_spans_have_the_model_span_lengths(rng) -> None:
 
 def test_station_exports_the_documented_ports(params) -> None:
     diagram = build_station(params).diagram
-    inputs = {diagram.get_input_port(i).get_name() for i in range(diagram.num_input_ports())}
-    outputs = {diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())}
-    assert inputs == set(INPUT_PORTS)
-    assert outputs == set(OUTPUT_PORTS)
+    inputs = {
+        diagram.get_input_port(i).get_name(): diagram.get_input_port(i).size()
+        for i in range(diagram.num_input_ports())
+    }
+    outputs = {
+        diagram.get_output_port(i).get_name(): diagram.get_output_port(i).size()
+        for i in range(diagram.num_output_ports())
+    }
+    m = params.chain.num_segments
+    assert inputs == {"segment_targets": 2 * m, "radius_target": 1}
+    assert outputs == {
+        "joint_state_measured": 8 * m,
+        "radius_measured": 1,
+        "cable_tensions": 3 * m,
+        "spool_payouts_measured": 3 * m,
+        "motor_currents": 3 * m + 1,
+        "end_position": 3,
+    }
+    assert set(inputs) == set(INPUT_PORTS) and set(outputs) == set(OUTPUT_PORTS)
 
 
 def test_hardware_station_is_not_available_yet(params) -> None:
@@ -108,3 +123,9 @@ def test_station_end_position_is_the_model_end_point(params, rng) -> None:
     )
     state = station.diagram.GetOutputPort("joint_state_measured").Eval(context)
     np.testing.assert_allclose(state[: arm_plant.arm.num_angles], q, atol=1e-15)
+
+
+def test_a_statically_unstable_arm_is_refused_with_its_reason() -> None:
+    weak = load_params(overrides=["springs: {axial_stiffness_N_per_m: 0.0}"])
+    with pytest.raises(InputError, match="statically unstable"):
+        build_station(weak)

@@ -12,6 +12,9 @@ from analysis.load_tests import STIFFNESS_MASS_KG, STIFFNESS_RADII_M, run_load_c
 from systems.cable_actuation import CableActuation
 from systems.screw import VariableDiameterScrew
 from systems.simulation import StationSimulation, run_scenario
+from systems.spring_forces import SpringForces
+from systems.station import build_station
+from tests.conftest import random_angles
 from vdscsm_drake.cables import cable_kinematics, straight_cable_lengths_m
 from vdscsm_drake.drive import CableDriveModel
 from vdscsm_drake.params import load_params
@@ -34,9 +37,8 @@ def test_settled_simulation_agrees_with_forward_statics(stiffness_cases) -> None
         assert case.settled
         assert case.statics.converged[0] and case.statics.stable[0]
         np.testing.assert_allclose(case.state.q_rad, case.statics.q_rad[0], atol=1e-4)
-        tensions = case.statics.cable_tensions_N[0]
         np.testing.assert_allclose(
-            case.state.cable_tensions_N, tensions, rtol=0.01, atol=0.01 * tensions.max()
+            case.state.cable_tensions_N, case.statics.cable_tensions_N[0], rtol=0.01, atol=1e-3
         )
         # The controller held each segment's mean bend at zero (the horizontal arm).
         q = case.state.q_rad.reshape(-1, 2, 2)  # (segment, joint, angle)
@@ -71,11 +73,43 @@ def test_a_slack_cable_carries_no_tension_and_a_taut_one_is_elastic(arm) -> None
     unstretched = straight_cable_lengths_m(arm=arm) + payouts
     expected = arm.cable_axial_rigidity_N / unstretched[1:] * (lengths[1:] - unstretched[1:])
     np.testing.assert_allclose(tensions[1:], expected, rtol=1e-12)
-    # The generalized force is -J_Lc^T T (in the plant's order, here with q' = q at joint 1
-    # and the generalized force checked through the slack cable having no part in it).
-    system.spool_payouts.FixValue(context, np.where(np.arange(arm.num_cables) == 0, payouts, 1.0))
-    assert np.all(system.tensions.Eval(context)[1:] == 0.0)
+    # Every cable released: no tension, no force.
+    system.spool_payouts.FixValue(context, np.full(arm.num_cables, 1.0))
+    np.testing.assert_array_equal(system.tensions.Eval(context), 0.0)
     np.testing.assert_array_equal(system.generalized_force.Eval(context), 0.0)
+
+
+def test_cable_and_spring_generalized_forces_are_minus_J_transpose_T(params, rng) -> None:
+    """In the plant's order and signs: Q' = P Q with Q = -J_Lc^T T_c (and -J_Ls^T T_s)."""
+    station = build_station(params)
+    arm_plant = station.arm_plant
+    arm, P = arm_plant.arm, arm_plant.model_to_plant
+    cables, springs = CableActuation(arm=arm), SpringForces(arm=arm)
+    radius = 0.045
+    for q in random_angles(arm, rng, 3) * 0.3:
+        state = np.concatenate([P @ q, np.zeros(arm.num_angles)])
+        kin = cable_kinematics(q_rad=q, radius_m=radius, arm=arm)
+        payouts = kin.cable_lengths_m[0] - straight_cable_lengths_m(arm=arm) - 5e-4  # all taut
+        context = cables.CreateDefaultContext()
+        cables.plant_state.FixValue(context, state)
+        cables.radius.FixValue(context, [radius])
+        cables.spool_payouts.FixValue(context, payouts)
+        T = cables.tensions.Eval(context)
+        assert np.all(T > 0.0)
+        np.testing.assert_allclose(
+            cables.generalized_force.Eval(context), P @ (-kin.J_Lc[0].T @ T), rtol=1e-10, atol=1e-12
+        )
+        context = springs.CreateDefaultContext()
+        springs.plant_state.FixValue(context, state)
+        springs.radius.FixValue(context, [radius])
+        forces = springs.spring_forces.Eval(context)
+        np.testing.assert_allclose(springs.spring_lengths.Eval(context), kin.spring_lengths_m[0])
+        np.testing.assert_allclose(
+            springs.generalized_force.Eval(context),
+            P @ (-kin.J_Ls[0].T @ forces),
+            rtol=1e-10,
+            atol=1e-12,
+        )
 
 
 @pytest.mark.parametrize("direction", [1.0, -1.0])
@@ -111,16 +145,16 @@ def test_the_screw_follows_its_command_inside_the_range(params) -> None:
 
 def test_a_damped_arm_held_by_its_drives_comes_to_rest(params) -> None:
     simulation = StationSimulation(params)
-    simulation.hold(True)
+    simulation.hold(holding=True)
     plant = simulation.station.arm_plant.plant
     plant.SetVelocities(simulation.station.plant_context(simulation.context), np.full(8, 0.5))
-    simulation.advance(0.2)
+    simulation.advance(duration_s=0.2)
     moving = np.abs(simulation.snapshot().v_rad_per_s).max()
     assert moving > 1e-3
     assert simulation.settle(timeout_s=5.0, speed_tolerance_rad_per_s=1e-6)
 
 
-def test_drive_holds_a_tension_with_its_rated_current_ratio(params) -> None:
+def test_drive_holds_a_tension_with_the_holding_current(params) -> None:
     drive = CableDriveModel.from_params(params)
     tension = np.array([0.0, 20.0, 60.0])
     angle, speed = np.zeros(3), np.zeros(3)

@@ -169,7 +169,7 @@ class StationParams:
     # Integral gain of the segment-angle loop [1/s], [0, inf). Assumed.
     segment_ki_per_s: float = 4.0
     # Stiffness and damping of the drives' position loops, at the spool [N m/rad], (0, inf),
-    # and [N m s/rad], [0, inf). Assumed: stiff against the cable (k_c r_s^2 ~ 1.4 N m/rad).
+    # and [N m s/rad], [0, inf). Assumed: stiff against a cable (E A / u r_s^2 = 1.0-1.5 N m/rad).
     drive_stiffness_N_m_per_rad: float = 100.0
     drive_damping_N_m_s_per_rad: float = 2.0
     # Current limit of the drives [A], (0, inf). Assumed: 1.5 A, above the DCX22S's

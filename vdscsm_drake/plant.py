@@ -41,6 +41,7 @@ from pydrake.systems.framework import Context, DiagramBuilder
 
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import cable_lengths_m
+from vdscsm_drake.errors import InputError
 from vdscsm_drake.kinematics import R_AH0
 from vdscsm_drake.params import Params
 from vdscsm_drake.statics import STANDARD_GRAVITY_M_PER_S2, Loads, statics_terms
@@ -59,7 +60,6 @@ class ArmPlant:
     scene_graph: SceneGraph
     arm: Arm
     units: list[RigidBody]  # units 1 ... 2m
-    joints: list[UniversalJoint]
     payload: RigidBody
     # P (4m, 4m): plant positions q' = P q, velocities v' = P v, forces Q' = P Q. The
     # plant's positions are [phi'_1, psi'_1, phi'_2, ...], joint by joint, so that
@@ -78,7 +78,7 @@ class ArmPlant:
         """The end frame E: at the end point, x along the last unit (as in ``kinematics``)."""
         return self.plant.GetFrameByName("end")
 
-    def set_payload_mass(self, context: Context, mass_kg: float) -> None:
+    def set_payload_mass(self, context: Context, *, mass_kg: float) -> None:
         """Sets the payload's mass in a plant context (a parameter of the context)."""
         self.payload.SetMass(context, max(mass_kg, 1e-9))
 
@@ -108,9 +108,9 @@ def add_arm_plant(builder: DiagramBuilder, *, params: Params, time_step_s: float
         yaw_first = k % 2 == 1
         turn = _QUARTER_TURN_Z if yaw_first else RotationMatrix()
         X_PF = X_parent_joint @ RigidTransform(turn)
-        frame_F = plant.AddFrame(_fixed_frame(f"joint_{k + 1}_F", parent_frame, X_PF))
+        frame_F = plant.AddFrame(FixedOffsetFrame(f"joint_{k + 1}_F", parent_frame, X_PF))
         frame_M = plant.AddFrame(
-            _fixed_frame(f"joint_{k + 1}_M", body.body_frame(), RigidTransform(turn))
+            FixedOffsetFrame(f"joint_{k + 1}_M", body.body_frame(), RigidTransform(turn))
         )
         joints.append(plant.AddJoint(UniversalJoint(f"joint_{k + 1}", frame_F, frame_M, damping)))
         _add_unit_visuals(plant, body, arm=arm, params=params, index=k)
@@ -118,7 +118,7 @@ def add_arm_plant(builder: DiagramBuilder, *, params: Params, time_step_s: float
         parent_frame, X_parent_joint = body.body_frame(), RigidTransform([0.0, 0.0, pitch])
     # E: j beyond the last joint centre, x along the unit axis (R_HE = R_AH0^T).
     X_BE = RigidTransform(RotationMatrix(R_AH0.T), [0.0, 0.0, pitch])
-    end = plant.AddFrame(_fixed_frame("end", units[-1].body_frame(), X_BE))
+    end = plant.AddFrame(FixedOffsetFrame("end", units[-1].body_frame(), X_BE))
     payload = plant.AddRigidBody(
         "payload",
         SpatialInertia.SolidSphereWithMass(max(params.station.payload_kg, 1e-9), _PAYLOAD_RADIUS_M),
@@ -133,14 +133,9 @@ def add_arm_plant(builder: DiagramBuilder, *, params: Params, time_step_s: float
         scene_graph=scene_graph,
         arm=arm,
         units=units,
-        joints=joints,
         payload=payload,
         model_to_plant=_model_to_plant(arm, plant, joints),
     )
-
-
-def _fixed_frame(name: str, parent, X_PF: RigidTransform) -> FixedOffsetFrame:
-    return FixedOffsetFrame(name, parent, X_PF)
 
 
 def _model_to_plant(arm: Arm, plant: MultibodyPlant, joints: list[UniversalJoint]) -> np.ndarray:
@@ -183,37 +178,48 @@ def stable_time_step_s(*, arm_plant: ArmPlant, params: Params) -> float:
     The discrete plant integrates the explicit cable and spring forces by semi-implicit
     Euler and the joint damping C implicitly. Linearized about the straight pose, held by
     cables at the controller's pre-tension with the payload hung at the end (stiffness K of
-    eq. (19) with elastic cables, ``statics_terms``), one step is
+    eq. (19) with elastic cables, ``statics_terms``; explicit cable damping
+    D = c J_Lc^T J_Lc), one step is
 
-        (M + h C) v' = M v - h K q,    q' = q + h v',
+        (M + h C) v' = (M - h D) v - h K q,    q' = q + h v',
 
     stable while the spectral radius of that map is at most 1. The largest radius has the
     stiffest cables (K grows with r_c^2 while the inertia is held fixed). Returns the
-    largest stable h [s], found to 1 %, at most 0.05 s.
+    largest stable h [s], found to 1 %, at most 0.05 s. Raises InputError if the straight
+    arm is statically unstable (K not positive definite): no step can fix that.
     """
     arm, station = arm_plant.arm, params.station
     radius = params.unit.radius_max_m
     context = arm_plant.plant.CreateDefaultContext()
-    arm_plant.set_payload_mass(context, station.payload_kg)
+    arm_plant.set_payload_mass(context, mass_kg=station.payload_kg)
     P = arm_plant.model_to_plant
     M = P.T @ arm_plant.plant.CalcMassMatrix(context) @ P
     q = np.zeros(arm.num_angles)
     lengths = cable_lengths_m(q_rad=q, radius_m=radius, arm=arm)[0]
-    K = statics_terms(
+    terms = statics_terms(
         q_rad=q,
         radius_m=radius,
         arm=arm,
         loads=Loads.with_hanging_mass(mass_kg=station.payload_kg),
         unstretched_lengths_m=lengths / (1.0 + station.pretension_N / arm.cable_axial_rigidity_N),
-    ).stiffness_N_m_per_rad[0]
+    )
+    K = terms.stiffness_N_m_per_rad[0]
+    if np.linalg.eigvalsh(0.5 * (K + K.T))[0] <= 0.0:
+        raise InputError(
+            f"the straight arm at unit.radius_max_m = {radius:g} m with station.payload_kg ="
+            f" {station.payload_kg:g} kg is statically unstable (its stiffness is not positive"
+            " definite): use stiffer springs, more pre-tension or a lighter payload"
+        )
     C = station.joint_damping_N_m_s_per_rad * np.eye(arm.num_angles)
+    J_Lc = terms.cables.J_Lc[0]
+    D = station.cable_damping_N_s_per_m * J_Lc.T @ J_Lc
 
     def stable(h: float) -> bool:
         inverse = np.linalg.inv(M + h * C)
         step = np.block(
             [
-                [np.eye(arm.num_angles) - h * h * inverse @ K, h * inverse @ M],
-                [-h * inverse @ K, inverse @ M],
+                [np.eye(arm.num_angles) - h * h * inverse @ K, h * inverse @ (M - h * D)],
+                [-h * inverse @ K, inverse @ (M - h * D)],
             ]
         )
         return bool(np.abs(np.linalg.eigvals(step)).max() <= 1.0 + 1e-9)

@@ -2,4 +2,5 @@
 
 M_TO_MM = 1e3  # millimetres per metre
 KG_TO_G = 1e3  # grams per kilogram
+G_TO_KG = 1e-3  # kilograms per gram
 A_TO_MA = 1e3  # milliamperes per ampere

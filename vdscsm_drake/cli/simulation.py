@@ -11,9 +11,7 @@ import numpy as np
 from vdscsm_drake.cli.common import emit, fixed, radius_m
 from vdscsm_drake.errors import check_in_range
 from vdscsm_drake.params import Params
-from vdscsm_drake.units import A_TO_MA, M_TO_MM
-
-G_TO_KG = 1e-3
+from vdscsm_drake.units import A_TO_MA, G_TO_KG, M_TO_MM
 
 
 def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:

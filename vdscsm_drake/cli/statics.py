@@ -24,9 +24,7 @@ from vdscsm_drake.statics import (
     unstretched_lengths_from_payout_m,
 )
 from vdscsm_drake.stiffness import planar_bend, stiffness_report
-from vdscsm_drake.units import M_TO_MM
-
-G_TO_KG = 1e-3
+from vdscsm_drake.units import G_TO_KG, M_TO_MM
 
 
 def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
