@@ -56,6 +56,11 @@ def add_visualization(
 ) -> MeshcatVisualizer:
     """Adds the plant's visualizer and the ``ArmDrawing`` of blocks and cables; returns the
     visualizer (whose ``StartRecording``/``PublishRecording`` record both)."""
+    # Look at the arm from the front, slightly above, from its middle.
+    middle = 0.5 * arm_plant.arm.num_joints * arm_plant.arm.joint_pitch_m
+    meshcat.SetCameraPose(
+        camera_in_world=[middle, -1.2 * middle - 0.4, 0.35], target_in_world=[middle, 0.0, -0.03]
+    )
     visualizer = MeshcatVisualizer.AddToBuilder(
         builder,
         arm_plant.scene_graph,
