@@ -289,3 +289,24 @@ def test_simulate_serves_meshcat_on_localhost_only(capsys) -> None:
     assert code == 0
     (line,) = [line for line in err.splitlines() if line.startswith("Meshcat: ")]
     assert line.startswith("Meshcat: http://localhost:")
+
+
+def test_ik_with_drake_reports_the_solver_and_is_verified(capsys) -> None:
+    code, data, _ = run(
+        capsys, "ik", "--method", "drake", "--equal-bend", "--target-mm", "500,100,-200", "--json"
+    )
+    assert code == 0 and data["success"] and data["method"] == "drake"
+    assert data["solver"] in ("SNOPT", "IPOPT") and data["solver_status"]
+    q = np.array(data["q_rad"])
+    np.testing.assert_allclose(q[2::4], q[0::4], atol=1e-9)  # equal bends
+    assert data["residual_m"] < 1e-6
+
+
+def test_ik_drake_out_of_reach_exits_1(capsys) -> None:
+    code, data, _ = run(capsys, "ik", "--method", "drake", "--target-mm", "2000,0,0", "--json")
+    assert code == 1 and not data["success"] and data["status"] == "beyond_reach"
+
+
+def test_equal_bend_needs_the_drake_method(capsys) -> None:
+    code = main(["ik", "--equal-bend", "--target-mm", "500,100,-200"])
+    assert code == 2 and "--equal-bend needs --method drake" in capsys.readouterr().err

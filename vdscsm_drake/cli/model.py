@@ -12,7 +12,7 @@ import numpy as np
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import cable_kinematics, joint_angles_from_cable_lengths
 from vdscsm_drake.cli.common import angles_rad, emit, fixed, floats, mm, radius_m
-from vdscsm_drake.errors import check_in_range
+from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.ik import STATUS_BEYOND_REACH, whitney_ik
 from vdscsm_drake.kinematics import forward_kinematics
 from vdscsm_drake.params import Params, dump_params
@@ -65,7 +65,23 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
     )
     sub.set_defaults(run=run_cables)
 
-    sub = commands.add_parser("ik", parents=[common], help="Whitney inverse kinematics (eq. 11-12)")
+    sub = commands.add_parser(
+        "ik",
+        parents=[common],
+        help="inverse kinematics: Whitney (eq. 11-12) or MathematicalProgram on the Drake plant",
+    )
+    sub.add_argument(
+        "--method",
+        choices=("whitney", "drake"),
+        default="whitney",
+        help="whitney: damped eq. (12); drake: InverseKinematics on the plant, from Whitney's"
+        " solution (default whitney)",
+    )
+    sub.add_argument(
+        "--equal-bend",
+        action="store_true",
+        help="with --method drake: both joints of each segment bend alike",
+    )
     sub.add_argument("--target-mm", required=True, help="end position X,Y,Z in the arm frame [mm]")
     sub.add_argument(
         "--q0-deg", help="first start, 4m angles [deg] (default: a planar arc towards the target)"
@@ -229,18 +245,26 @@ def run_ik(args: argparse.Namespace, params: Params) -> int:
     q0 = None if args.q0_deg is None else angles_rad(args.q0_deg, arm=arm, name="--q0-deg")
     check_in_range("--tolerance-mm", args.tolerance_mm, low=0.0, unit="mm", low_open=True)
     radius = radius_m(args.radius_mm, arm=arm, default_m=params.unit.radius_m)
-    result = whitney_ik(
-        arm=arm, p_AE_target_m=target, q_initial_rad=q0, tolerance_m=args.tolerance_mm / M_TO_MM
-    )
-    q = result.q_rad[0]
-    success = bool(result.success[0])
+    tolerance = args.tolerance_mm / M_TO_MM
+    if args.equal_bend and args.method != "drake":
+        raise InputError("--equal-bend needs --method drake")
+    if args.method == "drake":
+        q, success, data = _drake_ik(args, params, arm, target, q0, tolerance)
+    else:
+        result = whitney_ik(arm=arm, p_AE_target_m=target, q_initial_rad=q0, tolerance_m=tolerance)
+        q, success = result.q_rad[0], bool(result.success[0])
+        data = {
+            "status": str(result.status[0]),
+            "iterations": int(result.iterations[0]),
+            "residual_m": float(result.residual_m[0]),
+            "solver": "whitney",
+        }
     data = {
+        "method": args.method,
         "target_m": target.tolist(),
         "q_rad": q.tolist(),
         "success": success,
-        "status": str(result.status[0]),
-        "iterations": int(result.iterations[0]),
-        "residual_m": float(result.residual_m[0]),
+        **data,
         "radius_m": radius,
         "cable_lengths_m": cable_kinematics(q_rad=q, radius_m=radius, arm=arm)
         .cable_lengths_m[0]
@@ -256,15 +280,59 @@ def run_ik(args: argparse.Namespace, params: Params) -> int:
             "not reached: no start found a pose within the joint limits, so the target most"
             " likely lies outside the joint-limited workspace; the closest pose found is shown"
         )
+    how = (
+        f"{data['solver']}, {data['solver_status']}"
+        if args.method == "drake"
+        else f"{data['iterations']} iterations"
+    )
     emit(
         args,
         data,
         [
-            f"{verdict} ({data['iterations']} iterations,"
-            f" residual {data['residual_m'] * M_TO_MM:.4g} mm)",
+            f"{verdict} ({how}, residual {data['residual_m'] * M_TO_MM:.4g} mm)",
             f"q = {fixed(np.degrees(q), 4)} deg",
             f"cable lengths at r = {radius * M_TO_MM:.1f} mm:"
             f" {mm(np.array(data['cable_lengths_m']))} mm",
         ],
     )
     return 0 if success else 1
+
+
+def _drake_ik(
+    args: argparse.Namespace,
+    params: Params,
+    arm: Arm,
+    target: np.ndarray,
+    q0: np.ndarray | None,
+    tolerance: float,
+) -> tuple[np.ndarray, bool, dict]:
+    """``ik --method drake``: InverseKinematics on the plant, re-verified by the model."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    from vdscsm_drake.drake_ik import drake_ik
+    from vdscsm_drake.plant import add_arm_plant
+
+    arm_plant = add_arm_plant(
+        DiagramBuilder(), params=params, time_step_s=params.station.plant_time_step_s
+    )
+    result = drake_ik(
+        arm_plant=arm_plant,
+        p_AE_target_m=target,
+        equal_bend=args.equal_bend,
+        q_initial_rad=q0,
+        tolerance_m=tolerance,
+    )
+    if result.success:
+        status = "solved"
+    elif np.linalg.norm(target) > arm.arm_length_m:
+        status = STATUS_BEYOND_REACH
+    else:
+        status = "not_converged"
+    data = {
+        "status": status,
+        "residual_m": result.residual_m,
+        "solver": result.solver,
+        "solver_status": result.solver_status,
+        "equal_bend": args.equal_bend,
+    }
+    return result.q_rad, result.success, data

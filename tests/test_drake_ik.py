@@ -1,0 +1,67 @@
+"""MathematicalProgram IK on the plant, re-verified with the model."""
+
+import numpy as np
+import pytest
+from pydrake.systems.framework import DiagramBuilder
+
+from tests.conftest import random_angles
+from vdscsm_drake.drake_ik import drake_ik
+from vdscsm_drake.errors import InputError
+from vdscsm_drake.kinematics import forward_kinematics
+from vdscsm_drake.plant import add_arm_plant
+
+
+@pytest.fixture(scope="module")
+def arm_plant():
+    from vdscsm_drake.params import load_params
+
+    return add_arm_plant(DiagramBuilder(), params=load_params(), time_step_s=0.005)
+
+
+def _check(result, target, arm) -> None:
+    p = forward_kinematics(q_rad=result.q_rad, arm=arm).p_AE[0]
+    assert np.linalg.norm(p - target) < 1e-4  # 0.1 mm, by the model
+    assert result.residual_m == pytest.approx(np.linalg.norm(p - target))
+    assert np.all(np.abs(result.q_rad) <= arm.joint_limit_rad + 1e-9)
+    assert result.solver in ("SNOPT", "IPOPT")
+
+
+def test_reachable_targets_are_solved_from_whitney_and_from_a_straight_guess(
+    arm_plant, rng
+) -> None:
+    arm = arm_plant.arm
+    solved = 0
+    for index, q in enumerate(random_angles(arm, rng, 40)):
+        target = forward_kinematics(q_rad=q, arm=arm).p_AE[0]
+        guess = None if index % 2 else np.full(arm.num_angles, 0.01)
+        result = drake_ik(arm_plant=arm_plant, p_AE_target_m=target, q_initial_rad=guess)
+        if result.success:
+            _check(result, target, arm)
+            solved += 1
+    assert solved >= 39
+
+
+def test_equal_bend_constraint_holds(arm_plant, rng) -> None:
+    arm = arm_plant.arm
+    for q in random_angles(arm, rng, 10):
+        q[2::4], q[3::4] = q[0::4], q[1::4]  # a pose with equal bends is reachable so
+        target = forward_kinematics(q_rad=q, arm=arm).p_AE[0]
+        result = drake_ik(arm_plant=arm_plant, p_AE_target_m=target, equal_bend=True)
+        assert result.success
+        _check(result, target, arm)
+        np.testing.assert_allclose(result.q_rad[2::4], result.q_rad[0::4], atol=1e-9)
+        np.testing.assert_allclose(result.q_rad[3::4], result.q_rad[1::4], atol=1e-9)
+
+
+def test_a_target_out_of_reach_is_not_a_success(arm_plant) -> None:
+    result = drake_ik(arm_plant=arm_plant, p_AE_target_m=np.array([2.0, 0.0, 0.0]))
+    assert not result.success
+    assert result.residual_m > 1.0
+    assert result.solver_status != "kSolutionFound"
+
+
+def test_bad_targets_are_refused(arm_plant) -> None:
+    with pytest.raises(InputError, match="p_AE_target_m has shape"):
+        drake_ik(arm_plant=arm_plant, p_AE_target_m=np.zeros(2))
+    with pytest.raises(InputError, match="tolerance_m"):
+        drake_ik(arm_plant=arm_plant, p_AE_target_m=np.zeros(3), tolerance_m=0.0)
