@@ -310,3 +310,24 @@ def test_ik_drake_out_of_reach_exits_1(capsys) -> None:
 def test_equal_bend_needs_the_drake_method(capsys) -> None:
     code = main(["ik", "--equal-bend", "--target-mm", "500,100,-200"])
     assert code == 2 and "--equal-bend needs --method drake" in capsys.readouterr().err
+
+
+def test_ik_statics_holds_the_pose_or_says_why_not(capsys) -> None:
+    code, data, _ = run(
+        capsys, "ik", "--method", "statics", "--target-mm", "640,0,-60", "--load-g", "200", "--json"
+    )
+    assert code == 0 and data["success"] and data["status"] == "solved"
+    assert data["equilibrium_residual_N_m"] < 1e-6 and len(data["cable_tensions_N"]) == 6
+    code, data, _ = run(
+        capsys,
+        "ik",
+        "--method",
+        "statics",
+        "--target-mm",
+        "640,0,-60",
+        "--load-g",
+        "5000",
+        "--json",
+    )
+    assert code == 1 and data["status"] == "infeasible"
+    assert "cannot hold the target under the load" in data["reason"]

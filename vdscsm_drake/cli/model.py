@@ -72,10 +72,14 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
     )
     sub.add_argument(
         "--method",
-        choices=("whitney", "drake"),
+        choices=("whitney", "drake", "statics"),
         default="whitney",
         help="whitney: damped eq. (12); drake: InverseKinematics on the plant, from Whitney's"
-        " solution (default whitney)",
+        " solution; statics: the least-tension pose held in equilibrium under gravity and"
+        " --load-g (default whitney)",
+    )
+    sub.add_argument(
+        "--load-g", type=float, default=0.0, help="with --method statics: mass hung at the end [g]"
     )
     sub.add_argument(
         "--equal-bend",
@@ -250,6 +254,8 @@ def run_ik(args: argparse.Namespace, params: Params) -> int:
         raise InputError("--equal-bend needs --method drake")
     if args.method == "drake":
         q, success, data = _drake_ik(args, params, arm, target, q0, tolerance)
+    elif args.method == "statics":
+        q, success, data = _statics_ik(args, arm, target, radius)
     else:
         result = whitney_ik(arm=arm, p_AE_target_m=target, q_initial_rad=q0, tolerance_m=tolerance)
         q, success = result.q_rad[0], bool(result.success[0])
@@ -275,15 +281,17 @@ def run_ik(args: argparse.Namespace, params: Params) -> int:
     elif data["status"] == STATUS_BEYOND_REACH:
         reach_mm = arm.arm_length_m * M_TO_MM
         verdict = f"unreachable: the target is beyond the arm's reach of {reach_mm:.1f} mm"
+    elif args.method == "statics":
+        verdict = f"infeasible: {data['reason']}"
     else:
         verdict = (
             "not reached: no start found a pose within the joint limits, so the target most"
             " likely lies outside the joint-limited workspace; the closest pose found is shown"
         )
     how = (
-        f"{data['solver']}, {data['solver_status']}"
-        if args.method == "drake"
-        else f"{data['iterations']} iterations"
+        f"{data['iterations']} iterations"
+        if args.method == "whitney"
+        else f"{data['solver']}, {data['solver_status']}"
     )
     emit(
         args,
@@ -293,6 +301,11 @@ def run_ik(args: argparse.Namespace, params: Params) -> int:
             f"q = {fixed(np.degrees(q), 4)} deg",
             f"cable lengths at r = {radius * M_TO_MM:.1f} mm:"
             f" {mm(np.array(data['cable_lengths_m']))} mm",
+            *(
+                [f"cable tensions [N]: {fixed(np.array(data['cable_tensions_N']), 3)}"]
+                if "cable_tensions_N" in data
+                else []
+            ),
         ],
     )
     return 0 if success else 1
@@ -334,5 +347,35 @@ def _drake_ik(
         "solver": result.solver,
         "solver_status": result.solver_status,
         "equal_bend": args.equal_bend,
+    }
+    return result.q_rad, result.success, data
+
+
+def _statics_ik(
+    args: argparse.Namespace, arm: Arm, target: np.ndarray, radius: float
+) -> tuple[np.ndarray, bool, dict]:
+    """``ik --method statics``: the least-tension held pose, verified by the model."""
+    from vdscsm_drake.statics import Loads
+    from vdscsm_drake.statics_ik import statics_ik
+    from vdscsm_drake.units import G_TO_KG
+
+    check_in_range("--load-g", args.load_g, low=0.0, unit="g")
+    loads = Loads.with_hanging_mass(mass_kg=args.load_g * G_TO_KG)
+    result = statics_ik(arm=arm, p_AE_target_m=target, radius_m=radius, loads=loads)
+    if result.success:
+        status = "solved"
+    elif np.linalg.norm(target) > arm.arm_length_m:
+        status = STATUS_BEYOND_REACH
+    else:
+        status = "infeasible"
+    data = {
+        "status": status,
+        "reason": result.reason,
+        "residual_m": result.position_residual_m,
+        "equilibrium_residual_N_m": result.equilibrium_residual_N_m,
+        "cable_tensions_N": result.cable_tensions_N.tolist(),
+        "load_kg": args.load_g * G_TO_KG,
+        "solver": result.solver,
+        "solver_status": result.solver_status,
     }
     return result.q_rad, result.success, data

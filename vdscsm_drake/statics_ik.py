@@ -1,0 +1,215 @@
+"""Statics-constrained inverse kinematics with MathematicalProgram (eq. 8-10 and 18).
+
+Decision variables: the joint angles q (4m) and the cable tensions T (3m); the radius is
+fixed. Constraints: the end point at the target (eq. 8-10), the equilibrium of eq. (18)
+with gravity, the springs and the end load,
+
+    Q(q, T) = Q_loads(q) - J_Lc(q)^T T - J_Ls(q)^T T_s(q) = 0    (4m equations),
+
+the tension bounds T_min <= T <= T_max (the drives' continuous limit by default: motor,
+gearhead and spool, ``drive.cable_tension_limit_N``) and the joint limits. The cables only
+pull (T_min >= 0), and each cable acts on every joint it crosses, so the two joints of a
+segment are not independent: the 4m equations in 3m tensions restrict the poses that can
+be held. Objective: the least sum of squared tensions.
+
+The constraints carry their analytic gradients: d(p_AE)/dq is the translational part of
+the geometric Jacobian (eq. 11), dQ/dq at fixed tensions is minus the stiffness of eq.
+(19) without the cables' own elasticity, and dQ/dT = -J_Lc^T. The initial guess is
+Whitney's pose with the tensions that best hold it (``statics.holding_tensions``); if that
+start fails, Whitney from seeded random poses gives the next ones.
+
+Every result is verified with the model: end position error, equilibrium residual and
+tension bounds. A target the arm cannot hold is reported infeasible with the reason.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.solvers import MathematicalProgram, SnoptSolver, Solve
+
+from vdscsm_drake.arm import Arm
+from vdscsm_drake.errors import InputError, check_in_range
+from vdscsm_drake.ik import whitney_ik
+from vdscsm_drake.kinematics import forward_kinematics, geometric_jacobian
+from vdscsm_drake.statics import Loads, holding_tensions, statics_terms
+
+# What a solution must meet, by the model.
+POSITION_TOLERANCE_M = 1e-4
+EQUILIBRIUM_TOLERANCE_N_M = 1e-6
+_MM_PER_M = 1e3
+
+
+@dataclass(frozen=True)
+class StaticsIkResult:
+    """A held pose for one target, verified with the model."""
+
+    q_rad: np.ndarray  # (4m,)
+    cable_tensions_N: np.ndarray  # (3m,)
+    success: bool  # every check below passed
+    reason: str  # what was found, or why the target cannot be held
+    solver: str
+    solver_status: str
+    position_residual_m: float  # ||p_AE(q) - target||
+    equilibrium_residual_N_m: float  # max |Q(q, T)|
+    tensions_within_bounds: bool
+    within_limits: bool
+
+
+def statics_ik(
+    *,
+    arm: Arm,
+    p_AE_target_m: np.ndarray,
+    radius_m: float,
+    loads: Loads,
+    tension_min_N: float = 0.0,
+    tension_max_N: float | None = None,
+    restarts: int = 3,
+    seed: int = 0,
+) -> StaticsIkResult:
+    """The least-tension pose that puts the end at ``p_AE_target_m`` (3,) [m] and holds
+    it under ``loads`` with tensions in [tension_min_N, tension_max_N] [N], trying
+    ``restarts`` seeded random starts after Whitney's if that one fails."""
+    target = np.asarray(p_AE_target_m, dtype=float)
+    if target.shape != (3,):
+        raise InputError(f"p_AE_target_m has shape {target.shape}: expected (3,)")
+    check_in_range("p_AE_target_m", target, unit="m")
+    arm.unit.check_radius(radius_m)
+    upper = arm.cable_tension_limit_N if tension_max_N is None else tension_max_N
+    check_in_range("tension_min_N", tension_min_N, low=0.0, unit="N")
+    check_in_range("tension_max_N", upper, low=tension_min_N, unit="N", low_open=True)
+    n, c = arm.num_angles, arm.num_cables
+    if np.linalg.norm(target) > arm.arm_length_m:
+        return _infeasible(
+            arm,
+            f"the target is {np.linalg.norm(target) * 1e3:.1f} mm from the first joint,"
+            f" beyond the arm's reach of {arm.arm_length_m * 1e3:.1f} mm",
+        )
+    program = MathematicalProgram()
+    q = program.NewContinuousVariables(n, "q")
+    T = program.NewContinuousVariables(c, "T")
+    program.AddBoundingBoxConstraint(-arm.joint_limit_rad, arm.joint_limit_rad, q)
+    program.AddBoundingBoxConstraint(tension_min_N, upper, T)
+
+    def end_point(x: np.ndarray) -> np.ndarray:
+        angles = ExtractValue(x)[:, 0] if x.dtype == object else x
+        pose = forward_kinematics(q_rad=angles, arm=arm)
+        # In mm, so that SNOPT sees position and torque errors on comparable scales.
+        value = (pose.p_AE[0] - target) * _MM_PER_M
+        jacobian = geometric_jacobian(pose=pose, arm=arm)[0, 3:, :] * _MM_PER_M
+        return _with_gradient(x, value, jacobian)
+
+    def equilibrium(x: np.ndarray) -> np.ndarray:
+        values = ExtractValue(x)[:, 0] if x.dtype == object else x
+        angles, tensions = values[:n], values[n:]
+        terms = statics_terms(
+            q_rad=angles, radius_m=radius_m, arm=arm, loads=loads, cable_tensions=tensions
+        )
+        J_Lc = terms.cables.J_Lc[0]
+        elastic = (J_Lc.T * terms.cable_rate_N_per_m[0]) @ J_Lc  # not a function of q at fixed T
+        dQ_dq = -(terms.stiffness_N_m_per_rad[0] - elastic)
+        jacobian = np.hstack([dQ_dq, -J_Lc.T])
+        return _with_gradient(x, terms.generalized_force_N_m[0], jacobian)
+
+    program.AddConstraint(end_point, np.zeros(3), np.zeros(3), q)
+    program.AddConstraint(equilibrium, np.zeros(n), np.zeros(n), np.concatenate([q, T]))
+    program.AddQuadraticCost(2.0 * np.eye(c) / upper**2, np.zeros(c), T)  # sum (T / T_max)^2
+    program.SetSolverOption(SnoptSolver().solver_id(), "Major feasibility tolerance", 1e-10)
+
+    def verify(q_try: np.ndarray, T_try: np.ndarray) -> tuple[float, float, bool, bool, bool]:
+        """Position error, equilibrium residual, tension bounds, joint limits and whether
+        they all pass: the model's checks."""
+        position = float(np.linalg.norm(forward_kinematics(q_rad=q_try, arm=arm).p_AE[0] - target))
+        residual = statics_terms(
+            q_rad=q_try, radius_m=radius_m, arm=arm, loads=loads, cable_tensions=T_try
+        ).generalized_force_N_m[0]
+        bounded = bool(np.all(T_try >= tension_min_N - 1e-9) and np.all(T_try <= upper + 1e-9))
+        within = bool(np.all(np.abs(q_try) <= arm.joint_limit_rad + 1e-9))
+        unbalanced = float(np.abs(residual).max())
+        passed = (
+            position < POSITION_TOLERANCE_M
+            and unbalanced < EQUILIBRIUM_TOLERANCE_N_M
+            and bounded
+            and within
+        )
+        return position, unbalanced, bounded, within, passed
+
+    # Starts: Whitney's pose, then Whitney from seeded random poses, each with the tensions
+    # that best hold it; the first verified solution is kept, else the closest point.
+    whitney = whitney_ik(arm=arm, p_AE_target_m=target)
+    rng = np.random.default_rng(seed)
+    best = None
+    for attempt in range(1 + restarts):
+        q0 = (
+            whitney.q_rad[0]
+            if attempt == 0
+            else whitney_ik(
+                arm=arm,
+                p_AE_target_m=target,
+                q_initial_rad=rng.uniform(-arm.joint_limit_rad, arm.joint_limit_rad, n),
+            ).q_rad[0]
+        )
+        T0 = holding_tensions(
+            arm=arm,
+            q_rad=q0,
+            radius_m=radius_m,
+            loads=loads,
+            tension_min_N=tension_min_N,
+            tension_max_N=upper,
+        ).cable_tensions_N
+        result = Solve(program, np.concatenate([q0, T0]))
+        q_sol, T_sol = result.GetSolution(q), result.GetSolution(T)
+        checks = verify(q_sol, T_sol)
+        score = checks[0] * _MM_PER_M + checks[1]
+        if best is None or checks[4] or score < best[0]:
+            best = (score, result, q_sol, T_sol, checks)
+        if checks[4]:
+            break
+    _, result, q_sol, T_sol, checks = best
+    position, equilibrium_residual, bounded, within, success = checks
+    if success:
+        reason = f"held with tensions up to {T_sol.max():.2f} N"
+    elif not whitney.success[0]:
+        reason = "no pose inside the joint limits reaches the target (Whitney IK found none)"
+    else:
+        reason = (
+            f"the arm cannot hold the target under the load with tensions in"
+            f" [{tension_min_N:g}, {upper:.4g}] N: the best point leaves"
+            f" {equilibrium_residual:.3g} N m unbalanced and {position * 1e3:.3g} mm of error"
+        )
+    return StaticsIkResult(
+        q_rad=q_sol,
+        cable_tensions_N=T_sol,
+        success=bool(success),
+        reason=reason,
+        solver=result.get_solver_id().name(),
+        solver_status=result.get_solution_result().name,
+        position_residual_m=position,
+        equilibrium_residual_N_m=equilibrium_residual,
+        tensions_within_bounds=bounded,
+        within_limits=within,
+    )
+
+
+def _with_gradient(x: np.ndarray, value: np.ndarray, jacobian: np.ndarray) -> np.ndarray:
+    """``value`` as floats, or, for AutoDiffXd ``x``, with the derivatives jacobian dx."""
+    if x.dtype != object:
+        return value
+    return InitializeAutoDiff(value, jacobian @ ExtractGradient(x))[:, 0]
+
+
+def _infeasible(arm: Arm, reason: str) -> StaticsIkResult:
+    return StaticsIkResult(
+        q_rad=np.zeros(arm.num_angles),
+        cable_tensions_N=np.zeros(arm.num_cables),
+        success=False,
+        reason=reason,
+        solver="none",
+        solver_status="not solved",
+        position_residual_m=float("nan"),
+        equilibrium_residual_N_m=float("nan"),
+        tensions_within_bounds=False,
+        within_limits=False,
+    )
