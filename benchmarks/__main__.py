@@ -16,12 +16,17 @@ import sys
 import time
 from pathlib import Path
 
-from benchmarks import kinematics, statics, station
+from benchmarks import kinematics, optimisation, statics, station
 from benchmarks.timing import machine
 from vdscsm_drake.atomic import write_text_atomic
 from vdscsm_drake.memory import keep_freed_memory
 
-SUITES = {"kinematics": kinematics.run, "statics": statics.run, "station": station.run}
+SUITES = {
+    "kinematics": kinematics.run,
+    "statics": statics.run,
+    "station": station.run,
+    "optimisation": optimisation.run,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

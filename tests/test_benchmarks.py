@@ -25,8 +25,12 @@ def test_quick_benchmarks_write_json_with_every_figure(tmp_path) -> None:
     assert len(report["suites"]["statics"]) == 6
     assert len(report["suites"]["station"]) == 3
     assert all(f["profile"] for f in report["suites"]["station"])
+    assert len(report["suites"]["optimisation"]) == 2
     figures = (
-        report["suites"]["kinematics"] + report["suites"]["statics"] + report["suites"]["station"]
+        report["suites"]["kinematics"]
+        + report["suites"]["statics"]
+        + report["suites"]["station"]
+        + report["suites"]["optimisation"]
     )
     for figure in figures:
         assert figure["median"] > 0 and figure["unit"]

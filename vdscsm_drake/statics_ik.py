@@ -93,15 +93,8 @@ def statics_ik(
     program.AddBoundingBoxConstraint(-arm.joint_limit_rad, arm.joint_limit_rad, q)
     program.AddBoundingBoxConstraint(tension_min_N, upper, T)
 
-    def end_point(x: np.ndarray) -> np.ndarray:
-        angles = ExtractValue(x)[:, 0] if x.dtype == object else x
-        pose = forward_kinematics(q_rad=angles, arm=arm)
-        # In mm, so that SNOPT sees position and torque errors on comparable scales.
-        value = (pose.p_AE[0] - target) * _MM_PER_M
-        jacobian = geometric_jacobian(pose=pose, arm=arm)[0, 3:, :] * _MM_PER_M
-        return _with_gradient(x, value, jacobian)
-
-    def equilibrium(x: np.ndarray) -> np.ndarray:
+    def reach_and_balance(x: np.ndarray) -> np.ndarray:
+        """[end point - target (mm); Q(q, T) (N m)]: both from one model evaluation."""
         values = ExtractValue(x)[:, 0] if x.dtype == object else x
         angles, tensions = values[:n], values[n:]
         terms = statics_terms(
@@ -110,11 +103,17 @@ def statics_ik(
         J_Lc = terms.cables.J_Lc[0]
         elastic = (J_Lc.T * terms.cable_rate_N_per_m[0]) @ J_Lc  # not a function of q at fixed T
         dQ_dq = -(terms.stiffness_N_m_per_rad[0] - elastic)
-        jacobian = np.hstack([dQ_dq, -J_Lc.T])
-        return _with_gradient(x, terms.generalized_force_N_m[0], jacobian)
+        # The end point in mm, so that SNOPT sees position and torque errors on like scales.
+        dp_dq = geometric_jacobian(pose=terms.pose, arm=arm)[0, 3:, :] * _MM_PER_M
+        value = np.concatenate(
+            [(terms.pose.p_AE[0] - target) * _MM_PER_M, terms.generalized_force_N_m[0]]
+        )
+        jacobian = np.block([[dp_dq, np.zeros((3, c))], [dQ_dq, -J_Lc.T]])
+        return _with_gradient(x, value, jacobian)
 
-    program.AddConstraint(end_point, np.zeros(3), np.zeros(3), q)
-    program.AddConstraint(equilibrium, np.zeros(n), np.zeros(n), np.concatenate([q, T]))
+    program.AddConstraint(
+        reach_and_balance, np.zeros(3 + n), np.zeros(3 + n), np.concatenate([q, T])
+    )
     program.AddQuadraticCost(2.0 * np.eye(c) / upper**2, np.zeros(c), T)  # sum (T / T_max)^2
     program.SetSolverOption(SnoptSolver().solver_id(), "Major feasibility tolerance", 1e-10)
 
