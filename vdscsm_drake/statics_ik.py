@@ -109,7 +109,7 @@ def statics_ik(
             [(terms.pose.p_AE[0] - target) * _MM_PER_M, terms.generalized_force_N_m[0]]
         )
         jacobian = np.block([[dp_dq, np.zeros((3, c))], [dQ_dq, -J_Lc.T]])
-        return _with_gradient(x, value, jacobian)
+        return with_gradient(x, value, jacobian)
 
     program.AddConstraint(
         reach_and_balance, np.zeros(3 + n), np.zeros(3 + n), np.concatenate([q, T])
@@ -192,8 +192,9 @@ def statics_ik(
     )
 
 
-def _with_gradient(x: np.ndarray, value: np.ndarray, jacobian: np.ndarray) -> np.ndarray:
-    """``value`` as floats, or, for AutoDiffXd ``x``, with the derivatives jacobian dx."""
+def with_gradient(x: np.ndarray, value: np.ndarray, jacobian: np.ndarray) -> np.ndarray:
+    """``value`` as floats, or, for AutoDiffXd ``x``, with the derivatives jacobian dx:
+    how a constraint written with numpy and an analytic Jacobian feeds MathematicalProgram."""
     if x.dtype != object:
         return value
     return InitializeAutoDiff(value, jacobian @ ExtractGradient(x))[:, 0]
