@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import TextIO
 
 from analysis.decoupling import write_decoupling
+from analysis.demonstrations import write_apertures, write_grasp
 from analysis.diameter_change import write_diameter_change
 from analysis.load_tests import write_load_test, write_stiffness_measurement
 from analysis.output import StudyOutput
@@ -40,6 +41,8 @@ STUDIES: tuple[Study, ...] = (
     write_load_test,
     write_stiffness_measurement,
     write_diameter_change,
+    write_apertures,
+    write_grasp,
 )
 
 

@@ -168,6 +168,8 @@ def test_reproduce_writes_every_figure_and_the_report(capsys, tmp_path) -> None:
         "load_test",
         "stiffness_measurement",
         "diameter_change",
+        "apertures",
+        "grasp",
     }
     for figure in data["figures"]:
         for key in ("csv", "png"):
@@ -331,3 +333,22 @@ def test_ik_statics_holds_the_pose_or_says_why_not(capsys) -> None:
     )
     assert code == 1 and data["status"] == "infeasible"
     assert "cannot hold the target under the load" in data["reason"]
+
+
+def test_apertures_lists_a_radius_per_ring_and_flags_an_impassable_one(capsys) -> None:
+    code, data, _ = run(capsys, "apertures", "--rings-mm", "70,40", "--json")
+    assert code == 0 and data["complete"]
+    assert [r["radius_m"] <= r["ring_radius_m"] - 0.005 + 1e-9 for r in data["rings"]] == [
+        True,
+        True,
+    ]
+    code, data, _ = run(capsys, "apertures", "--rings-mm", "70,30", "--json")
+    assert code == 1 and [r["passable"] for r in data["rings"]] == [True, False]
+    assert data["rings"][1]["radius_m"] is None
+
+
+def test_grasp_reports_force_torque_and_current(capsys) -> None:
+    code, data, _ = run(capsys, "grasp", "--cup-mass-g", "100", "--json")
+    assert code == 0
+    assert data["radial_force_N"] == pytest.approx(0.1 * 9.80665 / 0.3)
+    assert data["screw_motor_current_A"] > 0.0359  # above the no-load current

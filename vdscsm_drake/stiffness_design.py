@@ -127,11 +127,15 @@ def _design(
     d = d / np.linalg.norm(d)
     n, c = arm.num_angles, arm.num_cables
     upper = arm.cable_tension_limit_N
-    # The start: the statics IK at the middle of the allowed radii.
-    start_radius = float(np.mean(radius_range))
-    start = statics_ik(arm=arm, p_AE_target_m=target, radius_m=start_radius, loads=loads)
-    if not start.success:
-        return _failed(arm, start_radius, f"the target cannot be held: {start.reason}")
+    # The start: the statics IK at the middle of the allowed radii, else at either end.
+    for start_radius in (float(np.mean(radius_range)), *radius_range):
+        start = statics_ik(arm=arm, p_AE_target_m=target, radius_m=start_radius, loads=loads)
+        if start.success:
+            break
+    else:
+        return _failed(
+            arm, start_radius, f"the target cannot be held at any allowed radius: {start.reason}"
+        )
 
     program = MathematicalProgram()
     q = program.NewContinuousVariables(n, "q")

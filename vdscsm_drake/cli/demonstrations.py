@@ -1,0 +1,124 @@
+"""``vdscsm apertures | grasp``: the demonstrations of Section V.C on the command line."""
+
+from __future__ import annotations
+
+import argparse
+
+from vdscsm_drake.cli.common import emit, floats
+from vdscsm_drake.errors import check_in_range
+from vdscsm_drake.params import Params
+from vdscsm_drake.units import A_TO_MA, G_TO_KG, M_TO_MM
+
+
+def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
+    sub = commands.add_parser(
+        "apertures",
+        parents=[common],
+        help="the radius for each ring along a path: the stiffest that passes (Fig. 20)",
+    )
+    sub.add_argument(
+        "--rings-mm", default="70,40", help="ring radii in path order [mm] (default 70,40)"
+    )
+    sub.add_argument(
+        "--clearance-mm",
+        type=float,
+        default=5.0,
+        help="ring radius less arm radius [mm] (default 5)",
+    )
+    sub.set_defaults(run=run_apertures)
+
+    sub = commands.add_parser(
+        "grasp", parents=[common], help="radial force and screw effort to hold a cup by widening"
+    )
+    sub.add_argument(
+        "--cup-inner-diameter-mm",
+        type=float,
+        default=32.0,
+        help="the paper's 'inner diameter', read as the corner-block radius it widens to [mm]"
+        " (default 32)",
+    )
+    sub.add_argument("--cup-mass-g", type=float, required=True, help="the cup's mass [g]")
+    sub.add_argument(
+        "--friction", type=float, default=0.3, help="block-on-cup friction (default 0.3)"
+    )
+    sub.set_defaults(run=run_grasp)
+
+
+def run_apertures(args: argparse.Namespace, params: Params) -> int:
+    from analysis.demonstrations import RING_X_M, plan_apertures
+
+    rings = floats(args.rings_mm, name="--rings-mm") / M_TO_MM
+    check_in_range("--rings-mm", rings * M_TO_MM, low=0.0, unit="mm", low_open=True)
+    if rings.size > len(RING_X_M):
+        check_in_range("--rings-mm (count)", rings.size, high=len(RING_X_M))
+    check_in_range("--clearance-mm", args.clearance_mm, low=0.0, unit="mm")
+    plan = plan_apertures(
+        params=params, ring_radii_m=tuple(rings), clearance_m=args.clearance_mm / M_TO_MM
+    )
+    data = {
+        "clearance_m": args.clearance_mm / M_TO_MM,
+        "complete": plan.complete,
+        "rings": [
+            {
+                "ring_radius_m": ring.ring_radius_m,
+                "passable": ring.passable,
+                "radius_m": ring.radius_m if ring.passable else None,
+                "stiffness_z_N_per_m": ring.stiffness_z_N_per_m if ring.passable else None,
+            }
+            for ring in plan.rings
+        ],
+    }
+    lines = [
+        f"ring {ring.ring_radius_m * M_TO_MM:.0f} mm: "
+        + (
+            f"r = {ring.radius_m * M_TO_MM:.2f} mm, stiffness along Z"
+            f" {ring.stiffness_z_N_per_m:.0f} N/m"
+            if ring.passable
+            else f"IMPASSABLE (needs r <= {ring.radius_cap_m * M_TO_MM:.1f} mm, the arm's"
+            f" smallest is {params.unit.radius_min_m * M_TO_MM:.1f} mm)"
+        )
+        for ring in plan.rings
+    ]
+    emit(args, data, lines)
+    return 0 if plan.complete else 1
+
+
+def run_grasp(args: argparse.Namespace, params: Params) -> int:
+    from analysis.demonstrations import grasp_by_expansion
+    from vdscsm_drake.arm import Arm
+    from vdscsm_drake.cli.common import radius_m
+
+    arm = Arm.from_params(params)
+    radius = radius_m(
+        args.cup_inner_diameter_mm, arm=arm, default_m=0.032, name="--cup-inner-diameter-mm"
+    )
+    check_in_range("--cup-mass-g", args.cup_mass_g, low=0.0, unit="g")
+    check_in_range("--friction", args.friction, low=0.0, low_open=True)
+    grasp = grasp_by_expansion(
+        params=params,
+        cup_radius_m=radius,
+        cup_mass_kg=args.cup_mass_g * G_TO_KG,
+        friction=args.friction,
+    )
+    data = {
+        "cup_radius_m": grasp.cup_radius_m,
+        "cup_mass_kg": grasp.cup_mass_kg,
+        "friction": grasp.friction,
+        "radial_force_N": grasp.radial_force_N,
+        "screw_motor_torque_N_m": grasp.motor_torque_distal_only_N_m,
+        "screw_motor_torque_equal_share_N_m": grasp.motor_torque_equal_share_N_m,
+        "screw_motor_current_A": grasp.motor_current_A,
+    }
+    emit(
+        args,
+        data,
+        [
+            f"cup at r = {radius * M_TO_MM:.1f} mm, {args.cup_mass_g:g} g, friction"
+            f" {args.friction:g}: radial force {grasp.radial_force_N:.3f} N over the distal"
+            " unit's three blocks",
+            f"screw motor torque {grasp.motor_torque_distal_only_N_m * 1e3:.4f} mN m (only the"
+            f" distal unit pressing; {grasp.motor_torque_equal_share_N_m * 1e3:.4f} mN m if every"
+            f" unit pressed alike), current {grasp.motor_current_A * A_TO_MA:.1f} mA",
+        ],
+    )
+    return 0
