@@ -352,3 +352,24 @@ def test_grasp_reports_force_torque_and_current(capsys) -> None:
     assert code == 0
     assert data["radial_force_N"] == pytest.approx(0.1 * 9.80665 / 0.3)
     assert data["screw_motor_current_A"] > 0.0359  # above the no-load current
+
+
+def test_ik_statics_can_maximise_stiffness_under_a_radius_cap(capsys) -> None:
+    code, data, _ = run(
+        capsys,
+        "ik",
+        "--method",
+        "statics",
+        "--stiffest-along",
+        "0,0,1",
+        "--radius-mm",
+        "35",
+        "--target-mm",
+        "640,0,-60",
+        "--load-g",
+        "200",
+        "--json",
+    )
+    assert code == 0 and data["success"]
+    assert data["radius_m"] <= 0.035 + 1e-9 and data["stiffness_N_per_m"] > 0.0
+    assert data["residual_m"] < 1e-4

@@ -82,6 +82,13 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
         "--load-g", type=float, default=0.0, help="with --method statics: mass hung at the end [g]"
     )
     sub.add_argument(
+        "--stiffest-along",
+        metavar="X,Y,Z",
+        help="with --method statics: maximise the eq. (20) stiffness along this direction of"
+        " the arm frame instead of the least tension, the radius free up to --radius-mm"
+        " (default: up to unit.radius_max_m)",
+    )
+    sub.add_argument(
         "--equal-bend",
         action="store_true",
         help="with --method drake: both joints of each segment bend alike",
@@ -252,8 +259,13 @@ def run_ik(args: argparse.Namespace, params: Params) -> int:
     tolerance = args.tolerance_mm / M_TO_MM
     if args.equal_bend and args.method != "drake":
         raise InputError("--equal-bend needs --method drake")
+    if args.stiffest_along is not None and args.method != "statics":
+        raise InputError("--stiffest-along needs --method statics")
     if args.method == "drake":
         q, success, data = _drake_ik(args, params, arm, target, q0, tolerance)
+    elif args.method == "statics" and args.stiffest_along is not None:
+        q, success, data = _stiffest_ik(args, arm, target)
+        radius = data["radius_m"]
     elif args.method == "statics":
         q, success, data = _statics_ik(args, arm, target, radius)
     else:
@@ -379,3 +391,38 @@ def _statics_ik(
         "solver_status": result.solver_status,
     }
     return result.q_rad, result.success, data
+
+
+def _stiffest_ik(
+    args: argparse.Namespace, arm: Arm, target: np.ndarray
+) -> tuple[np.ndarray, bool, dict]:
+    """``ik --method statics --stiffest-along D``: the stiffest held pose, r free."""
+    from vdscsm_drake.statics import Loads
+    from vdscsm_drake.stiffness_design import stiffest_within_radius
+    from vdscsm_drake.units import G_TO_KG
+
+    check_in_range("--load-g", args.load_g, low=0.0, unit="g")
+    direction = floats(args.stiffest_along, name="--stiffest-along", count=3)
+    cap = radius_m(args.radius_mm, arm=arm, default_m=arm.unit.radius_max_m)
+    design = stiffest_within_radius(
+        arm=arm,
+        p_AE_target_m=target,
+        loads=Loads.with_hanging_mass(mass_kg=args.load_g * G_TO_KG),
+        direction=direction,
+        radius_max_m=cap,
+    )
+    residual = float(
+        np.linalg.norm(forward_kinematics(q_rad=design.q_rad, arm=arm).p_AE[0] - target)
+    )
+    data = {
+        "status": "solved" if design.success else "infeasible",
+        "reason": design.reason,
+        "residual_m": residual,
+        "radius_m": design.radius_m,
+        "stiffness_N_per_m": design.stiffness_N_per_m,
+        "cable_tensions_N": design.cable_tensions_N.tolist(),
+        "load_kg": args.load_g * G_TO_KG,
+        "solver": design.solver,
+        "solver_status": design.solver_status,
+    }
+    return design.q_rad, design.success, data
