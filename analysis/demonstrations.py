@@ -54,8 +54,9 @@ PAPER_CUP_HEIGHT_M = 0.100
 class RingChoice:
     ring_radius_m: float
     radius_cap_m: float  # ring radius less the clearance
-    passable: bool
-    radius_m: float  # chosen at the ring (NaN if impassable)
+    passable: bool  # the cap is at least the arm's smallest radius
+    reached: bool  # the path got to the ring with a held pose
+    radius_m: float  # chosen at the ring (NaN unless reached)
     stiffness_z_N_per_m: float
 
 
@@ -65,6 +66,7 @@ class AperturePlan:
     path_x_m: np.ndarray  # (S,) end X along the path samples
     radius_m: np.ndarray  # (S,) chosen radius at each sample (NaN where not reached)
     stiffness_z_N_per_m: np.ndarray  # (S,)
+    q_rad: np.ndarray  # (S, 4m) the held poses (NaN where not reached)
     complete: bool  # every ring passable and every sample held
 
 
@@ -83,6 +85,7 @@ def plan_apertures(
     path = np.linspace(PATH_START_M, PATH_END_M, PATH_SAMPLES)
     radius = np.full(PATH_SAMPLES, np.nan)
     stiffness = np.full(PATH_SAMPLES, np.nan)
+    poses = np.full((PATH_SAMPLES, arm.num_angles), np.nan)
     complete = all(passable)
     for index, target in enumerate(path):
         passed = [k for k, x in enumerate(RING_X_M[: len(caps)]) if target[0] >= x]
@@ -96,6 +99,7 @@ def plan_apertures(
             complete = False
             break
         radius[index], stiffness[index] = design.radius_m, design.stiffness_N_per_m
+        poses[index] = design.q_rad
     rings = []
     for k, (ring, cap) in enumerate(zip(ring_radii_m, caps, strict=True)):
         at = int(np.argmax(path[:, 0] >= RING_X_M[k]))
@@ -104,8 +108,9 @@ def plan_apertures(
                 ring_radius_m=ring,
                 radius_cap_m=cap,
                 passable=passable[k],
-                radius_m=float(radius[at]) if passable[k] else float("nan"),
-                stiffness_z_N_per_m=float(stiffness[at]) if passable[k] else float("nan"),
+                reached=bool(np.isfinite(radius[at])),
+                radius_m=float(radius[at]),
+                stiffness_z_N_per_m=float(stiffness[at]),
             )
         )
     return AperturePlan(
@@ -113,6 +118,7 @@ def plan_apertures(
         path_x_m=path[:, 0],
         radius_m=radius,
         stiffness_z_N_per_m=stiffness,
+        q_rad=poses,
         complete=bool(complete and np.all(np.isfinite(radius))),
     )
 
@@ -127,6 +133,7 @@ class Grasp:
     motor_torque_distal_only_N_m: float  # only the distal unit presses
     motor_current_A: float  # for the distal-only torque, plus the no-load current
     reachable: bool  # the cup's radius lies in the operating range
+    near_toggle: bool  # the screw is near its toggle there: little torque, little motion
 
 
 def grasp_by_expansion(
@@ -134,6 +141,7 @@ def grasp_by_expansion(
 ) -> Grasp:
     """The radial force and screw effort to hold a cup of ``cup_mass_kg`` by widening."""
     check_in_range("cup_mass_kg", cup_mass_kg, low=0.0, unit="kg")
+    check_in_range("cup_radius_m", cup_radius_m, low=0.0, unit="m", low_open=True)
     check_in_range("friction", friction, low=0.0, low_open=True)
     screw = ScrewMechanism.from_params(params)
     unit = screw.unit
@@ -150,6 +158,7 @@ def grasp_by_expansion(
             motor_torque_distal_only_N_m=nan,
             motor_current_A=nan,
             reachable=False,
+            near_toggle=False,
         )
     per_newton_metre = screw.statics(motor_torque_N_m=1.0, h_m=unit.h_m(radius_m=cup_radius_m))
     equal_share = force / float(per_newton_metre.radial_force_per_unit_N)
@@ -165,6 +174,7 @@ def grasp_by_expansion(
         motor_torque_distal_only_N_m=distal_only,
         motor_current_A=current,
         reachable=True,
+        near_toggle=bool(per_newton_metre.near_toggle),
     )
 
 

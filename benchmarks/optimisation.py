@@ -20,8 +20,8 @@ from vdscsm_drake.drake_ik import drake_ik
 from vdscsm_drake.kinematics import forward_kinematics
 from vdscsm_drake.params import load_params
 from vdscsm_drake.plant import add_arm_plant
-from vdscsm_drake.statics import Loads, forward_statics, unstretched_lengths_from_payout_m
-from vdscsm_drake.statics_ik import statics_ik
+from vdscsm_drake.statics import Loads
+from vdscsm_drake.statics_ik import holdable_targets, statics_ik
 
 RADIUS_M = 0.045
 LOAD = Loads.with_hanging_mass(mass_kg=0.2)
@@ -35,7 +35,7 @@ def run(*, quick: bool) -> list[dict]:
     rng = np.random.default_rng(7)
     q = rng.uniform(-arm.joint_limit_rad, arm.joint_limit_rad, (count, arm.num_angles))
     reachable = forward_kinematics(q_rad=q, arm=arm).p_AE
-    held = _holdable_targets(arm, rng, count)
+    held = holdable_targets(arm=arm, radius_m=RADIUS_M, loads=LOAD, rng=rng, count=count)
     results = []
     for name, solve, targets, target_ms in (
         (
@@ -76,14 +76,3 @@ def _timed(solve, targets: np.ndarray) -> tuple[dict, list[bool]]:
         outcomes.append(solve(next(remaining)).success)
 
     return latency_us(call, calls=len(targets), warmup=0), outcomes
-
-
-def _holdable_targets(arm: Arm, rng: np.random.Generator, count: int) -> np.ndarray:
-    targets = []
-    while len(targets) < count:
-        payout = rng.uniform(-4e-3, 0.0, arm.num_cables)
-        u = unstretched_lengths_from_payout_m(payout_m=payout, arm=arm)
-        eq = forward_statics(arm=arm, radius_m=RADIUS_M, unstretched_lengths_m=u, loads=LOAD)
-        if eq.converged[0] and eq.stable[0] and eq.within_limits[0]:
-            targets.append(eq.p_AE_m[0])
-    return np.array(targets)

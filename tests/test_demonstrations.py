@@ -21,31 +21,19 @@ def test_ring_radii_respect_the_clearance_and_stiffness_is_the_models(params) ->
     # Past the second ring every radius obeys its cap; before the first, only r_max.
     path_x = plan.path_x_m
     assert np.all(plan.radius_m[path_x >= RING_X_M[1]] <= 0.040 - clearance + 1e-9)
-    # The reported stiffness is eq. (20) of the returned pose (re-solved here).
-    from analysis.demonstrations import PATH_END_M, PATH_SAMPLES, PATH_START_M
-    from vdscsm_drake.statics import Loads
-    from vdscsm_drake.stiffness_design import stiffest_within_radius
-
+    # The reported stiffness is eq. (20) of the plan's own held poses and radii.
     arm = Arm.from_params(params)
-    targets = np.linspace(PATH_START_M, PATH_END_M, PATH_SAMPLES)
-    last = stiffest_within_radius(
-        arm=arm,
-        p_AE_target_m=targets[-1],
-        loads=Loads.with_hanging_mass(mass_kg=0.0),
-        direction=Z_AXIS,
-        radius_max_m=0.035,
-    )
-    assert plan.stiffness_z_N_per_m[-1] == pytest.approx(last.stiffness_N_per_m, rel=1e-6)
-    k = directional_stiffness_eq20_along(
-        arm=arm, q_rad=last.q_rad, radius_m=last.radius_m, direction=Z_AXIS
-    )
-    assert k == pytest.approx(last.stiffness_N_per_m)
+    for q, radius, k in zip(plan.q_rad, plan.radius_m, plan.stiffness_z_N_per_m, strict=True):
+        assert k == pytest.approx(
+            directional_stiffness_eq20_along(arm=arm, q_rad=q, radius_m=radius, direction=Z_AXIS)
+        )
 
 
 def test_a_ring_too_small_is_impassable(params) -> None:
     plan = plan_apertures(params=params, ring_radii_m=(0.070, 0.030), clearance_m=0.005)
     assert not plan.complete
     assert plan.rings[0].passable and not plan.rings[1].passable
+    assert plan.rings[0].reached and not plan.rings[1].reached
     assert np.all(np.isnan(plan.radius_m[plan.path_x_m >= RING_X_M[1]]))
 
 

@@ -4,28 +4,15 @@ import numpy as np
 import pytest
 
 from vdscsm_drake.kinematics import forward_kinematics
-from vdscsm_drake.statics import (
-    Loads,
-    forward_statics,
-    statics_terms,
-    unstretched_lengths_from_payout_m,
-)
-from vdscsm_drake.statics_ik import statics_ik
+from vdscsm_drake.statics import Loads, statics_terms
+from vdscsm_drake.statics_ik import holdable_targets, statics_ik
 
 LOAD = Loads.with_hanging_mass(mass_kg=0.2)
 RADIUS_M = 0.045
 
 
 def _holdable_targets(arm, rng, count: int) -> np.ndarray:
-    """End points of equilibria of random spool pay-outs: targets that can be held."""
-    targets = []
-    while len(targets) < count:
-        payout = rng.uniform(-4e-3, 0.0, arm.num_cables)
-        u = unstretched_lengths_from_payout_m(payout_m=payout, arm=arm)
-        eq = forward_statics(arm=arm, radius_m=RADIUS_M, unstretched_lengths_m=u, loads=LOAD)
-        if eq.converged[0] and eq.stable[0] and eq.within_limits[0]:
-            targets.append(eq.p_AE_m[0])
-    return np.array(targets)
+    return holdable_targets(arm=arm, radius_m=RADIUS_M, loads=LOAD, rng=rng, count=count)
 
 
 def test_held_targets_are_solved_and_verified_by_the_model(arm, rng) -> None:

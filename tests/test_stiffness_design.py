@@ -66,4 +66,36 @@ def test_stiffest_within_a_cap_respects_it(arm) -> None:
     )
     assert design.success, design.reason
     _verify(arm, design)
-    assert design.radius_m <= 0.035 + 1e-9
+    # Stiffness grows with r here (r_c^2), so the stiffest pose under the cap sits at it.
+    assert design.radius_m == pytest.approx(0.035, abs=1e-9)
+    assert design.optimal
+
+
+def test_reach_and_balance_jacobian_matches_central_differences(arm, rng) -> None:
+    from vdscsm_drake.statics_ik import reach_and_balance
+
+    loads = Loads(
+        gravity_m_per_s2=np.array([0.0, 0.0, -9.80665]),
+        end_force_N=np.array([0.3, -0.2, -1.5]),
+        end_torque_N_m=np.array([0.05, 0.0, -0.02]),
+    )
+    q = rng.uniform(-0.3, 0.3, arm.num_angles)
+    T = rng.uniform(5.0, 40.0, arm.num_cables)
+    x = np.concatenate([q, T])
+
+    def f(v: np.ndarray) -> np.ndarray:
+        return reach_and_balance(
+            q_rad=v[: arm.num_angles],
+            cable_tensions_N=v[arm.num_angles :],
+            radius_m=0.045,
+            arm=arm,
+            loads=loads,
+            target_m=TARGET,
+        )[0]
+
+    _, jacobian = reach_and_balance(
+        q_rad=q, cable_tensions_N=T, radius_m=0.045, arm=arm, loads=loads, target_m=TARGET
+    )
+    steps = np.diag(np.r_[np.full(arm.num_angles, 1e-6), np.full(arm.num_cables, 1e-4)])
+    numeric = np.stack([(f(x + s) - f(x - s)) / (2 * s.sum()) for s in steps], axis=1)
+    np.testing.assert_allclose(jacobian, numeric, rtol=1e-5, atol=1e-6)

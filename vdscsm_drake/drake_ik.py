@@ -89,9 +89,15 @@ def drake_ik(
     )
     program.AddBoundingBoxConstraint(-limit, limit, q_vars)  # |q'| = |q| under P
     if equal_bend:
-        # (I - S S^+) q = 0 in model order, with q = P^T q'.
-        projector = np.eye(arm.num_angles) - S @ np.linalg.pinv(S)
-        program.AddLinearEqualityConstraint(projector @ P.T, np.zeros(arm.num_angles), q_vars)
+        # q[4s] - q[4s + 2] = 0 and q[4s + 1] - q[4s + 3] = 0 (model order, q = P^T q').
+        differences = np.zeros((2 * arm.num_segments, arm.num_angles))
+        for row in range(2 * arm.num_segments):
+            segment, angle = divmod(row, 2)
+            differences[row, 4 * segment + angle] = 1.0
+            differences[row, 4 * segment + 2 + angle] = -1.0
+        program.AddLinearEqualityConstraint(
+            differences @ P.T, np.zeros(2 * arm.num_segments), q_vars
+        )
     guess_plant = P @ guess
     # SNOPT's default feasibility tolerance (1e-6, relative) is the size of the accepted
     # residual; tighten it so that the solver meets the target well inside tolerance_m.

@@ -34,12 +34,18 @@ from vdscsm_drake.arm import Arm
 from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.ik import whitney_ik
 from vdscsm_drake.kinematics import forward_kinematics, geometric_jacobian
-from vdscsm_drake.statics import Loads, holding_tensions, statics_terms
+from vdscsm_drake.statics import (
+    Loads,
+    forward_statics,
+    holding_tensions,
+    statics_terms,
+    unstretched_lengths_from_payout_m,
+)
+from vdscsm_drake.units import M_TO_MM
 
 # What a solution must meet, by the model.
 POSITION_TOLERANCE_M = 1e-4
 EQUILIBRIUM_TOLERANCE_N_M = 1e-6
-_MM_PER_M = 1e3
 
 
 @dataclass(frozen=True)
@@ -93,27 +99,19 @@ def statics_ik(
     program.AddBoundingBoxConstraint(-arm.joint_limit_rad, arm.joint_limit_rad, q)
     program.AddBoundingBoxConstraint(tension_min_N, upper, T)
 
-    def reach_and_balance(x: np.ndarray) -> np.ndarray:
-        """[end point - target (mm); Q(q, T) (N m)]: both from one model evaluation."""
+    def constraint(x: np.ndarray) -> np.ndarray:
         values = ExtractValue(x)[:, 0] if x.dtype == object else x
-        angles, tensions = values[:n], values[n:]
-        terms = statics_terms(
-            q_rad=angles, radius_m=radius_m, arm=arm, loads=loads, cable_tensions=tensions
+        value, jacobian = reach_and_balance(
+            q_rad=values[:n],
+            cable_tensions_N=values[n:],
+            radius_m=radius_m,
+            arm=arm,
+            loads=loads,
+            target_m=target,
         )
-        J_Lc = terms.cables.J_Lc[0]
-        elastic = (J_Lc.T * terms.cable_rate_N_per_m[0]) @ J_Lc  # not a function of q at fixed T
-        dQ_dq = -(terms.stiffness_N_m_per_rad[0] - elastic)
-        # The end point in mm, so that SNOPT sees position and torque errors on like scales.
-        dp_dq = geometric_jacobian(pose=terms.pose, arm=arm)[0, 3:, :] * _MM_PER_M
-        value = np.concatenate(
-            [(terms.pose.p_AE[0] - target) * _MM_PER_M, terms.generalized_force_N_m[0]]
-        )
-        jacobian = np.block([[dp_dq, np.zeros((3, c))], [dQ_dq, -J_Lc.T]])
-        return with_gradient(x, value, jacobian)
+        return with_gradient(x=x, value=value, jacobian=jacobian)
 
-    program.AddConstraint(
-        reach_and_balance, np.zeros(3 + n), np.zeros(3 + n), np.concatenate([q, T])
-    )
+    program.AddConstraint(constraint, np.zeros(3 + n), np.zeros(3 + n), np.concatenate([q, T]))
     program.AddQuadraticCost(2.0 * np.eye(c) / upper**2, np.zeros(c), T)  # sum (T / T_max)^2
     program.SetSolverOption(SnoptSolver().solver_id(), "Major feasibility tolerance", 1e-10)
 
@@ -137,19 +135,13 @@ def statics_ik(
 
     # Starts: Whitney's pose, then Whitney from seeded random poses, each with the tensions
     # that best hold it; the first verified solution is kept, else the closest point.
-    whitney = whitney_ik(arm=arm, p_AE_target_m=target)
     rng = np.random.default_rng(seed)
-    best = None
+    best, reached = None, False
     for attempt in range(1 + restarts):
-        q0 = (
-            whitney.q_rad[0]
-            if attempt == 0
-            else whitney_ik(
-                arm=arm,
-                p_AE_target_m=target,
-                q_initial_rad=rng.uniform(-arm.joint_limit_rad, arm.joint_limit_rad, n),
-            ).q_rad[0]
-        )
+        first = None if attempt == 0 else rng.uniform(-arm.joint_limit_rad, arm.joint_limit_rad, n)
+        whitney = whitney_ik(arm=arm, p_AE_target_m=target, q_initial_rad=first)
+        reached |= bool(whitney.success[0])
+        q0 = whitney.q_rad[0]
         T0 = holding_tensions(
             arm=arm,
             q_rad=q0,
@@ -161,7 +153,7 @@ def statics_ik(
         result = Solve(program, np.concatenate([q0, T0]))
         q_sol, T_sol = result.GetSolution(q), result.GetSolution(T)
         checks = verify(q_sol, T_sol)
-        score = checks[0] * _MM_PER_M + checks[1]
+        score = checks[0] * M_TO_MM + checks[1]
         if best is None or checks[4] or score < best[0]:
             best = (score, result, q_sol, T_sol, checks)
         if checks[4]:
@@ -170,7 +162,7 @@ def statics_ik(
     position, equilibrium_residual, bounded, within, success = checks
     if success:
         reason = f"held with tensions up to {T_sol.max():.2f} N"
-    elif not whitney.success[0]:
+    elif not reached:
         reason = "no pose inside the joint limits reaches the target (Whitney IK found none)"
     else:
         reason = (
@@ -192,7 +184,38 @@ def statics_ik(
     )
 
 
-def with_gradient(x: np.ndarray, value: np.ndarray, jacobian: np.ndarray) -> np.ndarray:
+def reach_and_balance(
+    *,
+    q_rad: np.ndarray,
+    cable_tensions_N: np.ndarray,
+    radius_m: float,
+    arm: Arm,
+    loads: Loads,
+    target_m: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The constraint [p_AE(q) - target (mm); Q(q, T) (N m)] (3 + 4m,) and its Jacobian
+    with respect to [q; T], (3 + 4m, 4m + 3m), from one model evaluation.
+
+    The end point is in mm so that SNOPT sees position and torque errors on like scales.
+    dQ/dq at fixed tensions is minus the stiffness of ``statics_terms`` without the
+    cables' own elasticity J_Lc^T diag(E A / L) J_Lc (the tensions are variables here, not
+    set by the stretch); dQ/dT = -J_Lc^T.
+    """
+    terms = statics_terms(
+        q_rad=q_rad, radius_m=radius_m, arm=arm, loads=loads, cable_tensions=cable_tensions_N
+    )
+    J_Lc = terms.cables.J_Lc[0]
+    elastic = (J_Lc.T * terms.cable_rate_N_per_m[0]) @ J_Lc
+    dQ_dq = -(terms.stiffness_N_m_per_rad[0] - elastic)
+    dp_dq = geometric_jacobian(pose=terms.pose, arm=arm)[0, 3:, :] * M_TO_MM
+    value = np.concatenate(
+        [(terms.pose.p_AE[0] - target_m) * M_TO_MM, terms.generalized_force_N_m[0]]
+    )
+    jacobian = np.block([[dp_dq, np.zeros((3, arm.num_cables))], [dQ_dq, -J_Lc.T]])
+    return value, jacobian
+
+
+def with_gradient(*, x: np.ndarray, value: np.ndarray, jacobian: np.ndarray) -> np.ndarray:
     """``value`` as floats, or, for AutoDiffXd ``x``, with the derivatives jacobian dx:
     how a constraint written with numpy and an analytic Jacobian feeds MathematicalProgram."""
     if x.dtype != object:
@@ -213,3 +236,20 @@ def _infeasible(arm: Arm, reason: str) -> StaticsIkResult:
         tensions_within_bounds=False,
         within_limits=False,
     )
+
+
+def holdable_targets(
+    *, arm: Arm, radius_m: float, loads: Loads, rng: np.random.Generator, count: int
+) -> np.ndarray:
+    """``count`` targets the arm can hold (count, 3) [m]: end points of stable equilibria
+    within the joint limits of random spool pay-outs in [-4, 0] mm (for tests and
+    benchmarks: a random reachable point is mostly not holdable, 3m tensions for 4m
+    angles)."""
+    targets = []
+    while len(targets) < count:
+        payout = rng.uniform(-4e-3, 0.0, arm.num_cables)
+        u = unstretched_lengths_from_payout_m(payout_m=payout, arm=arm)
+        eq = forward_statics(arm=arm, radius_m=radius_m, unstretched_lengths_m=u, loads=loads)
+        if eq.converged[0] and eq.stable[0] and eq.within_limits[0]:
+            targets.append(eq.p_AE_m[0])
+    return np.array(targets)

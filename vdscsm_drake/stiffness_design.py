@@ -17,6 +17,7 @@ answer is verified with the model, and one the arm cannot meet is reported infea
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +31,7 @@ from vdscsm_drake.statics import Loads, statics_terms
 from vdscsm_drake.statics_ik import (
     EQUILIBRIUM_TOLERANCE_N_M,
     POSITION_TOLERANCE_M,
+    reach_and_balance,
     statics_ik,
     with_gradient,
 )
@@ -38,8 +40,8 @@ from vdscsm_drake.stiffness import (
     end_compliance,
     joint_stiffness_eq20,
 )
+from vdscsm_drake.units import M_TO_MM
 
-_MM_PER_M = 1e3
 _RADIUS_STEP_M = 1e-7  # central differences in r
 _ANGLE_STEP_RAD = 1e-7  # central differences of the stiffness in q
 
@@ -52,7 +54,10 @@ class StiffnessDesign:
     q_rad: np.ndarray  # (4m,)
     cable_tensions_N: np.ndarray  # (3m,)
     stiffness_N_per_m: float  # eq. (20) along the direction
-    success: bool
+    success: bool  # the model's checks: held, on target, in range (and stiff enough)
+    # SNOPT certified the optimum (the smallest radius or the largest stiffness); a
+    # feasible point it could not improve is still reported, with this False.
+    optimal: bool
     reason: str
     solver: str
     solver_status: str
@@ -61,7 +66,8 @@ class StiffnessDesign:
 def directional_stiffness_eq20_along(
     *, arm: Arm, q_rad: np.ndarray, radius_m: float, direction: np.ndarray
 ) -> float:
-    """eq. (20) end stiffness along one unit direction of the arm frame [N/m]."""
+    """eq. (20) end stiffness along a direction (3,) of the arm frame, normalised [N/m]."""
+    direction = _unit_vector(direction)
     pose = forward_kinematics(q_rad=q_rad, arm=arm)
     K = joint_stiffness_eq20(q_rad=q_rad, radius_m=radius_m, arm=arm)
     C = end_compliance(K_theta=K, J_AE=geometric_jacobian(pose=pose, arm=arm))
@@ -121,10 +127,7 @@ def _design(
     stiffness_min: float | None,
 ) -> StiffnessDesign:
     target = np.asarray(target, dtype=float)
-    d = np.asarray(direction, dtype=float)
-    if d.shape != (3,) or not np.linalg.norm(d) > 0:
-        raise InputError(f"direction = {direction!r}: expected a non-zero 3-vector")
-    d = d / np.linalg.norm(d)
+    d = _unit_vector(direction)
     n, c = arm.num_angles, arm.num_cables
     upper = arm.cable_tension_limit_N
     # The start: the statics IK at the middle of the allowed radii, else at either end.
@@ -152,22 +155,20 @@ def _design(
         )
         return terms.generalized_force_N_m[0]
 
-    def reach_and_balance(x: np.ndarray) -> np.ndarray:
+    def reach_and_balance_with_radius(x: np.ndarray) -> np.ndarray:
         values = ExtractValue(x)[:, 0] if x.dtype == object else x
-        angles, tensions, radius = values[:n], values[n:-1], values[-1]
-        terms = statics_terms(
-            q_rad=angles, radius_m=radius, arm=arm, loads=loads, cable_tensions=tensions
+        value, jacobian = reach_and_balance(
+            q_rad=values[:n],
+            cable_tensions_N=values[n:-1],
+            radius_m=values[-1],
+            arm=arm,
+            loads=loads,
+            target_m=target,
         )
-        J_Lc = terms.cables.J_Lc[0]
-        elastic = (J_Lc.T * terms.cable_rate_N_per_m[0]) @ J_Lc
-        dQ_dq = -(terms.stiffness_N_m_per_rad[0] - elastic)
+        # The end point does not depend on r; the balance does, through r_c.
         dQ_dr = _radius_derivative(balance, values, arm)
-        dp_dq = geometric_jacobian(pose=terms.pose, arm=arm)[0, 3:, :] * _MM_PER_M
-        value = np.concatenate(
-            [(terms.pose.p_AE[0] - target) * _MM_PER_M, terms.generalized_force_N_m[0]]
-        )
-        jacobian = np.block([[dp_dq, np.zeros((3, c + 1))], [dQ_dq, -J_Lc.T, dQ_dr[:, None]]])
-        return with_gradient(x, value, jacobian)
+        column = np.concatenate([np.zeros(3), dQ_dr])[:, None]
+        return with_gradient(x=x, value=value, jacobian=np.hstack([jacobian, column]))
 
     def stiffness(x: np.ndarray) -> np.ndarray:
         values = ExtractValue(x)[:, 0] if x.dtype == object else x
@@ -191,14 +192,16 @@ def _design(
                 2 * _ANGLE_STEP_RAD
             )
         gradient[-1] = _radius_derivative(along, values, arm)[0]
-        return with_gradient(x, np.array([k]), gradient[None, :])
+        return with_gradient(x=x, value=np.array([k]), jacobian=gradient[None, :])
 
-    program.AddConstraint(reach_and_balance, np.zeros(3 + n), np.zeros(3 + n), variables)
+    program.AddConstraint(
+        reach_and_balance_with_radius, np.zeros(3 + n), np.zeros(3 + n), variables
+    )
     if stiffness_min is None:
         program.AddCost(lambda x: -stiffness(x)[0] / 100.0, variables)
     else:
         program.AddConstraint(stiffness, [stiffness_min], [np.inf], variables)
-        program.AddLinearCost([1.0 / 1e-3], 0.0, r)  # r in mm
+        program.AddLinearCost([M_TO_MM], 0.0, r)  # r in mm
     program.SetSolverOption(SnoptSolver().solver_id(), "Major feasibility tolerance", 1e-10)
     result = Solve(program, np.concatenate([start.q_rad, start.cable_tensions_N, [start_radius]]))
     values = result.GetSolution(variables)
@@ -219,19 +222,24 @@ def _design(
     success = all(checks.values())
     widest = None
     if not success and stiffness_min is not None:
-        # Is the requirement beyond even the widest allowed radius?
-        held = statics_ik(arm=arm, p_AE_target_m=target, radius_m=radius_range[1], loads=loads)
-        if held.success:
-            widest = directional_stiffness_eq20_along(
-                arm=arm, q_rad=held.q_rad, radius_m=radius_range[1], direction=d
-            )
+        # Is the requirement beyond the stiffest held pose the allowed radii give?
+        stiffest = _design(
+            arm=arm,
+            target=target,
+            loads=loads,
+            direction=d,
+            radius_range=radius_range,
+            stiffness_min=None,
+        )
+        if stiffest.success:
+            widest = stiffest.stiffness_N_per_m
     if success:
         reason = f"r = {radius * 1e3:.2f} mm gives {k:.4g} N/m"
     elif widest is not None and widest < stiffness_min:
         reason = (
             f"no radius up to {radius_range[1] * 1e3:.1f} mm reaches {stiffness_min:.4g} N/m"
-            f" along {d.round(3).tolist()} while holding the target (the least-tension pose"
-            f" at {radius_range[1] * 1e3:.1f} mm gives {widest:.4g} N/m)"
+            f" along {d.round(3).tolist()} while holding the target (the stiffest held pose"
+            f" gives {widest:.4g} N/m)"
         )
     else:
         failed = [name for name, ok in checks.items() if not ok]
@@ -244,13 +252,23 @@ def _design(
         cable_tensions_N=tensions,
         stiffness_N_per_m=k,
         success=success,
+        optimal=bool(result.is_success()),
         reason=reason,
         solver=result.get_solver_id().name(),
         solver_status=result.get_solution_result().name,
     )
 
 
-def _radius_derivative(function, values: np.ndarray, arm: Arm) -> np.ndarray:
+def _unit_vector(direction: np.ndarray) -> np.ndarray:
+    d = np.asarray(direction, dtype=float)
+    if d.shape != (3,) or not np.linalg.norm(d) > 0:
+        raise InputError(f"direction = {direction!r}: expected a non-zero 3-vector")
+    return d / np.linalg.norm(d)
+
+
+def _radius_derivative(
+    function: Callable[[np.ndarray], np.ndarray], values: np.ndarray, arm: Arm
+) -> np.ndarray:
     """d function / dr by a central difference, one-sided at the ends of the radius range."""
     radius = values[-1]
     low = max(radius - _RADIUS_STEP_M, arm.unit.radius_min_m)
@@ -267,6 +285,7 @@ def _failed(arm: Arm, radius_m: float, reason: str) -> StiffnessDesign:
         cable_tensions_N=np.zeros(arm.num_cables),
         stiffness_N_per_m=float("nan"),
         success=False,
+        optimal=False,
         reason=reason,
         solver="none",
         solver_status="not solved",

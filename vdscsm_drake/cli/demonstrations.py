@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from analysis.demonstrations import DEFAULT_CLEARANCE_M, DEFAULT_FRICTION, PAPER_CUP_RADIUS_M
 from vdscsm_drake.cli.common import emit, floats
 from vdscsm_drake.errors import check_in_range
 from vdscsm_drake.params import Params
@@ -22,8 +23,8 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
     sub.add_argument(
         "--clearance-mm",
         type=float,
-        default=5.0,
-        help="ring radius less arm radius [mm] (default 5)",
+        default=DEFAULT_CLEARANCE_M * M_TO_MM,
+        help="ring radius less arm radius [mm] (default %(default)g)",
     )
     sub.set_defaults(run=run_apertures)
 
@@ -33,13 +34,16 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
     sub.add_argument(
         "--cup-inner-diameter-mm",
         type=float,
-        default=32.0,
+        default=PAPER_CUP_RADIUS_M * M_TO_MM,
         help="the paper's 'inner diameter', read as the corner-block radius it widens to [mm]"
-        " (default 32)",
+        " (default %(default)g)",
     )
     sub.add_argument("--cup-mass-g", type=float, required=True, help="the cup's mass [g]")
     sub.add_argument(
-        "--friction", type=float, default=0.3, help="block-on-cup friction (default 0.3)"
+        "--friction",
+        type=float,
+        default=DEFAULT_FRICTION,
+        help="block-on-cup friction coefficient (default %(default)g)",
     )
     sub.set_defaults(run=run_grasp)
 
@@ -62,8 +66,9 @@ def run_apertures(args: argparse.Namespace, params: Params) -> int:
             {
                 "ring_radius_m": ring.ring_radius_m,
                 "passable": ring.passable,
-                "radius_m": ring.radius_m if ring.passable else None,
-                "stiffness_z_N_per_m": ring.stiffness_z_N_per_m if ring.passable else None,
+                "reached": ring.reached,
+                "radius_m": ring.radius_m if ring.reached else None,
+                "stiffness_z_N_per_m": ring.stiffness_z_N_per_m if ring.reached else None,
             }
             for ring in plan.rings
         ],
@@ -73,6 +78,8 @@ def run_apertures(args: argparse.Namespace, params: Params) -> int:
         + (
             f"r = {ring.radius_m * M_TO_MM:.2f} mm, stiffness along Z"
             f" {ring.stiffness_z_N_per_m:.0f} N/m"
+            if ring.reached
+            else "not reached (the path stopped before it)"
             if ring.passable
             else f"IMPASSABLE (needs r <= {ring.radius_cap_m * M_TO_MM:.1f} mm, the arm's"
             f" smallest is {params.unit.radius_min_m * M_TO_MM:.1f} mm)"
@@ -90,7 +97,10 @@ def run_grasp(args: argparse.Namespace, params: Params) -> int:
 
     arm = Arm.from_params(params)
     radius = radius_m(
-        args.cup_inner_diameter_mm, arm=arm, default_m=0.032, name="--cup-inner-diameter-mm"
+        args.cup_inner_diameter_mm,
+        arm=arm,
+        default_m=PAPER_CUP_RADIUS_M,
+        name="--cup-inner-diameter-mm",
     )
     check_in_range("--cup-mass-g", args.cup_mass_g, low=0.0, unit="g")
     check_in_range("--friction", args.friction, low=0.0, low_open=True)
@@ -108,6 +118,7 @@ def run_grasp(args: argparse.Namespace, params: Params) -> int:
         "screw_motor_torque_N_m": grasp.motor_torque_distal_only_N_m,
         "screw_motor_torque_equal_share_N_m": grasp.motor_torque_equal_share_N_m,
         "screw_motor_current_A": grasp.motor_current_A,
+        "near_toggle": grasp.near_toggle,
     }
     emit(
         args,

@@ -98,7 +98,10 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
         "--q0-deg", help="first start, 4m angles [deg] (default: a planar arc towards the target)"
     )
     sub.add_argument(
-        "--tolerance-mm", type=float, default=0.001, help="position tolerance [mm] (default 0.001)"
+        "--tolerance-mm",
+        type=float,
+        default=0.001,
+        help="position tolerance [mm] (default 0.001; --method statics accepts 0.1 mm)",
     )
     sub.add_argument(
         "--radius-mm",
@@ -261,6 +264,10 @@ def run_ik(args: argparse.Namespace, params: Params) -> int:
         raise InputError("--equal-bend needs --method drake")
     if args.stiffest_along is not None and args.method != "statics":
         raise InputError("--stiffest-along needs --method statics")
+    if args.load_g and args.method != "statics":
+        raise InputError("--load-g needs --method statics (the other methods ignore loads)")
+    if q0 is not None and args.method == "statics":
+        raise InputError("--q0-deg is not used by --method statics (it starts from Whitney)")
     if args.method == "drake":
         q, success, data = _drake_ik(args, params, arm, target, q0, tolerance)
     elif args.method == "statics" and args.stiffest_along is not None:
