@@ -195,8 +195,10 @@ def write_apertures(*, params: Params, out_dir: Path) -> StudyOutput:
     top.plot(plan.path_x_m * M_TO_MM, plan.radius_m * M_TO_MM, "o-")
     for x, ring in zip(RING_X_M, plan.rings, strict=False):
         top.axvline(x * M_TO_MM, color="k", ls="--", lw=0.8)
-        top.text(
-            x * M_TO_MM, ring.radius_cap_m * M_TO_MM, f" ring {ring.ring_radius_m * M_TO_MM:.0f} mm"
+        top.annotate(
+            f" ring {ring.ring_radius_m * M_TO_MM:.0f} mm",
+            xy=(x * M_TO_MM, 0.92),
+            xycoords=("data", "axes fraction"),
         )
     top.set_ylabel("arm radius r [mm]")
     bottom.plot(plan.path_x_m * M_TO_MM, plan.stiffness_z_N_per_m, "s-")
