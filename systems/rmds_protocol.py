@@ -1,0 +1,203 @@
+"""The RoboModule RMDS CAN protocol: every function code, both directions, byte-exact.
+
+From ``shared/design/robomodule-can.md`` (RMDS CAN manual, 2018-07-28): standard 11-bit
+data frames, DLC 8, unused bytes 0x55, ID = (group << 8) | (number << 4) | function with
+group 0-7 and number 0-15 (0 broadcasts to the group), multi-byte fields big-endian and
+signed where marked. Every value is range-checked on encode: an out-of-range value is an
+InputError naming the field, never a silent wrap. ``decode`` turns any (ID, data) back
+into the frame it encodes, and refuses frames that are not RMDS frames with a
+``FrameError`` (a garbage frame on the bus is reported, never a crash).
+
+Units at this edge are the driver's: pwm (+-5000), mA, rpm (motor shaft), quadrature
+counts (qc) and ms.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from enum import IntEnum
+
+from vdscsm_drake.errors import InputError, check_in_range
+
+PAD = 0x55
+DLC = 8
+PWM_LIMIT = 5000
+INT16 = (-32768, 32767)
+INT32 = (-(2**31), 2**31 - 1)
+
+
+class Function(IntEnum):
+    RESET = 0x0
+    MODE_SELECT = 0x1
+    OPEN_LOOP = 0x2
+    CURRENT = 0x3
+    VELOCITY = 0x4
+    POSITION = 0x5
+    VELOCITY_POSITION = 0x6
+    CURRENT_VELOCITY = 0x7
+    CURRENT_POSITION = 0x8
+    CURRENT_VELOCITY_POSITION = 0x9
+    CONFIG = 0xA
+    FEEDBACK = 0xB
+    MISC_FEEDBACK = 0xC
+    ERROR = 0xD
+    ONLINE_CHECK = 0xF
+
+
+class Mode(IntEnum):
+    """D0 of the mode-select frame."""
+
+    OPEN_LOOP = 1
+    CURRENT = 2
+    VELOCITY = 3
+    POSITION = 4
+    VELOCITY_POSITION = 5
+    CURRENT_VELOCITY = 6
+    CURRENT_POSITION = 7
+    CURRENT_VELOCITY_POSITION = 8
+
+
+class FrameError(ValueError):
+    """A frame that is not a valid RMDS frame (wrong length, unknown function, ...)."""
+
+
+@dataclass(frozen=True)
+class Address:
+    group: int  # 0-7
+    number: int  # 0-15, 0 = every driver of the group
+
+    def __post_init__(self) -> None:
+        check_in_range("group", self.group, low=0, high=7)
+        check_in_range("number", self.number, low=0, high=15, hint="0 broadcasts to the group")
+
+
+def arbitration_id(address: Address, function: Function) -> int:
+    """ID = (group << 8) | (number << 4) | function."""
+    return (address.group << 8) | (address.number << 4) | int(function)
+
+
+def split_id(can_id: int) -> tuple[Address, Function]:
+    """(address, function) of an 11-bit ID; FrameError for one RMDS does not use."""
+    if not 0 <= can_id <= 0x7FF:
+        raise FrameError(f"ID 0x{can_id:X} is not an 11-bit standard ID")
+    try:
+        function = Function(can_id & 0xF)
+    except ValueError:
+        raise FrameError(
+            f"ID 0x{can_id:03X}: function 0x{can_id & 0xF:X} is not an RMDS function"
+        ) from None
+    return Address(group=can_id >> 8, number=(can_id >> 4) & 0xF), function
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One RMDS frame: its address, function and field values (driver units)."""
+
+    address: Address
+    function: Function
+    # Field values by name, in the driver's units; empty for reset and online check.
+    fields: tuple[tuple[str, int], ...] = ()
+
+    def value(self, name: str) -> int:
+        return dict(self.fields)[name]
+
+
+# The data layout of every function: (name, struct format, low, high) per field, in order;
+# None marks two padding bytes (0x55 0x55) inside the frame.
+_Field = tuple[str, str, int, int] | None
+_LAYOUTS: dict[Function, tuple[_Field, ...]] = {
+    Function.RESET: (),
+    Function.MODE_SELECT: (("mode", "B", 1, 8),),
+    Function.OPEN_LOOP: (("pwm", "h", -PWM_LIMIT, PWM_LIMIT),),
+    Function.CURRENT: (("pwm_limit", "h", 0, PWM_LIMIT), ("current_mA", "h", *INT16)),
+    Function.VELOCITY: (("pwm_limit", "h", 0, PWM_LIMIT), ("velocity_rpm", "h", *INT16)),
+    Function.POSITION: (("pwm_limit", "h", 0, PWM_LIMIT), None, ("position_qc", "i", *INT32)),
+    Function.VELOCITY_POSITION: (
+        ("pwm_limit", "h", 0, PWM_LIMIT),
+        ("velocity_limit_rpm", "h", 0, 32767),
+        ("position_qc", "i", *INT32),
+    ),
+    Function.CURRENT_VELOCITY: (
+        ("current_limit_mA", "h", 0, 32767),
+        ("velocity_rpm", "h", *INT16),
+    ),
+    Function.CURRENT_POSITION: (
+        ("current_limit_mA", "h", 0, 32767),
+        None,
+        ("position_qc", "i", *INT32),
+    ),
+    Function.CURRENT_VELOCITY_POSITION: (
+        ("current_limit_mA", "h", 0, 32767),
+        ("velocity_limit_rpm", "h", 0, 32767),
+        ("position_qc", "i", *INT32),
+    ),
+    Function.CONFIG: (("feedback_period_ms", "B", 0, 255), ("misc_period_ms", "B", 0, 255)),
+    Function.FEEDBACK: (
+        ("current_mA", "h", *INT16),
+        ("velocity_rpm", "h", *INT16),
+        ("position_qc", "i", *INT32),
+    ),
+    Function.MISC_FEEDBACK: (
+        ("ctl1", "B", 0, 255),
+        ("ctl2", "B", 0, 255),
+        ("digital_in", "B", 0, 255),
+        ("analog_in_mV", "h", *INT16),
+    ),
+    Function.ERROR: (("error", "B", 0, 255),),
+    Function.ONLINE_CHECK: (),
+}
+ERROR_STALL = 0x01
+
+
+def make_frame(address: Address, function: Function, **fields: int) -> Frame:
+    """A frame with its fields checked against the layout (names, integers, ranges)."""
+    layout = [f for f in _LAYOUTS[function] if f is not None]
+    names = [name for name, *_ in layout]
+    if sorted(fields) != sorted(names):
+        raise InputError(f"{function.name} takes fields {names}, got {sorted(fields)}")
+    for name, _, low, high in layout:
+        value = fields[name]
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise InputError(f"{function.name}.{name} = {value!r}: expected an integer")
+        if not low <= value <= high:
+            raise InputError(
+                f"{function.name}.{name} = {value} is out of range: must be in [{low}, {high}]"
+            )
+    return Frame(address=address, function=function, fields=tuple((n, fields[n]) for n in names))
+
+
+def encode(frame: Frame) -> tuple[int, bytes]:
+    """(11-bit ID, 8 data bytes) of a frame, fields big-endian, the rest 0x55."""
+    checked = make_frame(frame.address, frame.function, **dict(frame.fields))
+    data = bytearray()
+    values = dict(checked.fields)
+    for field in _LAYOUTS[frame.function]:
+        if field is None:
+            data += bytes([PAD, PAD])
+        else:
+            name, fmt, _, _ = field
+            data += struct.pack(">" + fmt, values[name])
+    data += bytes([PAD]) * (DLC - len(data))
+    return arbitration_id(frame.address, frame.function), bytes(data)
+
+
+def decode(can_id: int, data: bytes) -> Frame:
+    """The frame that (ID, data) encodes; FrameError if it is not a valid RMDS frame."""
+    address, function = split_id(can_id)
+    if len(data) != DLC:
+        raise FrameError(f"ID 0x{can_id:03X}: {len(data)} data bytes, RMDS frames have {DLC}")
+    fields, offset = [], 0
+    for field in _LAYOUTS[function]:
+        if field is None:
+            offset += 2
+            continue
+        name, fmt, low, high = field
+        (value,) = struct.unpack_from(">" + fmt, data, offset)
+        offset += struct.calcsize(fmt)
+        if not low <= value <= high:
+            raise FrameError(
+                f"ID 0x{can_id:03X}: {function.name}.{name} = {value} outside [{low}, {high}]"
+            )
+        fields.append((name, value))
+    return Frame(address=address, function=function, fields=tuple(fields))

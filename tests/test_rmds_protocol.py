@@ -1,0 +1,109 @@
+"""The RMDS CAN codec: golden frames from the manual, round trips, range checks, garbage."""
+
+import contextlib
+
+import numpy as np
+import pytest
+
+from systems.rmds_protocol import (
+    _LAYOUTS,
+    Address,
+    FrameError,
+    Function,
+    decode,
+    encode,
+    make_frame,
+)
+from vdscsm_drake.errors import InputError
+
+DRIVER = Address(group=0, number=1)
+
+
+def test_golden_open_loop_frames_from_the_manual() -> None:
+    can_id, data = encode(make_frame(DRIVER, Function.OPEN_LOOP, pwm=500))
+    assert can_id == 0x012 and data == bytes.fromhex("01F4555555555555")
+    can_id, data = encode(make_frame(DRIVER, Function.OPEN_LOOP, pwm=-500))
+    assert can_id == 0x012 and data == bytes.fromhex("FE0C555555555555")
+
+
+def test_position_fields_are_big_endian_signed_with_padding() -> None:
+    frame = make_frame(
+        Address(group=2, number=7), Function.CURRENT_POSITION, current_limit_mA=1500, position_qc=-2
+    )
+    can_id, data = encode(frame)
+    assert can_id == (2 << 8) | (7 << 4) | 0x8
+    assert data == bytes.fromhex("05DC5555FFFFFFFE")
+    assert encode(make_frame(DRIVER, Function.RESET)) == (0x010, bytes([0x55] * 8))
+    assert encode(make_frame(DRIVER, Function.ONLINE_CHECK))[0] == 0x01F
+
+
+def test_every_function_round_trips(rng) -> None:
+    for function, layout in _LAYOUTS.items():
+        for _ in range(20):
+            fields = {
+                name: int(rng.integers(low, high, endpoint=True))
+                for name, _, low, high in (f for f in layout if f is not None)
+            }
+            address = Address(group=int(rng.integers(0, 8)), number=int(rng.integers(0, 16)))
+            frame = make_frame(address, function, **fields)
+            can_id, data = encode(frame)
+            assert len(data) == 8 and 0 <= can_id <= 0x7FF
+            assert decode(can_id, data) == frame
+
+
+@pytest.mark.parametrize(
+    ("function", "fields", "message"),
+    [
+        (
+            Function.OPEN_LOOP,
+            {"pwm": 5001},
+            r"OPEN_LOOP.pwm = 5001 is out of range: must be in \[-5000, 5000\]",
+        ),
+        (Function.MODE_SELECT, {"mode": 9}, r"MODE_SELECT.mode = 9 is out of range"),
+        (
+            Function.CONFIG,
+            {"feedback_period_ms": 256, "misc_period_ms": 0},
+            r"feedback_period_ms = 256",
+        ),
+        (
+            Function.CURRENT_VELOCITY_POSITION,
+            {"current_limit_mA": 100, "velocity_limit_rpm": 100, "position_qc": 2**31},
+            r"position_qc = 2147483648 is out of range",
+        ),
+        (Function.OPEN_LOOP, {"pwm": 1.5}, r"pwm = 1.5: expected an integer"),
+        (Function.OPEN_LOOP, {}, r"OPEN_LOOP takes fields \['pwm'\]"),
+    ],
+)
+def test_out_of_range_values_are_errors_never_wraps(function, fields, message) -> None:
+    with pytest.raises(InputError, match=message):
+        make_frame(DRIVER, function, **fields)
+
+
+def test_addresses_are_checked() -> None:
+    with pytest.raises(InputError, match=r"group = 8 is out of range"):
+        Address(group=8, number=1)
+    with pytest.raises(InputError, match=r"number = 16 is out of range"):
+        Address(group=0, number=16)
+
+
+@pytest.mark.parametrize(
+    ("can_id", "data"),
+    [
+        (0x01E, bytes(8)),  # function 0xE does not exist
+        (0x012, bytes(7)),  # wrong length
+        (0x800, bytes(8)),  # not an 11-bit ID
+        (0x011, bytes([9] + [0x55] * 7)),  # mode 9
+        (0x012, bytes.fromhex("7FFF555555555555")),  # pwm 32767 > 5000
+    ],
+)
+def test_garbage_frames_are_refused_not_crashed_on(can_id, data) -> None:
+    with pytest.raises(FrameError):
+        decode(can_id, data)
+
+
+def test_random_garbage_never_raises_anything_but_frame_error(rng) -> None:
+    for _ in range(2000):
+        can_id = int(rng.integers(0, 0x900))
+        data = bytes(rng.integers(0, 256, int(rng.integers(0, 10))).astype(np.uint8))
+        with contextlib.suppress(FrameError):
+            decode(can_id, data)
