@@ -22,7 +22,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
 from vdscsm_drake.arm import Arm
-from vdscsm_drake.cables import spans_in_joint_frames, straight_cable_lengths_m
+from vdscsm_drake.cables import (
+    cable_lengths_from_spans,
+    spans_in_joint_frames,
+    straight_cable_lengths_m,
+)
 from vdscsm_drake.statics import cable_tensions_N
 
 
@@ -64,7 +68,7 @@ class CableActuation(LeafSystem):
             arm=arm,
         )  # each (2m, 3m, 1)
         crosses = self._crosses
-        lengths = arm.box_length_m + (spans * crosses).sum(axis=0)[:, 0]
+        lengths = cable_lengths_from_spans(spans, arm=arm)[0]
         unstretched = self._straight + self.spool_payouts.Eval(context)
         tension, _ = cable_tensions_N(
             cable_lengths_m=lengths, unstretched_lengths_m=unstretched, arm=arm

@@ -102,11 +102,12 @@ def cable_lengths_m(*, q_rad: np.ndarray, radius_m: float, arm: Arm) -> np.ndarr
     """L_c alone (N, 3m) [m]: the box length plus the spans of the joints each cable
     crosses, eq. (3)-(5); what a controller needs without the Jacobians."""
     q = arm.check_angles(q_rad).reshape(-1, arm.num_angles)
-    return _cable_lengths(joint_spans(q_rad=q, radius_m=radius_m, arm=arm)[0], arm=arm)
+    return cable_lengths_from_spans(joint_spans(q_rad=q, radius_m=radius_m, arm=arm)[0], arm=arm)
 
 
-def _cable_lengths(spans: np.ndarray, *, arm: Arm) -> np.ndarray:
-    """(N, 3m) cable lengths from the spans (2m, 3m, N) of ``joint_spans``."""
+def cable_lengths_from_spans(spans: np.ndarray, *, arm: Arm) -> np.ndarray:
+    """(N, 3m) cable lengths from the spans (2m, 3m, N) of ``joint_spans`` or
+    ``spans_in_joint_frames``: the box length plus the spans of the joints each crosses."""
     return arm.box_length_m + (spans * arm.cable_crosses_joint[:, :, None]).sum(axis=0).T
 
 
@@ -116,7 +117,7 @@ def assemble_cable_kinematics(
     """Cable and spring lengths and Jacobians from the output of ``joint_spans``."""
     joints, cables, n = spans.shape
     crosses = arm.cable_crosses_joint[:, :, None]  # (2m, 3m, 1)
-    cable_lengths = _cable_lengths(spans, arm=arm)
+    cable_lengths = cable_lengths_from_spans(spans, arm=arm)
     # q'_j = (q[phi_index_j], sign_j q[psi_index_j]), so dL/dq[phi_index_j] = dL/dphi'_j and
     # dL/dq[psi_index_j] = sign_j dL/dpsi'_j. A cable feels only the joints it crosses.
     phi_index, psi_index = arm.span_angle_index

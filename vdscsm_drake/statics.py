@@ -439,6 +439,15 @@ class Holding:
     message: str  # what holds the pose, or which angle cannot be held and by how much
 
 
+def tension_upper_bound_N(*, arm: Arm, tension_min_N: float, tension_max_N: float | None) -> float:
+    """The upper tension bound (the drives' continuous limit when None), both bounds checked:
+    0 <= tension_min_N < tension_max_N [N]."""
+    upper = arm.cable_tension_limit_N if tension_max_N is None else tension_max_N
+    check_in_range("tension_min_N", tension_min_N, low=0.0, unit="N")
+    check_in_range("tension_max_N", upper, low=tension_min_N, unit="N", low_open=True)
+    return upper
+
+
 def holding_tensions(
     *,
     arm: Arm,
@@ -465,9 +474,7 @@ def holding_tensions(
     could hold comes back infeasible.
     """
     q = arm.check_angles(q_rad).reshape(arm.num_angles)
-    upper = arm.cable_tension_limit_N if tension_max_N is None else tension_max_N
-    check_in_range("tension_min_N", tension_min_N, low=0.0, unit="N")
-    check_in_range("tension_max_N", upper, low=tension_min_N, unit="N", low_open=True)
+    upper = tension_upper_bound_N(arm=arm, tension_min_N=tension_min_N, tension_max_N=tension_max_N)
     terms = statics_terms(
         q_rad=q, radius_m=radius_m, arm=arm, loads=loads, cable_tensions=np.zeros(arm.num_cables)
     )

@@ -39,6 +39,7 @@ from vdscsm_drake.statics import (
     forward_statics,
     holding_tensions,
     statics_terms,
+    tension_upper_bound_N,
     unstretched_lengths_from_payout_m,
 )
 from vdscsm_drake.units import M_TO_MM
@@ -83,9 +84,7 @@ def statics_ik(
         raise InputError(f"p_AE_target_m has shape {target.shape}: expected (3,)")
     check_in_range("p_AE_target_m", target, unit="m")
     arm.unit.check_radius(radius_m)
-    upper = arm.cable_tension_limit_N if tension_max_N is None else tension_max_N
-    check_in_range("tension_min_N", tension_min_N, low=0.0, unit="N")
-    check_in_range("tension_max_N", upper, low=tension_min_N, unit="N", low_open=True)
+    upper = tension_upper_bound_N(arm=arm, tension_min_N=tension_min_N, tension_max_N=tension_max_N)
     n, c = arm.num_angles, arm.num_cables
     if np.linalg.norm(target) > arm.arm_length_m:
         return _infeasible(

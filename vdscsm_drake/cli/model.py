@@ -354,14 +354,8 @@ def _drake_ik(
         q_initial_rad=q0,
         tolerance_m=tolerance,
     )
-    if result.success:
-        status = "solved"
-    elif np.linalg.norm(target) > arm.arm_length_m:
-        status = STATUS_BEYOND_REACH
-    else:
-        status = "not_converged"
     data = {
-        "status": status,
+        "status": _status(result.success, target=target, arm=arm, failed="not_converged"),
         "residual_m": result.residual_m,
         "solver": result.solver,
         "solver_status": result.solver_status,
@@ -381,14 +375,8 @@ def _statics_ik(
     check_in_range("--load-g", args.load_g, low=0.0, unit="g")
     loads = Loads.with_hanging_mass(mass_kg=args.load_g * G_TO_KG)
     result = statics_ik(arm=arm, p_AE_target_m=target, radius_m=radius, loads=loads)
-    if result.success:
-        status = "solved"
-    elif np.linalg.norm(target) > arm.arm_length_m:
-        status = STATUS_BEYOND_REACH
-    else:
-        status = "infeasible"
     data = {
-        "status": status,
+        "status": _status(result.success, target=target, arm=arm, failed="infeasible"),
         "reason": result.reason,
         "residual_m": result.position_residual_m,
         "equilibrium_residual_N_m": result.equilibrium_residual_N_m,
@@ -433,3 +421,10 @@ def _stiffest_ik(
         "solver_status": design.solver_status,
     }
     return design.q_rad, design.success, data
+
+
+def _status(success: bool, *, target: np.ndarray, arm: Arm, failed: str) -> str:
+    """``solved``, ``beyond_reach`` (farther than the arm is long) or ``failed``."""
+    if success:
+        return "solved"
+    return STATUS_BEYOND_REACH if np.linalg.norm(target) > arm.arm_length_m else failed
