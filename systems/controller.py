@@ -35,7 +35,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from vdscsm_drake.arm import Arm
-from vdscsm_drake.cables import cable_lengths_m, equal_bend_matrix, straight_cable_lengths_m
+from vdscsm_drake.cables import equal_bend_matrix, spool_payouts_m
 from vdscsm_drake.params import Params
 from vdscsm_drake.screw import ScrewMechanism
 
@@ -52,12 +52,10 @@ class ArmController(LeafSystem):
         self._kp, self._ki = station.segment_kp, station.segment_ki_per_s
         # The integral never asks for more than the joint limit on its own.
         self._integral_limit = arm.joint_limit_rad / max(self._ki, 1e-12)
-        self._stretch = 1.0 + station.pretension_N / arm.cable_axial_rigidity_N
+        self._pretension = station.pretension_N
         self._speed_limit = params.screw.motor.rated_speed_rad_per_s
         self._radius_gain = station.radius_gain_per_s
-        self._S = equal_bend_matrix(arm=arm)
-        self._mean = 0.5 * self._S.T  # segment bends from q: the mean of the two joints
-        self._straight = straight_cable_lengths_m(arm=arm)
+        self._mean = 0.5 * equal_bend_matrix(arm=arm).T  # segment bends: the joints' mean
         self._num_bends = bends = 2 * arm.num_segments  # [phi_s, psi_s] per segment
         initial = self.payouts_m_for(np.zeros(bends), radius_m=initial_radius_m)
         # [integral of the segment error [rad s]; pay-out targets [m]; screw motor speed]
@@ -82,10 +80,12 @@ class ArmController(LeafSystem):
 
     def payouts_m_for(self, segment_bends_rad: np.ndarray, *, radius_m: float) -> np.ndarray:
         """The pay-outs that pose the arm at these segment bends with the pre-tension [m]."""
-        lengths = cable_lengths_m(
-            q_rad=self._S @ segment_bends_rad, radius_m=radius_m, arm=self._arm
+        return spool_payouts_m(
+            segment_bends_rad=segment_bends_rad,
+            radius_m=radius_m,
+            pretension_N=self._pretension,
+            arm=self._arm,
         )
-        return lengths[0] / self._stretch - self._straight
 
     def _Update(self, context: Context, discrete: DiscreteValues) -> None:
         state = context.get_discrete_state(self._state).get_value()

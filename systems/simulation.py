@@ -20,7 +20,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
+from systems.hardware import HardwareInterface
 from systems.station import INPUT_PORTS, OUTPUT_PORTS, build_station
+from vdscsm_drake.arm import Arm
 from vdscsm_drake.atomic import write_text_atomic
 from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.params import Params
@@ -65,14 +67,26 @@ class StationSimulation:
     targets (``simulation.segment_targets_rad``, ``simulation.radius_target_m``; straight
     and the starting radius when they are empty) with ``station.payload_kg`` hung at the
     end.
+
+    With ``hardware`` (a connected ``systems.hardware.HardwareInterface``) it runs the
+    same diagram on the prototype instead, at real-time rate; the payload is then hung by
+    hand (``set_payload_mass`` refuses), and arming and closing stay the caller's.
     """
 
     def __init__(
-        self, params: Params, *, meshcat: Meshcat | None = None, log_period_s: float = 0.01
+        self,
+        params: Params,
+        *,
+        meshcat: Meshcat | None = None,
+        log_period_s: float = 0.01,
+        hardware: HardwareInterface | None = None,
     ) -> None:
         check_in_range("log_period_s", log_period_s, low=0.0, unit="s", low_open=True)
         self.params = params
-        self.station = build_station(params, meshcat=meshcat)
+        self._arm = Arm.from_params(params)
+        self.station = build_station(
+            params, meshcat=meshcat, hardware=hardware is not None, interface=hardware
+        )
         builder = DiagramBuilder()
         diagram = builder.AddSystem(self.station.diagram)
         for name in INPUT_PORTS:
@@ -84,8 +98,10 @@ class StationSimulation:
         self.diagram = builder.Build()
         self.simulator = Simulator(self.diagram)
         self.context = self.simulator.get_mutable_context()
-        self._num_angles = self.station.arm_plant.arm.num_angles
-        self.set_payload_mass(mass_kg=params.station.payload_kg)
+        if hardware is None:
+            self.set_payload_mass(mass_kg=params.station.payload_kg)
+        else:
+            self.simulator.set_target_realtime_rate(1.0)
         simulation = params.simulation
         self.command(
             segment_targets_rad=simulation.segment_targets_rad or None,
@@ -97,7 +113,7 @@ class StationSimulation:
         self, *, segment_targets_rad: np.ndarray | None = None, radius_m: float | None = None
     ) -> None:
         """Sets the commands; ``segment_targets_rad`` None is the straight arm."""
-        arm = self.station.arm_plant.arm
+        arm = self._arm
         targets = (
             np.zeros(2 * arm.num_segments) if segment_targets_rad is None else segment_targets_rad
         )
@@ -123,6 +139,8 @@ class StationSimulation:
     def set_payload_mass(self, *, mass_kg: float) -> None:
         """Hangs ``mass_kg`` at the end (from now on)."""
         check_in_range("mass_kg", mass_kg, low=0.0, unit="kg")
+        if self.station.arm_plant is None:
+            raise InputError("set_payload_mass: the prototype's payload is hung by hand")
         self.station.arm_plant.set_payload_mass(
             self.station.plant_context(self.context), mass_kg=mass_kg
         )
@@ -173,7 +191,7 @@ class StationSimulation:
         """The exported outputs at the current time."""
         root = self.station.diagram.GetMyContextFromRoot(self.context)
         value = {name: self.station.diagram.GetOutputPort(name).Eval(root) for name in OUTPUT_PORTS}
-        n = self._num_angles
+        n = self._arm.num_angles
         return Snapshot(
             time_s=self.time_s,
             q_rad=value["joint_state_measured"][:n].copy(),

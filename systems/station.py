@@ -2,8 +2,9 @@
 
 Modelled on ``MakeHardwareStation`` of RussTedrake/manipulation: one factory, the same
 exported ports whether the station simulates the arm (``hardware=False``) or drives the
-prototype over CAN (``hardware=True``, provided by the CAN hardware interface). A controller
-or test written against these ports runs on either.
+prototype over CAN (``hardware=True``: ``systems.hardware.ArmHardware`` in place of the
+plant, drives and screw, and ``systems.encoder_estimates.EncoderEstimates`` for what the
+prototype cannot measure). A controller or test written against these ports runs on either.
 
 Exported ports (SI, model order: q = [phi_1, psi_1, phi_2, psi_2, ...]):
 
@@ -20,6 +21,12 @@ port                       size   meaning
 ``end_position``           3      the end point in the arm frame [m]
 =========================  =====  ===================================================
 
+On the hardware build ``joint_state_measured``, ``cable_tensions`` and ``end_position``
+are estimates from the encoders and currents (``EncoderEstimates``); the build opens the
+bus of ``hardware.bus`` (or uses the ``interface`` given), runs the start-up and stays
+disarmed until ``station.hardware.arm()``. Run it under a Simulator at real-time rate 1,
+and close it (``station.hardware.close()``) on every exit path.
+
 Rates: the plant steps every ``station.plant_time_step_s``, and the cables and springs
 are evaluated once per plant step, each in one vectorized evaluation; the controller, the
 drives and the screw run every ``station.control_period_s`` (the CAN loop). The plant step
@@ -34,12 +41,21 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import Meshcat
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import BasicVector, Context, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    Diagram,
+    DiagramBuilder,
+    LeafSystem,
+    OutputPort,
+)
 from pydrake.systems.primitives import Adder, MatrixGain, Multiplexer
 
 from systems.cable_actuation import CableActuation
 from systems.controller import ArmController
 from systems.drives import CableDrives
+from systems.encoder_estimates import EncoderEstimates
+from systems.hardware import ArmHardware, HardwareInterface, open_hardware
 from systems.screw import VariableDiameterScrew
 from systems.spring_forces import SpringForces
 from vdscsm_drake.drive import CableDriveModel
@@ -72,6 +88,7 @@ class Station:
     diagram: Diagram
     arm_plant: ArmPlant | None  # None on the hardware build
     controller: ArmController
+    hardware: HardwareInterface | None = None  # None on the simulated build
 
     def plant_context(self, root: Context) -> Context:
         """The plant's context inside a context of the station's diagram."""
@@ -83,26 +100,40 @@ class Station:
 
 
 def build_station(
-    params: Params, *, meshcat: Meshcat | None = None, hardware: bool = False
+    params: Params,
+    *,
+    meshcat: Meshcat | None = None,
+    hardware: bool = False,
+    interface: HardwareInterface | None = None,
 ) -> Station:
-    """The station for ``params``; with ``meshcat``, drawn there as it runs."""
+    """The station for ``params``; with ``meshcat``, drawn there as it runs.
+
+    ``hardware``: the prototype over CAN instead of the simulated arm, through
+    ``interface`` (connected, from ``systems.hardware.open_hardware``) or, when None, one
+    opened here for ``params.hardware``.
+    """
+    if interface is not None and not hardware:
+        raise InputError("build_station: an interface is only used with hardware=True")
+    builder = DiagramBuilder()
+    controller = builder.AddNamedSystem(
+        "controller",
+        ArmController(
+            params=params,
+            period_s=params.station.control_period_s,
+            initial_radius_m=params.unit.radius_m,
+        ),
+    )
     if hardware:
-        raise InputError(
-            "build_station(hardware=True) needs the CAN hardware interface, which is not part"
-            " of this version yet; use hardware=False"
-        )
+        if meshcat is not None:
+            raise InputError("build_station: meshcat draws the simulated arm (hardware=False)")
+        return _hardware_station(builder, controller, params, interface or open_hardware(params))
     station = params.station
     radius0 = params.unit.radius_m
-    builder = DiagramBuilder()
     arm_plant = add_arm_plant(builder, params=params, time_step_s=station.plant_time_step_s)
     arm, plant = arm_plant.arm, arm_plant.plant
     _check_time_step(arm_plant, params)
     P = arm_plant.model_to_plant
     to_model = builder.AddNamedSystem("to_model_order", MatrixGain(np.kron(np.eye(2), P.T)))
-    controller = builder.AddNamedSystem(
-        "controller",
-        ArmController(params=params, period_s=station.control_period_s, initial_radius_m=radius0),
-    )
     screw = builder.AddNamedSystem(
         "screw",
         VariableDiameterScrew(
@@ -150,24 +181,64 @@ def build_station(
     builder.Connect(screw_current.get_output_port(), currents.get_input_port(1))
     builder.Connect(plant.get_body_poses_output_port(), end.get_input_port())
 
-    builder.ExportInput(controller.segment_targets, "segment_targets")
-    builder.ExportInput(controller.radius_target, "radius_target")
-    builder.ExportOutput(to_model.get_output_port(), "joint_state_measured")
-    builder.ExportOutput(screw.radius, "radius_measured")
-    builder.ExportOutput(cables.tensions, "cable_tensions")
-    builder.ExportOutput(drives.spool_payouts, "spool_payouts_measured")
-    builder.ExportOutput(currents.get_output_port(), "motor_currents")
-    builder.ExportOutput(end.get_output_port(), "end_position")
-
     if meshcat is not None:
         from systems.visualization import add_visualization
 
         add_visualization(
             builder, arm_plant=arm_plant, params=params, meshcat=meshcat, radius=screw.radius
         )
+    diagram = _export(
+        builder,
+        controller,
+        joint_state_measured=to_model.get_output_port(),
+        radius_measured=screw.radius,
+        cable_tensions=cables.tensions,
+        spool_payouts_measured=drives.spool_payouts,
+        motor_currents=currents.get_output_port(),
+        end_position=end.get_output_port(),
+    )
+    return Station(diagram=diagram, arm_plant=arm_plant, controller=controller)
+
+
+def _hardware_station(
+    builder: DiagramBuilder, controller: ArmController, params: Params, interface: HardwareInterface
+) -> Station:
+    """The controller on the prototype: ``ArmHardware`` and ``EncoderEstimates``."""
+    period = params.station.control_period_s
+    hardware = builder.AddNamedSystem("hardware", ArmHardware(interface=interface, period_s=period))
+    estimates = builder.AddNamedSystem(
+        "estimates", EncoderEstimates(params=params, period_s=period)
+    )
+    builder.Connect(controller.payout_targets, hardware.payout_targets)
+    builder.Connect(controller.screw_motor_speed, hardware.screw_motor_speed)
+    builder.Connect(hardware.spool_payouts, estimates.spool_payouts)
+    builder.Connect(hardware.motor_currents, estimates.motor_currents)
+    builder.Connect(hardware.radius, estimates.radius)
+    builder.Connect(estimates.joint_state, controller.joint_state)
+    builder.Connect(hardware.radius, controller.radius)
+    diagram = _export(
+        builder,
+        controller,
+        joint_state_measured=estimates.joint_state,
+        radius_measured=hardware.radius,
+        cable_tensions=estimates.cable_tensions,
+        spool_payouts_measured=hardware.spool_payouts,
+        motor_currents=hardware.motor_currents,
+        end_position=estimates.end_position,
+    )
+    return Station(diagram=diagram, arm_plant=None, controller=controller, hardware=interface)
+
+
+def _export(builder: DiagramBuilder, controller: ArmController, **outputs: OutputPort) -> Diagram:
+    """Exports the controller's inputs and ``outputs`` under the station's port names."""
+    builder.ExportInput(controller.segment_targets, "segment_targets")
+    builder.ExportInput(controller.radius_target, "radius_target")
+    assert tuple(outputs) == OUTPUT_PORTS
+    for name, port in outputs.items():
+        builder.ExportOutput(port, name)
     diagram = builder.Build()
     diagram.set_name("vdscsm_station")
-    return Station(diagram=diagram, arm_plant=arm_plant, controller=controller)
+    return diagram
 
 
 def _check_time_step(arm_plant: ArmPlant, params: Params) -> None:

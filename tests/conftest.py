@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from tests.can_rig import rig  # noqa: F401 (the CAN rig fixture)
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.params import Params, load_params
 

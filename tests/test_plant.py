@@ -90,11 +90,6 @@ def test_station_exports_the_documented_ports(params) -> None:
     assert set(inputs) == set(INPUT_PORTS) and set(outputs) == set(OUTPUT_PORTS)
 
 
-def test_hardware_station_is_not_available_yet(params) -> None:
-    with pytest.raises(InputError, match="hardware=True"):
-        build_station(params, hardware=True)
-
-
 def test_stable_time_step_needs_damping_and_is_checked() -> None:
     damped, arm_plant, _ = _plant(2)
     undamped = load_params(overrides=["station: {joint_damping_N_m_s_per_rad: 0.0}"])

@@ -234,3 +234,28 @@ def joint_angles_from_cable_lengths(
         residual_m=solution.residual,
         converged=solution.converged,
     )
+
+
+def spool_payouts_m(
+    *, segment_bends_rad: np.ndarray, radius_m: float, pretension_N: float, arm: Arm
+) -> np.ndarray:
+    """The spool pay-outs that pose the arm at these segment bends [phi_s, psi_s] (both
+    joints of a segment alike) with ``pretension_N`` in every cable, (3m,) [m]: the cable
+    lengths L (eq. 3-5), shortened by the pre-tension's stretch, u = L / (1 + T / E A),
+    less the straight lengths."""
+    q = equal_bend_matrix(arm=arm) @ np.asarray(segment_bends_rad, dtype=float)
+    lengths = cable_lengths_m(q_rad=q, radius_m=radius_m, arm=arm)[0]
+    return lengths / (1.0 + pretension_N / arm.cable_axial_rigidity_N) - straight_cable_lengths_m(
+        arm=arm
+    )
+
+
+def joint_angles_from_payouts(
+    *, payouts_m: np.ndarray, radius_m: float, pretension_N: float, arm: Arm
+) -> CableInverse:
+    """The inverse of ``spool_payouts_m``: the equal-bend pose whose cables, stretched by
+    ``pretension_N``, take these pay-outs (``joint_angles_from_cable_lengths``)."""
+    lengths = (np.asarray(payouts_m, dtype=float) + straight_cable_lengths_m(arm=arm)) * (
+        1.0 + pretension_N / arm.cable_axial_rigidity_N
+    )
+    return joint_angles_from_cable_lengths(cable_lengths_m=lengths, radius_m=radius_m, arm=arm)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vdscsm_drake.params import Params
+from vdscsm_drake.params import MotorParams, Params
 
 
 def cable_tension_limit_N(params: Params) -> float:
@@ -60,7 +60,17 @@ class CableDriveModel:
 
     @classmethod
     def from_params(cls, params: Params) -> CableDriveModel:
-        motor, station = params.cable_motor, params.station
+        return cls._for_motor(params, motor=params.cable_motor)
+
+    @classmethod
+    def screw_from_params(cls, params: Params) -> CableDriveModel:
+        """The screw motor under the same kind of driver loop, reflected to its gearhead's
+        output, with no cable on it (its spool radius only scales a zero tension)."""
+        return cls._for_motor(params, motor=params.screw.motor)
+
+    @classmethod
+    def _for_motor(cls, params: Params, *, motor: MotorParams) -> CableDriveModel:
+        station = params.station
         return cls(
             spool_radius_m=params.cables.spool_radius_m,
             torque_per_amp_N_m_per_A=(
@@ -71,6 +81,13 @@ class CableDriveModel:
             damping_N_m_s_per_rad=station.drive_damping_N_m_s_per_rad,
             current_limit_A=station.drive_current_limit_A,
             speed_limit_rad_per_s=motor.rated_speed_rad_per_s / motor.gear_ratio,
+        )
+
+    def tension_from_current_N(self, current_A: np.ndarray) -> np.ndarray:
+        """The cable tension a holding drive's coil current balances, i N eta k_t / r_s
+        (none for a pushing current) [N]: the inverse of the holding current."""
+        return np.maximum(np.asarray(current_A) * self.torque_per_amp_N_m_per_A, 0.0) / (
+            self.spool_radius_m
         )
 
     def step(
@@ -99,3 +116,9 @@ class CableDriveModel:
         current = np.minimum(np.maximum(torque / per_amp, -i_max), i_max)
         speed = speed_rad_per_s + h / J * (per_amp * current - load)
         return DriveStep(angle_rad=angle_rad + h * speed, speed_rad_per_s=speed, current_A=current)
+
+
+def quadrature_counts_per_rad(*, counts_per_turn: int, gear_ratio: float) -> float:
+    """Driver position counts per radian of the gearhead's output: 4 CPT N / (2 pi)
+    (the driver counts the four edges of the encoder's two channels)."""
+    return 4.0 * counts_per_turn * gear_ratio / (2.0 * np.pi)

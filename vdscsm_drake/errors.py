@@ -78,3 +78,8 @@ def check_in_range(
     if hint:
         message += f" ({hint})"
     raise InputError(message)
+
+
+class HardwareError(RuntimeError):
+    """The prototype (or its bus) cannot do what was asked: a driver offline, a bus that
+    does not open, a fault latched during a run."""

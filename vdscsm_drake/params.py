@@ -195,6 +195,98 @@ class SimulationParams:
 
 
 @dataclass
+class CanDriver:
+    """A CAN bus opened with python-can, the prototype's RMDS drivers on it."""
+
+    # python-can interface name (socketcan, pcan, kvaser, slcan, virtual, ...).
+    interface: str = "socketcan"
+    # Channel of that interface (can0, PCAN_USBBUS1, ...).
+    channel: str = "can0"
+    # Bit rate [bit/s], [10000, 1000000]. The drivers' factory default: 1 Mbit/s.
+    bitrate: int = 1_000_000
+
+
+@dataclass
+class SimulatedDrivers:
+    """Simulated RMDS drivers on a python-can ``virtual`` bus in this process (the dry-run
+    back end and the tests' peer; ``systems.rmds_simulator``)."""
+
+    # Name of the virtual channel; empty: a fresh one for every run.
+    channel: str = ""
+    # Time a simulated driver takes to reset before it accepts a mode [s], [0, 10].
+    # 0.5 s, what the manual's start-up waits allow for.
+    reset_time_s: float = 0.5
+
+
+@dataclass
+class DriverAddress:
+    """An RMDS driver's CAN address."""
+
+    # Group [-], [0, 7].
+    group: int = 0
+    # Number in the group [-], [1, 15] (0 is the group's broadcast address).
+    number: int = 1
+
+
+@dataclass
+class HardwareParams:
+    """The prototype over CAN (``build_station(hardware=True)``, ``vdscsm lab``)."""
+
+    # The bus: !CanDriver {interface, channel, bitrate} or !SimulatedDrivers {channel}.
+    bus: CanDriver | SimulatedDrivers = field(default_factory=CanDriver)
+    # The drivers' addresses: the 3m cable motors in model order, then the screw motor;
+    # empty: group 0, numbers 1, 2, ... (then group 1, numbers 1, ...).
+    drivers: list[DriverAddress] = field(default_factory=list)
+    # Encoder counts per motor turn [-], [1, 65536]; the driver counts 4 x this per turn.
+    # Assumed: 1024 (the paper names no encoder; Maxon's ENX 16 EASY for the DCX22S).
+    encoder_counts_per_turn: int = 1024
+    # Period of the drivers' feedback frames [ms], [1, 255]. 10 ms, the control period.
+    feedback_period_ms: int = 10
+    # Waits of the start-up sequence, after the reset and after the mode select [s],
+    # [0, 10]. The manual: 0.5 s.
+    startup_wait_s: float = 0.5
+    # Age of a driver's latest feedback that is a fault [s], (0, 1]. Assumed: 50 ms, five
+    # feedback periods.
+    feedback_timeout_s: float = 0.05
+    # Lateness of a control cycle behind real time that is a fault [s], (0, 1].
+    # Assumed: 50 ms, five control periods.
+    deadline_s: float = 0.05
+    # Largest pay-out of any cable either way from the start-up pose [m], (0, 1]: targets
+    # are clipped to it, a measured pay-out beyond it by 2 mm is a fault. Assumed: 100 mm
+    # (every pose within the joint limits at 40 mm needs less).
+    payout_limit_m: float = 0.1
+    # Coil current that is a fault [A], [station.drive_current_limit_A, 32.767]; the
+    # drivers cap the current at station.drive_current_limit_A. Assumed: 2 A.
+    current_fault_A: float = 2.0
+
+
+@dataclass
+class LabStep:
+    """One step of a lab run (``vdscsm lab``): new commands, then a recorded wait."""
+
+    # How long the step lasts [s], (0, 3600].
+    duration_s: float = 5.0
+    # Radius to drive the screw to [m], inside the operating range; empty: unchanged.
+    radius_m: list[float] = field(default_factory=list)
+    # Segment bends [phi_1, psi_1, ..., phi_m, psi_m] [rad], within the joint limit; empty:
+    # unchanged (the run starts straight).
+    segment_targets_rad: list[float] = field(default_factory=list)
+    # Mass hung at the end from this step on [kg], [0, 10]; empty: unchanged. On the
+    # prototype the run tells the operator to hang it; in a dry run the simulated drivers
+    # then hold the tensions that hold the commanded pose with it (statics).
+    payload_kg: list[float] = field(default_factory=list)
+
+
+@dataclass
+class LabParams:
+    """A scripted experiment on the prototype."""
+
+    # The steps in order; empty: the paper's load test at 32 mm (drive the screw there
+    # with 200 g hung, hold horizontal, then 500 g and 1000 g), 24 s.
+    steps: list[LabStep] = field(default_factory=list)
+
+
+@dataclass
 class Params:
     """Everything the model needs to know about one arm."""
 
@@ -207,6 +299,8 @@ class Params:
     screw: ScrewParams = field(default_factory=ScrewParams)
     station: StationParams = field(default_factory=StationParams)
     simulation: SimulationParams = field(default_factory=SimulationParams)
+    hardware: HardwareParams = field(default_factory=HardwareParams)
+    lab: LabParams = field(default_factory=LabParams)
 
 
 def load_params(
@@ -252,7 +346,8 @@ def load_params(
             )
         _check_structure(tree, Params, prefix="", source=source)
         # Drake's loader reads the normalised text (plain floats, no repeated keys).
-        params = yaml_load_typed(schema=Params, data=yaml.safe_dump(tree), defaults=params)
+        text = yaml.dump(tree, Dumper=_TagDumper)
+        params = yaml_load_typed(schema=Params, data=text, defaults=params)
     validate_params(params)
     return params
 
@@ -265,7 +360,7 @@ def override_from_assignment(assignment: str) -> str:
     node = _parse_yaml(value, source=f"--set {assignment!r}")
     for part in reversed(key.strip().split(".")):
         node = {part: node}
-    return yaml.safe_dump(node, default_flow_style=True)
+    return yaml.dump(node, Dumper=_TagDumper, default_flow_style=True)
 
 
 class _StrictLoader(yaml.SafeLoader):
@@ -289,6 +384,36 @@ _StrictLoader.add_implicit_resolver(
         r"|\.[0-9_]+(?:[eE][-+]?[0-9]+)?|\.inf|\.Inf|\.INF|\.nan|\.NaN|\.NAN)$"
     ),
     list("-+0123456789."),
+)
+
+
+@dataclass(frozen=True)
+class _Tagged:
+    """A mapping with a YAML tag, ``!CanDriver {channel: can0}``: it picks one class of a
+    field that takes several (Drake's loader reads the tag back)."""
+
+    tag: str
+    mapping: dict
+
+
+def _construct_tagged(loader: yaml.SafeLoader, suffix: str, node: yaml.Node) -> _Tagged:
+    if isinstance(node, yaml.ScalarNode) and not node.value:
+        return _Tagged(tag=suffix, mapping={})
+    if not isinstance(node, yaml.MappingNode):
+        mark = node.start_mark
+        raise InputError(f"line {mark.line + 1}: the tag !{suffix} must be followed by a mapping")
+    return _Tagged(tag=suffix, mapping=loader.construct_mapping(node, deep=True))
+
+
+_StrictLoader.add_multi_constructor("!", _construct_tagged)
+
+
+class _TagDumper(yaml.SafeDumper):
+    pass
+
+
+_TagDumper.add_representer(
+    _Tagged, lambda dumper, tagged: dumper.represent_mapping(f"!{tagged.tag}", tagged.mapping)
 )
 
 
@@ -324,12 +449,44 @@ def _check_structure(tree: object, schema: type, *, prefix: str, source: str) ->
                 f"{source}: unknown key '{path}' (valid keys in {where}: {', '.join(names)})"
             )
         expected = hints[key]
-        if dataclasses.is_dataclass(expected):
-            _check_structure(value, expected, prefix=f"{path}.", source=source)
+        classes = _dataclass_options(expected)
+        if classes:
+            _check_tagged(value, classes, path=path, source=source)
+        elif typing.get_origin(expected) is list and _dataclass_options(
+            typing.get_args(expected)[0]
+        ):
+            if not isinstance(value, list):
+                raise InputError(f"{source}: {path} = {value!r} must be a list")
+            (item,) = typing.get_args(expected)
+            for index, entry in enumerate(value):
+                _check_tagged(entry, [item], path=f"{path}[{index}]", source=source)
         elif not _scalar_matches(value, expected):
             raise InputError(
                 f"{source}: {path} = {value!r} has the wrong type: expected {_type_name(expected)}"
             )
+
+
+def _dataclass_options(expected: object) -> list[type]:
+    """The dataclasses a field takes: [itself], the members of a union of them, or []."""
+    if dataclasses.is_dataclass(expected):
+        return [expected]  # type: ignore[list-item]
+    if isinstance(expected, types.UnionType) or typing.get_origin(expected) is typing.Union:
+        options = typing.get_args(expected)
+        if all(dataclasses.is_dataclass(option) for option in options):
+            return list(options)
+    return []
+
+
+def _check_tagged(value: object, classes: list[type], *, path: str, source: str) -> None:
+    """Checks a mapping against the class its tag names (the first class when untagged)."""
+    schema = classes[0]
+    if isinstance(value, _Tagged):
+        named = [c for c in classes if c.__name__ == value.tag]
+        if not named:
+            tags = ", ".join(f"!{c.__name__}" for c in classes)
+            raise InputError(f"{source}: {path} has the tag !{value.tag}: expected one of {tags}")
+        schema, value = named[0], value.mapping
+    _check_structure(value, schema, prefix=f"{path}.", source=source)
 
 
 def _scalar_matches(value: object, expected: object) -> bool:
@@ -538,3 +695,110 @@ def validate_params(params: Params) -> None:
         unit="m",
         hint="the operating range",
     )
+
+    hardware = params.hardware
+    if isinstance(hardware.bus, CanDriver):
+        check_in_range(
+            "hardware.bus.bitrate", hardware.bus.bitrate, low=10_000, high=1_000_000, unit="bit/s"
+        )
+    else:
+        check_in_range(
+            "hardware.bus.reset_time_s", hardware.bus.reset_time_s, low=0.0, high=10.0, unit="s"
+        )
+    drivers = len(hardware.drivers)
+    if drivers and drivers != 3 * m + 1:
+        raise InputError(
+            f"hardware.drivers has {drivers} addresses: expected 3m + 1 = {3 * m + 1} (the"
+            " cable motors in model order, then the screw motor) or none"
+        )
+    for index, address in enumerate(hardware.drivers):
+        check_in_range(f"hardware.drivers[{index}].group", address.group, low=0, high=7)
+        check_in_range(
+            f"hardware.drivers[{index}].number",
+            address.number,
+            low=1,
+            high=15,
+            hint="0 is the group's broadcast address",
+        )
+    pairs = [(a.group, a.number) for a in hardware.drivers]
+    if len(set(pairs)) != len(pairs):
+        raise InputError(f"hardware.drivers gives an address twice: {pairs}")
+    check_in_range(
+        "hardware.encoder_counts_per_turn", hardware.encoder_counts_per_turn, low=1, high=65536
+    )
+    check_in_range(
+        "hardware.feedback_period_ms", hardware.feedback_period_ms, low=1, high=255, unit="ms"
+    )
+    check_in_range("hardware.startup_wait_s", hardware.startup_wait_s, low=0.0, high=10.0, unit="s")
+    for name in ("feedback_timeout_s", "deadline_s"):
+        check_in_range(
+            f"hardware.{name}", getattr(hardware, name), low=0.0, high=1.0, unit="s", low_open=True
+        )
+    check_in_range(
+        "hardware.payout_limit_m",
+        hardware.payout_limit_m,
+        low=0.0,
+        high=1.0,
+        unit="m",
+        low_open=True,
+    )
+    check_in_range(
+        "hardware.current_fault_A",
+        hardware.current_fault_A,
+        low=station.drive_current_limit_A,
+        high=32.767,
+        unit="A",
+        hint="from station.drive_current_limit_A up to the frames' 32767 mA",
+    )
+
+    for index, step in enumerate(params.lab.steps):
+        where = f"lab.steps[{index}]"
+        check_in_range(
+            f"{where}.duration_s", step.duration_s, low=0.0, high=3600.0, unit="s", low_open=True
+        )
+        for name, values, count in (
+            ("radius_m", step.radius_m, 1),
+            ("segment_targets_rad", step.segment_targets_rad, 2 * m),
+            ("payload_kg", step.payload_kg, 1),
+        ):
+            if values and len(values) != count:
+                raise InputError(
+                    f"{where}.{name} has {len(values)} values: expected {count} or none"
+                )
+        check_in_range(
+            f"{where}.radius_m",
+            step.radius_m,
+            low=unit.radius_min_m,
+            high=unit.radius_max_m,
+            unit="m",
+            hint="the operating range",
+        )
+        check_in_range(
+            f"{where}.segment_targets_rad",
+            step.segment_targets_rad,
+            low=-chain.joint_limit_rad,
+            high=chain.joint_limit_rad,
+            unit="rad",
+            hint="chain.joint_limit_rad",
+        )
+        check_in_range(f"{where}.payload_kg", step.payload_kg, low=0.0, high=10.0, unit="kg")
+
+
+def lab_steps(params: Params) -> list[LabStep]:
+    """``lab.steps``, or the paper's load test at 32 mm when it is empty."""
+    if params.lab.steps:
+        return list(params.lab.steps)
+    return [
+        LabStep(duration_s=12.0, radius_m=[0.032], payload_kg=[0.2]),
+        LabStep(duration_s=6.0, payload_kg=[0.5]),
+        LabStep(duration_s=6.0, payload_kg=[1.0]),
+    ]
+
+
+def driver_addresses(params: Params) -> list[DriverAddress]:
+    """The RMDS addresses of the 3m cable drivers (model order) and the screw driver, last:
+    ``hardware.drivers``, or group 0 numbers 1, 2, ... then group 1, ... when it is empty."""
+    if params.hardware.drivers:
+        return list(params.hardware.drivers)
+    count = 3 * params.chain.num_segments + 1
+    return [DriverAddress(group=k // 15, number=k % 15 + 1) for k in range(count)]

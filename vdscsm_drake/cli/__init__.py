@@ -12,14 +12,14 @@ import sys
 from collections.abc import Sequence
 
 from vdscsm_drake import __version__
-from vdscsm_drake.cli import demonstrations, model, reproduce, simulation, statics
+from vdscsm_drake.cli import demonstrations, lab, model, reproduce, simulation, statics
 from vdscsm_drake.cli.common import Parser, common_options, join_negative_lists
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.memory import keep_freed_memory
 from vdscsm_drake.params import load_params, override_from_assignment
 
 # Each module adds its commands with register(commands, common).
-COMMAND_MODULES = (model, statics, simulation, demonstrations, reproduce)
+COMMAND_MODULES = (model, statics, simulation, demonstrations, lab, reproduce)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,0 +1,221 @@
+"""``RmdsHost``: the laptop's side of the RMDS drivers, over a python-can bus it is given.
+
+It speaks ``systems.rmds_protocol`` to a list of drivers (their addresses, in the order
+the rest of the software numbers them) and knows nothing about the arm:
+
+- ``start``: the manual's start-up sequence, driver by driver: reset, wait, mode select,
+  wait, config (feedback period);
+- ``check_online``: the online-check frame to every driver, and which did not echo it;
+- ``command``: one current-velocity-position frame per driver (a current cap, a speed
+  cap and an absolute target in every frame, so a lost frame never leaves a driver with
+  an open-ended command);
+- ``poll``: drains the received frames into a feedback cache (the latest 0xB frame of
+  every driver with the host's monotonic time it arrived), and turns CAN error frames,
+  0xD error frames and corrupt frames from one of its drivers into ``faults``. Frames
+  that are not RMDS frames of its drivers (other devices, garbage) are counted in
+  ``foreign_frames`` and otherwise ignored;
+- ``stop``: every driver held where it last reported (velocity cap 0), then reset.
+
+Frames to one driver are kept at least ``MIN_COMMAND_INTERVAL_S`` apart (the manual's
+1 ms), by waiting when needed. ``on_frame`` sees every frame sent and received, for the
+CAN log. Deciding what a fault means (latching, stopping) is the caller's job
+(``systems.hardware``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import can
+
+from systems.rmds_protocol import (
+    ERROR_STALL,
+    Address,
+    FrameError,
+    Function,
+    Mode,
+    decode,
+    encode,
+    make_frame,
+)
+from vdscsm_drake.errors import InputError
+
+MIN_COMMAND_INTERVAL_S = 0.001
+ERROR_NAMES = {ERROR_STALL: "stall protection"}
+
+
+@dataclass(frozen=True)
+class Feedback:
+    """A driver's latest 0xB frame (driver units) and when it arrived."""
+
+    current_mA: int
+    velocity_rpm: int
+    position_qc: int
+    received_s: float  # the host's monotonic clock
+
+
+@dataclass(frozen=True)
+class Fault:
+    """Something the bus or a driver reported that stops a run."""
+
+    time_s: float  # the host's monotonic clock
+    driver: int | None  # index in the host's address list; None for the bus itself
+    reason: str
+
+
+class RmdsHost:
+    """The host's end of the RMDS drivers at ``addresses`` on ``bus``."""
+
+    def __init__(
+        self,
+        *,
+        bus: can.BusABC,
+        addresses: Sequence[Address],
+        on_frame: Callable[[can.Message], None] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        if not addresses:
+            raise InputError("addresses: at least one driver is needed")
+        if len(set(addresses)) != len(addresses):
+            raise InputError(f"addresses: a driver is given twice: {list(addresses)}")
+        if any(a.number == 0 for a in addresses):
+            raise InputError("addresses: number 0 is a broadcast address, not a driver")
+        self.bus = bus
+        self.addresses = list(addresses)
+        self._index = {(a.group, a.number): k for k, a in enumerate(self.addresses)}
+        self._on_frame = on_frame
+        self._clock, self._sleep = clock, sleep
+        self._last_sent = [-1.0] * len(self.addresses)
+        self.feedback: list[Feedback | None] = [None] * len(self.addresses)
+        self.faults: list[Fault] = []
+        self.foreign_frames = 0
+        self._echoed: set[int] = set()
+
+    def start(self, *, feedback_period_ms: int, wait_s: float) -> None:
+        """Reset, wait, select current-velocity-position mode, wait, configure the feedback
+        period (the 0xC frame off), driver by driver as the manual orders it."""
+        self._send_all(Function.RESET)
+        self._sleep(wait_s)
+        self._send_all(Function.MODE_SELECT, mode=int(Mode.CURRENT_VELOCITY_POSITION))
+        self._sleep(wait_s)
+        self._send_all(Function.CONFIG, feedback_period_ms=feedback_period_ms, misc_period_ms=0)
+
+    def check_online(self, *, timeout_s: float) -> list[int]:
+        """Sends the online check to every driver; the indices that did not echo it within
+        ``timeout_s``."""
+        self._echoed.clear()
+        self._send_all(Function.ONLINE_CHECK)
+        end = self._clock() + timeout_s
+        while len(self._echoed) < len(self.addresses) and self._clock() < end:
+            self.poll(timeout_s=min(0.005, max(end - self._clock(), 0.0)))
+        return [k for k in range(len(self.addresses)) if k not in self._echoed]
+
+    def command(
+        self,
+        *,
+        positions_qc: Sequence[int],
+        current_limits_mA: Sequence[int],
+        velocity_limits_rpm: Sequence[int],
+    ) -> None:
+        """One current-velocity-position frame to every driver, in address order."""
+        count = len(self.addresses)
+        if not len(positions_qc) == len(current_limits_mA) == len(velocity_limits_rpm) == count:
+            raise InputError(
+                f"command: positions_qc, current_limits_mA and velocity_limits_rpm need one"
+                f" value for each of the {count} drivers"
+            )
+        for index in range(count):
+            self._send(
+                index,
+                Function.CURRENT_VELOCITY_POSITION,
+                current_limit_mA=int(current_limits_mA[index]),
+                velocity_limit_rpm=int(velocity_limits_rpm[index]),
+                position_qc=int(positions_qc[index]),
+            )
+
+    def stop(self, *, current_limits_mA: Sequence[int]) -> None:
+        """Holds every driver that has reported where it last was (velocity cap 0), then
+        resets every driver. Sends what it can: a bus that fails is recorded as a fault."""
+        try:
+            for index, feedback in enumerate(self.feedback):
+                if feedback is not None:
+                    self._send(
+                        index,
+                        Function.CURRENT_VELOCITY_POSITION,
+                        current_limit_mA=int(current_limits_mA[index]),
+                        velocity_limit_rpm=0,
+                        position_qc=feedback.position_qc,
+                    )
+            self._send_all(Function.RESET)
+        except can.CanError as error:
+            self.faults.append(Fault(time_s=self._clock(), driver=None, reason=f"bus: {error}"))
+
+    def poll(self, *, timeout_s: float = 0.0) -> int:
+        """Handles every frame received so far (waiting up to ``timeout_s`` for the first);
+        returns how many."""
+        count = 0
+        message = self.bus.recv(timeout=timeout_s)
+        while message is not None:
+            count += 1
+            self._receive(message)
+            message = self.bus.recv(timeout=0.0)
+        return count
+
+    def _receive(self, message: can.Message) -> None:
+        if self._on_frame is not None:
+            self._on_frame(message)
+        now = self._clock()
+        if message.is_error_frame:
+            self.faults.append(Fault(time_s=now, driver=None, reason="CAN error frame"))
+            return
+        can_id = message.arbitration_id
+        index = self._index.get(((can_id >> 8) & 0x7, (can_id >> 4) & 0xF))
+        if message.is_extended_id or message.is_remote_frame or index is None:
+            self.foreign_frames += 1
+            return
+        try:
+            frame = decode(can_id, bytes(message.data))
+        except FrameError as error:
+            self.faults.append(Fault(time_s=now, driver=index, reason=f"corrupt frame: {error}"))
+            return
+        if frame.function is Function.FEEDBACK:
+            self.feedback[index] = Feedback(
+                current_mA=frame.value("current_mA"),
+                velocity_rpm=frame.value("velocity_rpm"),
+                position_qc=frame.value("position_qc"),
+                received_s=now,
+            )
+        elif frame.function is Function.ERROR:
+            code = frame.value("error")
+            name = ERROR_NAMES.get(code, "unknown error")
+            self.faults.append(
+                Fault(time_s=now, driver=index, reason=f"driver error 0x{code:02X} ({name})")
+            )
+        elif frame.function is Function.ONLINE_CHECK:
+            self._echoed.add(index)
+        else:  # a command to this driver from another host, or misc feedback: not ours
+            self.foreign_frames += 1
+
+    def _send_all(self, function: Function, **fields: int) -> None:
+        for index in range(len(self.addresses)):
+            self._send(index, function, **fields)
+
+    def _send(self, index: int, function: Function, **fields: int) -> None:
+        can_id, data = encode(make_frame(self.addresses[index], function, **fields))
+        wait = self._last_sent[index] + MIN_COMMAND_INTERVAL_S - self._clock()
+        if wait > 0.0:
+            self._sleep(wait)
+        message = can.Message(
+            timestamp=time.time(),
+            arbitration_id=can_id,
+            is_extended_id=False,
+            data=data,
+            is_rx=False,
+        )
+        self.bus.send(message)
+        self._last_sent[index] = self._clock()
+        if self._on_frame is not None:
+            self._on_frame(message)

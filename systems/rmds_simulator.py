@@ -1,0 +1,352 @@
+"""``SimulatedRmds``: RMDS drivers with motors behind them, on a python-can bus.
+
+The tests' peer and the ``--dry-run`` back end: it listens on its own bus (a python-can
+``virtual`` bus on the host's channel) and answers as the drivers of
+``shared/design/robomodule-can.md`` do:
+
+- a driver is resetting for ``reset_time_s`` after power-up or a reset frame, and then
+  takes one mode select (only right after a reset: a second one, or one while resetting,
+  is ignored); config sets its feedback period; feedback (0xB) flows at that period only
+  once it is in a mode; the online check is echoed; broadcasts (number 0) reach every
+  driver of the group;
+- in current-velocity-position mode (the one the host uses) every 0x9 frame sets the
+  current cap, the speed cap and the target, and the motor runs the driver's position
+  loop (``vdscsm_drake.drive.CableDriveModel``, stepped every ``tick_s``) against the
+  cable tension set by ``set_load_tensions``. Commands of other modes are counted in
+  ``ignored_frames``. A motor that has no command, or has been reset or has faulted, is
+  unpowered and is held still (its gearhead's friction, in this model);
+- stall protection: a motor at its current cap and not turning for ``stall_time_s``
+  faults; a faulted driver stops its motor and sends the 0xD error frame every 100 ms
+  until it is reset (``raise_error`` faults one at once);
+- frames to one driver less than 1 ms apart are counted in ``interval_violations``.
+
+Fault injection per driver (``faults[k]``, a ``FeedbackFaults``): stop, drop (at random,
+``seed``), delay or corrupt its feedback, or offset its position. It runs in a thread of
+its own (``start`` ... ``close``, or ``with``); ``advance_to`` steps it by hand instead.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import can
+import numpy as np
+
+from systems.rmds_host import MIN_COMMAND_INTERVAL_S
+from systems.rmds_protocol import (
+    ERROR_STALL,
+    Address,
+    FrameError,
+    Function,
+    Mode,
+    decode,
+    encode,
+    make_frame,
+)
+from vdscsm_drake.drive import CableDriveModel, quadrature_counts_per_rad
+
+ERROR_PERIOD_S = 0.1
+# A motor counts as not turning below this fraction of its speed cap, and as at its
+# current cap above this fraction of it (stall protection).
+_STALL_SPEED_FRACTION = 0.01
+_STALL_CURRENT_FRACTION = 0.99
+# The thread catches up at most this many ticks after it was kept from running.
+_MAX_CATCH_UP_TICKS = 50
+
+
+@dataclass
+class FeedbackFaults:
+    """Faults injected into one driver's feedback."""
+
+    stopped: bool = False  # send no feedback
+    drop_fraction: float = 0.0  # drop this fraction of the feedback frames, at random
+    delay_s: float = 0.0  # send each feedback frame this late
+    corrupt: bool = False  # send feedback frames with 6 data bytes instead of 8
+    position_offset_qc: int = 0  # add this to the reported position (an encoder glitch)
+
+
+@dataclass
+class _Driver:
+    address: Address
+    resetting_until_s: float  # bus time (the frames' timestamps, time.time())
+    mode: Mode | None = None
+    mode_open: bool = True  # a mode select is taken (right after a reset)
+    feedback_period_s: float = 0.0
+    next_feedback_s: float = 0.0
+    powered: bool = False
+    error: int | None = None
+    next_error_s: float = 0.0
+    stalled_for_s: float = 0.0
+    last_frame_s: float = -1.0  # the bus timestamp of the last frame to this driver
+
+
+class SimulatedRmds:
+    """Simulated drivers at ``addresses`` on ``bus``, each with its drive model.
+
+    ``drives[k]`` is driver k's motor and gearhead under its position loop (reflected to
+    the gearhead's output); ``gear_ratios[k]`` and ``counts_per_turn`` turn its output
+    angle into the driver's quadrature counts and motor rpm. ``initial_positions_qc`` are
+    the encoders' counts at power-up (incremental encoders start anywhere).
+    """
+
+    def __init__(
+        self,
+        *,
+        bus: can.BusABC,
+        addresses: Sequence[Address],
+        drives: Sequence[CableDriveModel],
+        gear_ratios: Sequence[float],
+        counts_per_turn: int,
+        initial_positions_qc: Sequence[int] | None = None,
+        reset_time_s: float = 0.5,
+        stall_time_s: float = 0.5,
+        tick_s: float = 0.001,
+        seed: int = 0,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        count = len(addresses)
+        if not len(drives) == len(gear_ratios) == count:
+            raise ValueError("addresses, drives and gear_ratios must have one entry per driver")
+        self.bus = bus
+        self._clock = clock
+        self._tick, self._reset_time, self._stall_time = tick_s, reset_time_s, stall_time_s
+        now = clock()
+        self._drivers = [
+            _Driver(address=a, resetting_until_s=now + reset_time_s) for a in addresses
+        ]
+        self._by_address = {(a.group, a.number): k for k, a in enumerate(addresses)}
+        stacked = {
+            f.name: np.array([getattr(d, f.name) for d in drives], dtype=float)
+            for f in dataclasses.fields(CableDriveModel)
+        }
+        self._model = CableDriveModel(**stacked)
+        self._gear = np.asarray(gear_ratios, dtype=float)
+        self._qc_per_rad = np.array(
+            [
+                quadrature_counts_per_rad(counts_per_turn=counts_per_turn, gear_ratio=n)
+                for n in self._gear
+            ]
+        )
+        offsets = np.zeros(count) if initial_positions_qc is None else initial_positions_qc
+        self._angle = np.asarray(offsets, dtype=float) / self._qc_per_rad
+        self._speed = np.zeros(count)
+        self._current = np.zeros(count)
+        self._target = self._angle.copy()
+        self._current_limit = np.zeros(count)
+        self._speed_limit = np.zeros(count)
+        self._load = np.zeros(count)
+        self.faults = [FeedbackFaults() for _ in addresses]
+        self.interval_violations = 0
+        self.ignored_frames = 0
+        self.motion_commands = [0] * count
+        self._delayed: list[tuple[float, can.Message]] = []
+        self._rng = np.random.default_rng(seed)
+        self._next_tick = now
+        self._stopping = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    # -- running -------------------------------------------------------------------------
+
+    def start(self) -> SimulatedRmds:
+        """Runs the drivers in a thread of their own until ``close``."""
+        self._next_tick = self._clock()
+        self._thread = threading.Thread(target=self._run, name="simulated-rmds", daemon=True)
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        self._stopping.set()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+        self.bus.shutdown()
+
+    def __enter__(self) -> SimulatedRmds:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _run(self) -> None:
+        while not self._stopping.is_set():
+            message = self.bus.recv(timeout=max(self._next_tick - self._clock(), 0.0))
+            if message is not None:
+                self.handle(message)
+            self.advance_to(self._clock())
+
+    def advance_to(self, now_s: float) -> None:
+        """Steps the motors tick by tick up to ``now_s`` and sends what is due."""
+        if now_s - self._next_tick > _MAX_CATCH_UP_TICKS * self._tick:
+            self._next_tick = now_s
+        while self._next_tick <= now_s:
+            self._step_motors()
+            self._send_due(self._next_tick)
+            self._next_tick += self._tick
+
+    # -- test and dry-run controls --------------------------------------------------------
+
+    def set_load_tensions(self, tensions_N: Sequence[float]) -> None:
+        """The cable tension each motor holds against from now on [N] (0 for the screw)."""
+        self._load = np.asarray(tensions_N, dtype=float).copy()
+
+    def raise_error(self, index: int, *, code: int = ERROR_STALL) -> None:
+        """Driver ``index`` faults with ``code`` now (0xD frames every 100 ms)."""
+        self._fault(self._drivers[index], index, code=code, now_s=self._clock())
+
+    def position_qc(self, index: int) -> int:
+        return round(self._angle[index] * self._qc_per_rad[index])
+
+    def mode(self, index: int) -> Mode | None:
+        return self._drivers[index].mode
+
+    # -- the protocol ---------------------------------------------------------------------
+
+    def handle(self, message: can.Message) -> None:
+        """One frame from the bus."""
+        if message.is_error_frame or message.is_extended_id or message.is_remote_frame:
+            return
+        can_id = message.arbitration_id
+        group, number = (can_id >> 8) & 0x7, (can_id >> 4) & 0xF
+        targets = (
+            [k for k, d in enumerate(self._drivers) if d.address.group == group]
+            if number == 0
+            else [self._by_address[(group, number)]]
+            if (group, number) in self._by_address
+            else []
+        )
+        if not targets:
+            return
+        try:
+            frame = decode(can_id, bytes(message.data))
+        except FrameError:
+            self.ignored_frames += 1
+            return
+        now = self._clock()
+        for index in targets:
+            self._handle(index, frame.function, dict(frame.fields), now, message.timestamp)
+
+    def _handle(
+        self, index: int, function: Function, fields: dict[str, int], now: float, sent_s: float
+    ) -> None:
+        driver = self._drivers[index]
+        if function in (Function.FEEDBACK, Function.MISC_FEEDBACK, Function.ERROR):
+            return  # another driver's (or our own) upstream frame
+        # Spacing by the bus's timestamps (when the frame was sent, not when read here).
+        if sent_s - driver.last_frame_s < MIN_COMMAND_INTERVAL_S:
+            self.interval_violations += 1
+        driver.last_frame_s = sent_s
+        resetting = sent_s < driver.resetting_until_s
+        if function is Function.RESET:
+            self._reset(driver, index, sent_s)
+        elif function is Function.ONLINE_CHECK:
+            if not resetting:
+                self._send(driver.address, Function.ONLINE_CHECK)
+        elif resetting:
+            self.ignored_frames += 1
+        elif function is Function.MODE_SELECT:
+            if driver.mode_open:
+                driver.mode, driver.mode_open = Mode(fields["mode"]), False
+            else:
+                self.ignored_frames += 1
+        elif function is Function.CONFIG and driver.mode is not None:
+            driver.feedback_period_s = fields["feedback_period_ms"] / 1000.0
+            driver.next_feedback_s = now + driver.feedback_period_s
+        elif (
+            function is Function.CURRENT_VELOCITY_POSITION
+            and driver.mode is Mode.CURRENT_VELOCITY_POSITION
+        ):
+            self.motion_commands[index] += 1
+            if driver.error is None:
+                driver.powered = True
+                self._current_limit[index] = fields["current_limit_mA"] / 1000.0
+                self._speed_limit[index] = (
+                    fields["velocity_limit_rpm"] * 2.0 * np.pi / 60.0 / self._gear[index]
+                )
+                self._target[index] = fields["position_qc"] / self._qc_per_rad[index]
+        else:
+            self.ignored_frames += 1
+
+    def _reset(self, driver: _Driver, index: int, sent_s: float) -> None:
+        fresh = _Driver(address=driver.address, resetting_until_s=sent_s + self._reset_time)
+        fresh.last_frame_s = driver.last_frame_s
+        self._drivers[index] = fresh
+        self._target[index] = self._angle[index]
+
+    def _fault(self, driver: _Driver, index: int, *, code: int, now_s: float) -> None:
+        driver.error, driver.powered, driver.next_error_s = code, False, now_s
+        self._speed[index] = self._current[index] = 0.0
+
+    def _step_motors(self) -> None:
+        model = dataclasses.replace(
+            self._model,
+            current_limit_A=self._current_limit,
+            speed_limit_rad_per_s=self._speed_limit,
+        )
+        step = model.step(
+            angle_rad=self._angle,
+            speed_rad_per_s=self._speed,
+            target_angle_rad=self._target,
+            tension_N=self._load,
+            period_s=self._tick,
+        )
+        powered = np.array([d.powered for d in self._drivers])
+        self._angle = np.where(powered, step.angle_rad, self._angle)
+        self._speed = np.where(powered, step.speed_rad_per_s, 0.0)
+        self._current = np.where(powered, step.current_A, 0.0)
+        stalling = (
+            powered
+            & (np.abs(self._current) >= _STALL_CURRENT_FRACTION * self._current_limit)
+            & (np.abs(self._speed) <= _STALL_SPEED_FRACTION * self._speed_limit + 1e-12)
+        )
+        for index, driver in enumerate(self._drivers):
+            driver.stalled_for_s = driver.stalled_for_s + self._tick if stalling[index] else 0.0
+            if driver.stalled_for_s >= self._stall_time:
+                self._fault(driver, index, code=ERROR_STALL, now_s=self._next_tick)
+
+    def _send_due(self, now: float) -> None:
+        for index, driver in enumerate(self._drivers):
+            if driver.error is not None and now >= driver.next_error_s:
+                self._send(driver.address, Function.ERROR, error=driver.error)
+                driver.next_error_s = now + ERROR_PERIOD_S
+            feeding = driver.mode is not None and driver.feedback_period_s > 0.0
+            if feeding and now >= driver.next_feedback_s:
+                driver.next_feedback_s += driver.feedback_period_s
+                self._send_feedback(index, driver, now)
+        while self._delayed and self._delayed[0][0] <= now:
+            self._transmit(self._delayed.pop(0)[1])
+
+    def _send_feedback(self, index: int, driver: _Driver, now: float) -> None:
+        faults = self.faults[index]
+        if faults.stopped or self._rng.random() < faults.drop_fraction:
+            return
+        rpm = self._speed[index] * self._gear[index] * 60.0 / (2.0 * np.pi)
+        can_id, data = encode(
+            make_frame(
+                driver.address,
+                Function.FEEDBACK,
+                current_mA=int(np.clip(round(self._current[index] * 1000.0), -32768, 32767)),
+                velocity_rpm=int(np.clip(round(rpm), -32768, 32767)),
+                position_qc=self.position_qc(index) + faults.position_offset_qc,
+            )
+        )
+        message = _message(can_id, data[:6] if faults.corrupt else data)
+        if faults.delay_s > 0.0:
+            self._delayed.append((now + faults.delay_s, message))
+        else:
+            self._transmit(message)
+
+    def _send(self, address: Address, function: Function, **fields: int) -> None:
+        self._transmit(_message(*encode(make_frame(address, function, **fields))))
+
+    def _transmit(self, message: can.Message) -> None:
+        # A host that closed its end: a real driver's frame would go unanswered too.
+        with contextlib.suppress(can.CanError):
+            self.bus.send(message)
+
+
+def _message(can_id: int, data: bytes) -> can.Message:
+    return can.Message(arbitration_id=can_id, is_extended_id=False, data=data)

@@ -1,0 +1,304 @@
+"""The hardware build of the station: the same ports and controller as the simulated one,
+arming, latched faults within a bounded time, and a stop on every way out."""
+
+import time
+
+import can
+import numpy as np
+import pytest
+from pydrake.systems.framework import DiagramBuilder
+
+from systems.encoder_estimates import EncoderEstimates
+from systems.rmds_protocol import Address, Function
+from systems.simulation import StationSimulation
+from systems.station import INPUT_PORTS, OUTPUT_PORTS, build_station
+from tests.can_rig import rig_params, run_cycles, simulated_only
+from vdscsm_drake.arm import Arm
+from vdscsm_drake.cables import equal_bend_matrix, spool_payouts_m
+from vdscsm_drake.drive import CableDriveModel
+from vdscsm_drake.errors import HardwareError, InputError
+from vdscsm_drake.kinematics import forward_kinematics
+
+TARGETS_RAD = np.array([0.05, 0.0, 0.0, -0.03])
+RADIUS_M = 0.041
+HOST_FUNCTIONS = {Function.CURRENT_VELOCITY_POSITION, Function.RESET}
+
+
+def _controller_reaches_its_targets(simulation: StationSimulation) -> None:
+    """The controller test both builds must pass, through the station's exported ports."""
+    arm = Arm.from_params(simulation.params)
+    simulation.command(segment_targets_rad=TARGETS_RAD, radius_m=RADIUS_M)
+    simulation.advance(duration_s=2.5)
+    now = simulation.snapshot()
+    bends = 0.5 * equal_bend_matrix(arm=arm).T @ now.q_rad
+    np.testing.assert_allclose(bends, TARGETS_RAD, atol=2e-3)
+    assert now.radius_m == pytest.approx(RADIUS_M, abs=2e-4)
+    pose = forward_kinematics(q_rad=now.q_rad, arm=arm)
+    np.testing.assert_allclose(now.end_position_m, pose.p_AE.reshape(3), atol=1e-9)
+    assert now.motor_currents_A.shape == (arm.num_cables + 1,)
+    assert (now.cable_tensions_N >= 0.0).all() and now.cable_tensions_N.max() > 1.0
+    log = simulation.log()
+    assert log.time_s[-1] == pytest.approx(2.5, abs=0.011)
+
+
+@pytest.mark.parametrize("build", ["simulated", "hardware"])
+def test_the_same_controller_test_passes_on_both_builds(build, rig) -> None:
+    if build == "simulated":
+        simulation = StationSimulation(rig_params())
+        _controller_reaches_its_targets(simulation)
+        return
+    interface = rig.interface()
+    try:
+        simulation = StationSimulation(rig.params, hardware=interface)
+        interface.arm()
+        _controller_reaches_its_targets(simulation)
+        assert interface.fault is None
+    finally:
+        interface.close()
+
+
+def test_hardware_station_exports_the_simulated_ports(rig) -> None:
+    interface = rig.interface()
+    try:
+        hardware = build_station(rig.params, hardware=True, interface=interface)
+        simulated = build_station(rig_params())
+        for name in INPUT_PORTS:
+            assert (
+                hardware.diagram.GetInputPort(name).size()
+                == simulated.diagram.GetInputPort(name).size()
+            )
+        for name in OUTPUT_PORTS:
+            assert (
+                hardware.diagram.GetOutputPort(name).size()
+                == simulated.diagram.GetOutputPort(name).size()
+            )
+        assert hardware.arm_plant is None and hardware.hardware is interface
+    finally:
+        interface.close()
+
+
+def test_build_station_refuses_mixed_arguments(rig) -> None:
+    with rig.interface() as interface:
+        with pytest.raises(InputError, match="only used with hardware=True"):
+            build_station(rig.params, interface=interface)
+        with pytest.raises(InputError, match="meshcat draws the simulated arm"):
+            build_station(rig.params, hardware=True, interface=interface, meshcat=object())
+
+
+def test_nothing_moves_until_armed(rig) -> None:
+    interface = rig.interface()
+    try:
+        rig.observed()
+        away = interface.initial_payouts_m + 0.003
+        for _ in range(20):
+            interface.cycle(
+                time_s=0.0,
+                payout_targets_m=away,
+                screw_motor_speed_rad_per_s=0.0,
+                period_s=0.01,
+                lateness_s=0.0,
+            )
+            time.sleep(0.01)
+        assert not [f for _, f in rig.observed() if f.function in HOST_FUNCTIONS]
+        np.testing.assert_allclose(
+            interface.measure().payouts_m, interface.initial_payouts_m, atol=1e-5
+        )
+        interface.arm()
+        for _ in range(40):
+            interface.cycle(
+                time_s=0.0,
+                payout_targets_m=away,
+                screw_motor_speed_rad_per_s=0.0,
+                period_s=0.01,
+                lateness_s=0.0,
+            )
+            time.sleep(0.01)
+        moves = [f for _, f in rig.observed() if f.function is Function.CURRENT_VELOCITY_POSITION]
+        assert len(moves) >= 40 * len(rig.addresses)
+        np.testing.assert_allclose(interface.measure().payouts_m, away, atol=2e-4)
+    finally:
+        interface.close()
+
+
+def _inject_feedback(name, value):
+    def inject(rig):
+        setattr(rig.simulator.faults[2], name, value)
+
+    return inject
+
+
+def _inject_offset(driver, counts):
+    def inject(rig):
+        rig.simulator.faults[driver].position_offset_qc = counts
+
+    return inject
+
+
+def _raise_stall(rig):
+    rig.simulator.raise_error(3)
+
+
+def _send_error_frame(rig):
+    rig.observer.send(can.Message(is_error_frame=True, is_extended_id=False))
+
+
+WATCHDOG_S = 0.1
+# What the module docstring of systems.hardware promises, and what the test allows on top
+# for a busy machine's scheduling.
+WATCHDOG_BOUND_S = WATCHDOG_S + 0.01 + 0.01
+FRAME_BOUND_S = 0.01 + 0.01
+SLACK_S = 0.05
+FAULTS = {
+    "feedback stopped": (_inject_feedback("stopped", True), WATCHDOG_BOUND_S, "no feedback"),
+    "feedback dropped": (_inject_feedback("drop_fraction", 0.95), WATCHDOG_BOUND_S, "no feedback"),
+    "feedback delayed": (_inject_feedback("delay_s", 0.3), WATCHDOG_BOUND_S, "no feedback"),
+    "corrupt feedback": (_inject_feedback("corrupt", True), FRAME_BOUND_S, "corrupt frame"),
+    "stall error": (_raise_stall, FRAME_BOUND_S, "0x01 (stall protection)"),
+    "CAN error frame": (_send_error_frame, FRAME_BOUND_S, "CAN error frame"),
+    "pay-out jump": (_inject_offset(0, 10**6), FRAME_BOUND_S, "beyond hardware.payout_limit_m"),
+    "screw jump": (_inject_offset(6, -(10**8)), FRAME_BOUND_S, "outside the screw's range"),
+}
+
+
+@simulated_only
+@pytest.mark.parametrize("kind", list(FAULTS))
+def test_every_injected_fault_latches_in_bounded_time_and_stops_motion(kind, rig) -> None:
+    inject, bound_s, reason = FAULTS[kind]
+    params = rig_params(f"hardware: {{feedback_timeout_s: {WATCHDOG_S}}}")
+    interface = rig.interface(params)
+    try:
+        interface.arm()
+        run_cycles(interface, duration_s=0.1)
+        assert interface.fault is None
+        injected = time.monotonic()
+        inject(rig)
+        while interface.fault is None and time.monotonic() < injected + 1.0:
+            run_cycles(interface, duration_s=0.001)
+        latched_wall, latency = time.time(), time.monotonic() - injected
+        assert interface.fault is not None and reason in interface.fault.reason
+        assert latency <= bound_s + SLACK_S
+        assert not interface.armed
+        commands_at_stop = list(rig.simulator.motion_commands)
+        run_cycles(interface, duration_s=0.2)
+        host = [(t, f) for t, f in rig.observed() if f.function in HOST_FUNCTIONS]
+        first_hold = next(
+            i
+            for i, (_, f) in enumerate(host)
+            if f.function is Function.CURRENT_VELOCITY_POSITION
+            and f.value("velocity_limit_rpm") == 0
+        )
+        stop = [f for _, f in host[first_hold:]]
+        holds = [f for f in stop if f.function is Function.CURRENT_VELOCITY_POSITION]
+        resets = [f for f in stop if f.function is Function.RESET]
+        assert all(f.value("velocity_limit_rpm") == 0 for f in holds)
+        assert len(holds) == len(resets) == len(rig.addresses) == len(stop) // 2
+        assert all(t <= latched_wall for t, _ in host)  # nothing after the latch
+        assert rig.simulator.motion_commands == commands_at_stop
+        with pytest.raises(HardwareError, match="fault is latched"):
+            interface.arm()
+    finally:
+        interface.close()
+
+
+def test_a_late_control_cycle_is_a_fault(rig) -> None:
+    interface = rig.interface()
+    try:
+        interface.arm()
+        interface.cycle(
+            time_s=0.0,
+            payout_targets_m=interface.initial_payouts_m,
+            screw_motor_speed_rad_per_s=0.0,
+            period_s=0.01,
+            lateness_s=0.6,
+        )
+        assert "ran 600 ms late" in interface.fault.reason
+        assert not interface.armed
+    finally:
+        interface.close()
+
+
+def _stop_frames(rig) -> tuple[int, int]:
+    frames = [f for _, f in rig.observed() if f.function in HOST_FUNCTIONS]
+    holds = sum(
+        f.function is Function.CURRENT_VELOCITY_POSITION and f.value("velocity_limit_rpm") == 0
+        for f in frames[-2 * len(rig.addresses) :]
+    )
+    resets = sum(f.function is Function.RESET for f in frames[-2 * len(rig.addresses) :])
+    return holds, resets
+
+
+def test_close_holds_and_resets_after_a_normal_run_and_closes_the_bus(rig) -> None:
+    interface = rig.interface()
+    interface.arm()
+    run_cycles(interface, duration_s=0.1)
+    interface.close()
+    time.sleep(0.01)
+    assert _stop_frames(rig) == (len(rig.addresses), len(rig.addresses))
+    with pytest.raises(can.CanOperationError):
+        interface.host.bus.send(can.Message(arbitration_id=1, is_extended_id=False))
+    interface.close()  # a second close does nothing
+
+
+def test_an_exception_inside_the_run_still_holds_and_resets(rig) -> None:
+    with pytest.raises(RuntimeError, match="boom"), rig.interface() as interface:
+        interface.arm()
+        run_cycles(interface, duration_s=0.05)
+        raise RuntimeError("boom")
+    time.sleep(0.01)
+    assert _stop_frames(rig) == (len(rig.addresses), len(rig.addresses))
+
+
+def test_ctrl_c_during_a_station_run_holds_and_resets(rig) -> None:
+    def interrupt(time_s: float, end_s: float) -> None:
+        if time_s >= 0.2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt), rig.interface() as interface:
+        simulation = StationSimulation(rig.params, hardware=interface)
+        interface.arm()
+        simulation.command(segment_targets_rad=TARGETS_RAD)
+        simulation.advance(duration_s=5.0, progress=interrupt)
+    time.sleep(0.01)
+    assert _stop_frames(rig) == (len(rig.addresses), len(rig.addresses))
+
+
+def test_payload_is_hung_by_hand_on_the_hardware_build(rig) -> None:
+    with rig.interface() as interface:
+        simulation = StationSimulation(rig.params, hardware=interface)
+        with pytest.raises(InputError, match="hung by hand"):
+            simulation.set_payload_mass(mass_kg=0.5)
+
+
+def test_offline_driver_is_a_hardware_error_naming_it(rig) -> None:
+    rig.addresses[-1] = Address(group=0, number=12)  # no driver there
+    with pytest.raises(HardwareError, match=r"screw driver \(group 0, number 12\)"):
+        rig.interface()
+
+
+def test_encoder_estimates_invert_the_controllers_pay_outs(params) -> None:
+    """q from the pay-outs is the controller's commanded bend; tension inverts the holding
+    current; the end point is FK(q); v is the backward difference."""
+    arm = Arm.from_params(params)
+    builder = DiagramBuilder()
+    estimates = builder.AddSystem(EncoderEstimates(params=params, period_s=0.01))
+    context = estimates.CreateDefaultContext()
+    bends = np.array([0.1, -0.05, -0.08, 0.12])
+    payouts = spool_payouts_m(
+        segment_bends_rad=bends, radius_m=0.045, pretension_N=params.station.pretension_N, arm=arm
+    )
+    drive = CableDriveModel.from_params(params)
+    tensions = np.linspace(3.0, 40.0, arm.num_cables)
+    currents = tensions * drive.spool_radius_m / drive.torque_per_amp_N_m_per_A
+    estimates.spool_payouts.FixValue(context, payouts)
+    estimates.radius.FixValue(context, [0.045])
+    estimates.motor_currents.FixValue(context, [*currents, 0.03])
+    q = equal_bend_matrix(arm=arm) @ bends
+    state = estimates.joint_state.Eval(context)
+    np.testing.assert_allclose(state[: arm.num_angles], q, atol=1e-10)
+    np.testing.assert_allclose(estimates.cable_tensions.Eval(context), tensions, rtol=1e-12)
+    pose = forward_kinematics(q_rad=q, arm=arm)
+    np.testing.assert_allclose(
+        estimates.end_position.Eval(context), pose.p_AE.reshape(3), atol=1e-9
+    )
+    updated = estimates.EvalUniquePeriodicDiscreteUpdate(context).get_vector().get_value()
+    np.testing.assert_allclose(updated[arm.num_angles :], q / 0.01, atol=1e-7)

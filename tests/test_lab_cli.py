@@ -1,0 +1,143 @@
+"""``vdscsm lab`` and ``vdscsm replay``: dry runs, arming, logs that survive Ctrl-C and
+SIGTERM, and one-line errors."""
+
+import csv
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from systems.lab_logs import replay
+from tests.test_cli import run
+
+# Short steps with the simulated drivers' quick reset (the start-up then takes ~0.2 s).
+FAST = [
+    "--set",
+    "hardware={bus: !SimulatedDrivers {reset_time_s: 0.05}, startup_wait_s: 0.06,"
+    " feedback_timeout_s: 0.3, deadline_s: 0.5}",
+]
+STEPS = [
+    "--set",
+    "lab={steps: [{duration_s: 0.6, radius_m: [0.0395], payload_kg: [0.2]},"
+    " {duration_s: 0.4, payload_kg: [1.0]}]}",
+]
+
+
+def test_dry_run_writes_logs_that_replay_into_the_same_positions(capsys, tmp_path) -> None:
+    code, data, err = run(
+        capsys, "lab", "--dry-run", "--log", str(tmp_path), "--json", *FAST, *STEPS
+    )
+    assert code == 0, err
+    assert data["fault"] is None and [s["step"] for s in data["steps"]] == [1, 2]
+    heavier, lighter = data["steps"][1], data["steps"][0]
+    assert heavier["largest_tension_N"] > 2 * lighter["largest_tension_N"]
+    assert heavier["largest_cable_current_A"] > lighter["largest_cable_current_A"]
+    assert data["steps"][0]["radius_m"] == pytest.approx(0.0395, abs=2e-4)
+    assert "step 2/2: radius 39.5 mm, payload 1000 g" in err
+    for name in ("frames.asc", "state.csv", "station.csv", "summary.json"):
+        assert (tmp_path / name).is_file()
+    decoded = replay(tmp_path / "frames.asc")
+    assert decoded.error_frames == decoded.undecodable_frames == 0
+    assert len(decoded.drivers) == 7
+    with (tmp_path / "state.csv").open() as file:
+        rows = list(csv.DictReader(file))
+    assert len(rows) == pytest.approx(100, abs=5)  # one per 10 ms cycle
+    names = [f"cable{k + 1}" for k in range(6)] + ["screw"]
+    for name, driver in zip(names, decoded.drivers.values(), strict=True):
+        assert driver.resets == 2 and driver.holds == 1  # start-up; stop at the end
+        assert driver.motion_commands == pytest.approx(100, abs=5)
+        # The last feedback logged in the state is the last one in the frame log (or the
+        # one before it: the stop's own feedback may arrive after the last cycle).
+        last_state = int(rows[-1][f"{name}_position_qc"])
+        positions = [r.position_qc for r in decoded.feedback if r.address == driver.address]
+        assert last_state in positions[-3:]
+    code, out, _ = run(capsys, "replay", str(tmp_path / "frames.asc"), "--json")
+    assert code == 0 and out["drivers"]["0:7"]["resets"] == 2
+
+
+def test_without_arming_the_prototype_is_started_checked_and_left_still(capsys, tmp_path) -> None:
+    code, _, err = run(capsys, "lab", "--log", str(tmp_path), *FAST, *STEPS)
+    assert code == 0
+    assert "7 drivers online" in err and "disarmed: rerun with --arm" in err
+    decoded = replay(tmp_path / "frames.asc")
+    assert all(d.motion_commands == 0 for d in decoded.drivers.values())
+    assert all(d.resets == 2 for d in decoded.drivers.values())
+
+
+def test_bus_that_does_not_open_is_one_line_and_exit_1(capsys) -> None:
+    code, _, err = run(capsys, "lab", "--set", "hardware.bus=!CanDriver {interface: nonexistent}")
+    assert code == 1
+    assert err.count("\n") == 1 and "cannot open the CAN bus" in err and "--dry-run" in err
+
+
+def test_bad_hardware_settings_and_missing_logs_are_exit_2(capsys) -> None:
+    code, _, err = run(capsys, "lab", "--dry-run", "--set", "hardware.feedback_period_ms=0")
+    assert code == 2 and "hardware.feedback_period_ms = 0 ms is out of range" in err
+    code, _, err = run(capsys, "replay", "/nonexistent/frames.asc")
+    assert code == 2 and err.count("\n") == 1
+
+
+@pytest.mark.skipif(shutil.which("vdscsm") is None, reason="the console script is not installed")
+@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM])
+def test_interrupted_run_holds_resets_and_leaves_readable_logs(stop, tmp_path) -> None:
+    """Ctrl-C or SIGTERM in the middle of a run: exit 130, every driver held and reset, and
+    both logs readable up to the end."""
+    process = subprocess.Popen(
+        [
+            shutil.which("vdscsm"),
+            "lab",
+            "--dry-run",
+            "--log",
+            str(tmp_path),
+            *FAST,
+            "--set",
+            "lab={steps: [{duration_s: 30}]}",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    state = tmp_path / "state.csv"
+    deadline = time.monotonic() + 60.0
+    while time.monotonic() < deadline:
+        if state.is_file() and state.read_text().count("\n") > 20:
+            break
+        time.sleep(0.05)
+    rows_before = state.read_text().count("\n")
+    assert rows_before > 20  # flushed as it goes
+    process.send_signal(stop)
+    _, err = process.communicate(timeout=30)
+    assert process.returncode == 130, err
+    assert "interrupted: holding and resetting the drivers" in err
+    assert "Traceback" not in err
+    decoded = replay(tmp_path / "frames.asc")
+    assert all(d.holds == 1 and d.resets == 2 for d in decoded.drivers.values())
+    with state.open() as file:
+        rows = list(csv.DictReader(file))
+    assert len(rows) >= rows_before - 1
+    assert not (tmp_path / "summary.json").exists()
+
+
+def test_replay_reads_a_log_a_crash_left_open(tmp_path) -> None:
+    """An ASC log whose writer never closed (no footer) still decodes."""
+    code = (
+        "import can, sys\n"
+        "from systems.lab_logs import FrameLog\n"
+        "log = FrameLog(__import__('pathlib').Path(sys.argv[1]))\n"
+        "for k in range(5):\n"
+        "    log(can.Message(timestamp=1.0 + k, arbitration_id=0x01B, is_extended_id=False,"
+        " data=bytes([0, 100, 0, 0, 0, 0, 1, k])))\n"
+        "log.flush()\n"
+        "import os; os._exit(0)\n"
+    )
+    path = tmp_path / "frames.asc"
+    subprocess.run([sys.executable, "-c", code, str(path)], check=True)
+    assert "End TriggerBlock" not in path.read_text()
+    decoded = replay(path)
+    (driver,) = decoded.drivers.values()
+    assert driver.feedback_frames == 5 and driver.last_position_qc == 260
+    assert driver.peak_current_mA == 100
+    assert decoded.duration_s == pytest.approx(4.0)

@@ -1,0 +1,207 @@
+"""The driver layer (RmdsHost) against the simulated RMDS drivers, or real ones (can_rig)."""
+
+import time
+
+import can
+import numpy as np
+import pytest
+
+from systems.rmds_protocol import Address, Function, Mode, encode, make_frame
+from tests.can_rig import REAL_BUS, STARTUP_WAIT_S, simulated_only
+from vdscsm_drake.drive import CableDriveModel
+
+
+def _frames_to(observed, address, function):
+    return [(t, f) for t, f in observed if f.address == address and f.function is function]
+
+
+def test_start_up_sequence_order_waits_and_feedback_period(rig) -> None:
+    """Reset, >= the wait, mode 8, >= the wait, config (10 ms), then 0xB every 10 ms."""
+    host = rig.host()
+    try:
+        host.start(feedback_period_ms=10, wait_s=STARTUP_WAIT_S)
+        host.poll(timeout_s=0.05)
+        time.sleep(0.3)
+        host.poll()
+        observed = rig.observed()
+        for address in rig.addresses:
+            (reset,) = _frames_to(observed, address, Function.RESET)
+            (mode,) = _frames_to(observed, address, Function.MODE_SELECT)
+            (config,) = _frames_to(observed, address, Function.CONFIG)
+            assert mode[1].value("mode") == Mode.CURRENT_VELOCITY_POSITION
+            assert config[1].value("feedback_period_ms") == 10
+            assert config[1].value("misc_period_ms") == 0
+            assert mode[0] - reset[0] >= STARTUP_WAIT_S - 1e-3
+            assert config[0] - mode[0] >= STARTUP_WAIT_S - 1e-3
+            feedback = [t for t, _ in _frames_to(observed, address, Function.FEEDBACK)]
+            assert feedback and feedback[0] > config[0]
+            period = np.median(np.diff(feedback))
+            assert period == pytest.approx(0.010, abs=0.002)
+        assert all(f is not None for f in host.feedback)
+        assert host.faults == []
+    finally:
+        host.bus.shutdown()
+
+
+def test_online_check_finds_every_driver_and_names_a_missing_one(rig) -> None:
+    missing = Address(group=5, number=9)
+    host = rig.host(addresses=[*rig.addresses, missing])
+    try:
+        host.start(feedback_period_ms=10, wait_s=STARTUP_WAIT_S)
+        assert host.check_online(timeout_s=0.2) == [len(rig.addresses)]
+    finally:
+        host.bus.shutdown()
+
+
+def test_feedback_follows_commands_and_frames_keep_1_ms_apart(rig) -> None:
+    """A 2000 qc step on every driver is reached, and the spacing rule is kept."""
+    host = rig.host()
+    try:
+        host.start(feedback_period_ms=10, wait_s=STARTUP_WAIT_S)
+        host.poll(timeout_s=0.05)
+        time.sleep(0.05)
+        host.poll()
+        start = np.array([f.position_qc for f in host.feedback])
+        count = len(rig.addresses)
+        for _ in range(40):
+            host.command(
+                positions_qc=start + 2000,
+                current_limits_mA=[1500] * count,
+                velocity_limits_rpm=[3000] * count,
+            )
+            time.sleep(0.01)
+            host.poll()
+        reached = np.array([f.position_qc for f in host.feedback]) - start
+        np.testing.assert_allclose(reached, 2000, atol=40)
+        host.stop(current_limits_mA=[1500] * count)
+        if not REAL_BUS:
+            assert rig.simulator.interval_violations == 0
+            assert rig.simulator.ignored_frames == 0
+    finally:
+        host.bus.shutdown()
+
+
+@simulated_only
+def test_simulated_driver_mode_rules(rig) -> None:
+    """A mode select is taken only right after a reset, never while resetting; commands of
+    another mode and any command before a mode are ignored; no feedback before a mode."""
+    sim, address = rig.simulator, rig.addresses[0]
+    bus = rig.bus()
+
+    def send(function, **fields):
+        can_id, data = encode(make_frame(address, function, **fields))
+        bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+        time.sleep(0.003)
+
+    try:
+        send(Function.RESET)
+        send(Function.MODE_SELECT, mode=int(Mode.POSITION))  # still resetting: ignored
+        assert sim.mode(0) is None
+        time.sleep(0.06)
+        send(Function.CONFIG, feedback_period_ms=5, misc_period_ms=0)  # no mode yet: ignored
+        send(Function.MODE_SELECT, mode=int(Mode.CURRENT_VELOCITY_POSITION))
+        assert sim.mode(0) is Mode.CURRENT_VELOCITY_POSITION
+        send(Function.MODE_SELECT, mode=int(Mode.POSITION))  # not right after a reset
+        assert sim.mode(0) is Mode.CURRENT_VELOCITY_POSITION
+        rig.observed()
+        time.sleep(0.05)
+        assert not _frames_to(rig.observed(), address, Function.FEEDBACK)  # config was lost
+        before = sim.position_qc(0)
+        send(Function.POSITION, pwm_limit=1000, position_qc=before + 5000)  # another mode
+        assert sim.ignored_frames == 4
+        send(Function.CONFIG, feedback_period_ms=5, misc_period_ms=0)
+        time.sleep(0.1)
+        assert len(_frames_to(rig.observed(), address, Function.FEEDBACK)) >= 10
+        assert sim.position_qc(0) == before
+        broadcast = Address(group=0, number=0)
+        can_id, data = encode(make_frame(broadcast, Function.RESET))
+        bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+        time.sleep(0.01)
+        assert all(sim.mode(k) is None for k in range(len(rig.addresses)))
+    finally:
+        bus.shutdown()
+
+
+@simulated_only
+def test_stall_protection_sends_error_frames_that_become_faults(rig) -> None:
+    """A motor held at its current cap without turning stalls after 0.5 s; the driver
+    then sends 0xD (0x01) every 100 ms and the host reports each as a fault."""
+    host = rig.host()
+    sim = rig.simulator
+    try:
+        host.start(feedback_period_ms=10, wait_s=STARTUP_WAIT_S)
+        time.sleep(0.02)
+        host.poll()
+        count = len(rig.addresses)
+        # Motor 0 reels in against the tension its 1 A cap balances: at the cap, not turning.
+        balanced = CableDriveModel.from_params(rig.params).tension_from_current_N(1.0)
+        sim.set_load_tensions([balanced] + [5.0] * (count - 2) + [0.0])
+        target = [f.position_qc for f in host.feedback]
+        target[0] += 20000
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            host.command(
+                positions_qc=target,
+                current_limits_mA=[1000] * count,
+                velocity_limits_rpm=[100] * count,
+            )
+            time.sleep(0.01)
+            host.poll()
+        stalls = [f for f in host.faults if f.driver == 0]
+        assert stalls and all("0x01 (stall protection)" in f.reason for f in stalls)
+        assert all(f.driver == 0 for f in host.faults)
+        times = [f.time_s for f in stalls]
+        if len(times) > 1:
+            assert np.median(np.diff(times)) == pytest.approx(0.1, abs=0.03)
+    finally:
+        host.bus.shutdown()
+
+
+def test_garbage_frames_are_counted_and_corrupt_frames_from_a_driver_are_faults(rig) -> None:
+    """Random IDs, lengths, extended and remote frames from another node crash nothing."""
+    host = rig.host()
+    rng = np.random.default_rng(7)
+    garbage = rig.bus()
+    try:
+        host.start(feedback_period_ms=10, wait_s=STARTUP_WAIT_S)
+        for _ in range(300):
+            extended = bool(rng.integers(0, 2))
+            garbage.send(
+                can.Message(
+                    arbitration_id=int(rng.integers(0x100, 0x7FF)) | (0x10000 if extended else 0),
+                    is_extended_id=extended,
+                    data=bytes(rng.integers(0, 256, int(rng.integers(0, 9)))),
+                )
+            )
+        garbage.send(can.Message(arbitration_id=0x7AB, is_extended_id=False, is_remote_frame=True))
+        time.sleep(0.05)
+        host.poll()
+        assert host.foreign_frames > 0
+        # Whatever lands on one of our drivers' IDs with a bad length is a fault, no more.
+        assert all(f.driver is not None and "corrupt" in f.reason for f in host.faults)
+        corrupt = can.Message(arbitration_id=0x01B, is_extended_id=False, data=b"\x00\x01")
+        garbage.send(corrupt)
+        time.sleep(0.02)
+        host.poll()
+        assert "corrupt frame" in host.faults[-1].reason and host.faults[-1].driver == 0
+        assert all(f is not None for f in host.feedback)
+        if not REAL_BUS:
+            assert rig.simulator._thread.is_alive()
+    finally:
+        garbage.shutdown()
+        host.bus.shutdown()
+
+
+@simulated_only
+def test_a_can_error_frame_is_a_bus_fault(rig) -> None:
+    host = rig.host()
+    other = rig.bus()
+    try:
+        other.send(can.Message(is_error_frame=True, is_extended_id=False))
+        time.sleep(0.01)
+        host.poll()
+        assert [f.reason for f in host.faults] == ["CAN error frame"]
+        assert host.faults[0].driver is None
+    finally:
+        other.shutdown()
+        host.bus.shutdown()

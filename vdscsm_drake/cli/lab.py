@@ -1,0 +1,147 @@
+"""``vdscsm lab | replay``: scripted runs on the prototype over CAN, and their frame logs.
+
+``lab`` opens ``hardware.bus`` (``--dry-run``: simulated drivers instead), runs the
+start-up and the online check, and, when armed (``--arm``; a dry run arms itself), runs
+``lab.steps``. The drivers are held and reset on every way out: the end of the run, a
+latched fault (exit 1), an error, Ctrl-C or SIGTERM (exit 130).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+from vdscsm_drake.cli.common import emit
+from vdscsm_drake.errors import HardwareError
+from vdscsm_drake.params import Params, SimulatedDrivers, lab_steps
+from vdscsm_drake.units import A_TO_MA, M_TO_MM
+
+
+def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
+    sub = commands.add_parser(
+        "lab",
+        parents=[common],
+        help="run lab.steps on the prototype over CAN (the load test by default)",
+    )
+    sub.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="simulated RMDS drivers on a virtual bus instead of a !CanDriver hardware.bus",
+    )
+    sub.add_argument(
+        "--arm", action="store_true", help="allow the prototype to move (not needed with --dry-run)"
+    )
+    sub.add_argument(
+        "--log", type=Path, help="folder for frames.asc, state.csv, station.csv, summary.json"
+    )
+    sub.set_defaults(run=run_lab_command)
+
+    sub = commands.add_parser(
+        "replay", parents=[common], help="decode a CAN log into motor positions, currents, faults"
+    )
+    sub.add_argument("log", type=Path, help="a CAN log (.asc, .blf, ... any python-can reads)")
+    sub.add_argument("--csv", type=Path, help="save every decoded feedback frame here")
+    sub.set_defaults(run=run_replay)
+
+
+def _say(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def run_lab_command(args: argparse.Namespace, params: Params) -> int:
+    from analysis.lab_runs import lab_summary, run_lab, write_lab_results
+    from systems.hardware import open_hardware
+
+    if args.dry_run and not isinstance(params.hardware.bus, SimulatedDrivers):
+        params.hardware.bus = SimulatedDrivers()
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    interface = None
+    try:
+        interface = open_hardware(params, log_dir=args.log)
+        _say(f"{len(interface.host.addresses)} drivers online")
+        if not (args.arm or args.dry_run):
+            _say("disarmed: rerun with --arm to run the steps; the drivers are reset")
+            return 0
+        total = sum(step.duration_s for step in lab_steps(params))
+        _say(f"armed: {len(lab_steps(params))} steps, {total:g} s")
+        run = run_lab(params, interface=interface, report=_say)
+        if args.log is not None:
+            write_lab_results(run, folder=args.log)
+        summary = lab_summary(run)
+        lines = [f"{'step':>4} {'payload g':>9} {'radius mm':>9} {'T max N':>7} {'I max mA':>8}"]
+        lines += [
+            f"{s['step']:>4} {s['payload_kg'] * 1000:>9.0f} {s['radius_m'] * M_TO_MM:>9.2f}"
+            f" {s['largest_tension_N']:>7.2f} {s['largest_cable_current_A'] * A_TO_MA:>8.0f}"
+            for s in summary["steps"]
+        ]
+        if run.fault is not None:
+            lines.append(f"fault: {run.fault}; the drivers were held and reset")
+        emit(args, summary, lines)
+        return 1 if run.fault is not None else 0
+    except HardwareError as error:
+        print(f"vdscsm: hardware: {error}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        _say("interrupted: holding and resetting the drivers")
+        return 130
+    finally:
+        if interface is not None:
+            interface.close()
+        signal.signal(signal.SIGTERM, previous)
+
+
+def run_replay(args: argparse.Namespace, params: Params) -> int:
+    from systems.lab_logs import replay
+    from vdscsm_drake.atomic import write_text_atomic
+
+    result = replay(args.log)
+    if args.csv is not None:
+        rows = ["time_s,group,number,current_mA,velocity_rpm,position_qc"] + [
+            f"{r.time_s:.6f},{r.address.group},{r.address.number},{r.current_mA},"
+            f"{r.velocity_rpm},{r.position_qc}"
+            for r in result.feedback
+        ]
+        write_text_atomic(args.csv, "\n".join(rows) + "\n")
+    drivers = {
+        f"{g}:{n}": {
+            "feedback_frames": d.feedback_frames,
+            "first_position_qc": d.first_position_qc,
+            "last_position_qc": d.last_position_qc,
+            "peak_current_mA": d.peak_current_mA,
+            "motion_commands": d.motion_commands,
+            "holds": d.holds,
+            "resets": d.resets,
+            "errors": d.errors,
+        }
+        for (g, n), d in result.drivers.items()
+    }
+    data = {
+        "duration_s": result.duration_s,
+        "error_frames": result.error_frames,
+        "undecodable_frames": result.undecodable_frames,
+        "drivers": drivers,
+    }
+    lines = [
+        f"{args.log}: {result.duration_s:.2f} s, {result.error_frames} CAN error frames,"
+        f" {result.undecodable_frames} frames that are not RMDS frames",
+        f"{'driver':>6} {'feedback':>8} {'first qc':>10} {'last qc':>10} {'peak mA':>7}"
+        f" {'moves':>6} {'holds':>5} {'resets':>6}  errors",
+    ]
+    lines += [
+        f"{key:>6} {d['feedback_frames']:>8} {_qc(d['first_position_qc']):>10}"
+        f" {_qc(d['last_position_qc']):>10} {d['peak_current_mA']:>7} {d['motion_commands']:>6}"
+        f" {d['holds']:>5} {d['resets']:>6}  {'; '.join(d['errors']) or '-'}"
+        for key, d in drivers.items()
+    ]
+    emit(args, data, lines)
+    return 0
+
+
+def _qc(value: int | None) -> str:
+    return "-" if value is None else str(value)
