@@ -16,12 +16,13 @@ import sys
 import time
 from pathlib import Path
 
-from benchmarks import kinematics, optimisation, statics, station
+from benchmarks import can_loop, kinematics, optimisation, statics, station
 from benchmarks.timing import machine
 from vdscsm_drake.atomic import write_text_atomic
 from vdscsm_drake.memory import keep_freed_memory
 
 SUITES = {
+    "can": can_loop.run,
     "kinematics": kinematics.run,
     "statics": statics.run,
     "station": station.run,

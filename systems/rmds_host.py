@@ -37,8 +37,7 @@ from systems.rmds_protocol import (
     Function,
     Mode,
     decode,
-    encode,
-    make_frame,
+    encode_fields,
 )
 from vdscsm_drake.errors import InputError
 
@@ -182,12 +181,7 @@ class RmdsHost:
             self.faults.append(Fault(time_s=now, driver=index, reason=f"corrupt frame: {error}"))
             return
         if frame.function is Function.FEEDBACK:
-            self.feedback[index] = Feedback(
-                current_mA=frame.value("current_mA"),
-                velocity_rpm=frame.value("velocity_rpm"),
-                position_qc=frame.value("position_qc"),
-                received_s=now,
-            )
+            self.feedback[index] = Feedback(**dict(frame.fields), received_s=now)
         elif frame.function is Function.ERROR:
             code = frame.value("error")
             name = ERROR_NAMES.get(code, "unknown error")
@@ -204,7 +198,7 @@ class RmdsHost:
             self._send(index, function, **fields)
 
     def _send(self, index: int, function: Function, **fields: int) -> None:
-        can_id, data = encode(make_frame(self.addresses[index], function, **fields))
+        can_id, data = encode_fields(self.addresses[index], function, **fields)
         wait = self._last_sent[index] + MIN_COMMAND_INTERVAL_S - self._clock()
         if wait > 0.0:
             self._sleep(wait)

@@ -150,36 +150,90 @@ _LAYOUTS: dict[Function, tuple[_Field, ...]] = {
 ERROR_STALL = 0x01
 
 
-def make_frame(address: Address, function: Function, **fields: int) -> Frame:
-    """A frame with its fields checked against the layout (names, integers, ranges)."""
-    layout = [f for f in _LAYOUTS[function] if f is not None]
-    names = [name for name, *_ in layout]
-    if sorted(fields) != sorted(names):
-        raise InputError(f"{function.name} takes fields {names}, got {sorted(fields)}")
-    for name, _, low, high in layout:
+@dataclass(frozen=True)
+class _Codec:
+    """A function's layout compiled into one struct for all 8 bytes, padding included."""
+
+    packer: struct.Struct
+    template: tuple[bytes | None, ...]  # padding bytes, None where a field goes
+    names: tuple[str, ...]
+    slots: tuple[int, ...]  # where each field sits among the packed values
+    ranges: tuple[tuple[int, int], ...]
+
+
+def _compile(layout: tuple[_Field, ...]) -> _Codec:
+    codes, template, names, slots, ranges, used = [], [], [], [], [], 0
+    for field in layout:
+        if field is None:
+            codes.append("2s")
+            template.append(bytes([PAD, PAD]))
+            used += 2
+            continue
+        name, code, low, high = field
+        slots.append(len(codes))
+        codes.append(code)
+        template.append(None)
+        names.append(name)
+        ranges.append((low, high))
+        used += struct.calcsize(">" + code)
+    if used < DLC:
+        codes.append(f"{DLC - used}s")
+        template.append(bytes([PAD]) * (DLC - used))
+    return _Codec(
+        packer=struct.Struct(">" + "".join(codes)),
+        template=tuple(template),
+        names=tuple(names),
+        slots=tuple(slots),
+        ranges=tuple(ranges),
+    )
+
+
+_CODECS = {function: _compile(layout) for function, layout in _LAYOUTS.items()}
+
+
+def _checked_values(function: Function, fields: dict[str, int]) -> list[int]:
+    """The field values in layout order, each checked (names, integers, ranges)."""
+    codec = _CODECS[function]
+    if len(fields) != len(codec.names) or not all(name in fields for name in codec.names):
+        raise InputError(f"{function.name} takes fields {list(codec.names)}, got {sorted(fields)}")
+    values = []
+    for name, (low, high) in zip(codec.names, codec.ranges, strict=True):
         value = fields[name]
-        if not isinstance(value, int) or isinstance(value, bool):
-            raise InputError(f"{function.name}.{name} = {value!r}: expected an integer")
+        if type(value) is not int:
+            if not isinstance(value, int) or isinstance(value, bool):
+                raise InputError(f"{function.name}.{name} = {value!r}: expected an integer")
+            value = int(value)
         if not low <= value <= high:
             raise InputError(
                 f"{function.name}.{name} = {value} is out of range: must be in [{low}, {high}]"
             )
-    return Frame(address=address, function=function, fields=tuple((n, fields[n]) for n in names))
+        values.append(value)
+    return values
+
+
+def make_frame(address: Address, function: Function, **fields: int) -> Frame:
+    """A frame with its fields checked against the layout (names, integers, ranges)."""
+    values = _checked_values(function, fields)
+    return Frame(
+        address=address,
+        function=function,
+        fields=tuple(zip(_CODECS[function].names, values, strict=True)),
+    )
+
+
+def encode_fields(address: Address, function: Function, **fields: int) -> tuple[int, bytes]:
+    """(11-bit ID, 8 data bytes) of the frame with these fields, checked as ``make_frame``
+    checks them, in one pass (the control loop's path)."""
+    codec = _CODECS[function]
+    packed = list(codec.template)
+    for slot, value in zip(codec.slots, _checked_values(function, fields), strict=True):
+        packed[slot] = value
+    return arbitration_id(address, function), codec.packer.pack(*packed)
 
 
 def encode(frame: Frame) -> tuple[int, bytes]:
     """(11-bit ID, 8 data bytes) of a frame, fields big-endian, the rest 0x55."""
-    checked = make_frame(frame.address, frame.function, **dict(frame.fields))
-    data = bytearray()
-    values = dict(checked.fields)
-    for field in _LAYOUTS[frame.function]:
-        if field is None:
-            data += bytes([PAD, PAD])
-        else:
-            name, fmt, _, _ = field
-            data += struct.pack(">" + fmt, values[name])
-    data += bytes([PAD]) * (DLC - len(data))
-    return arbitration_id(frame.address, frame.function), bytes(data)
+    return encode_fields(frame.address, frame.function, **dict(frame.fields))
 
 
 def decode(can_id: int, data: bytes) -> Frame:
@@ -187,14 +241,11 @@ def decode(can_id: int, data: bytes) -> Frame:
     address, function = split_id(can_id)
     if len(data) != DLC:
         raise FrameError(f"ID 0x{can_id:03X}: {len(data)} data bytes, RMDS frames have {DLC}")
-    fields, offset = [], 0
-    for field in _LAYOUTS[function]:
-        if field is None:
-            offset += 2
-            continue
-        name, fmt, low, high = field
-        (value,) = struct.unpack_from(">" + fmt, data, offset)
-        offset += struct.calcsize(fmt)
+    codec = _CODECS[function]
+    unpacked = codec.packer.unpack(data)
+    fields = []
+    for name, slot, (low, high) in zip(codec.names, codec.slots, codec.ranges, strict=True):
+        value = unpacked[slot]
         if not low <= value <= high:
             raise FrameError(
                 f"ID 0x{can_id:03X}: {function.name}.{name} = {value} outside [{low}, {high}]"

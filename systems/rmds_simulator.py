@@ -22,7 +22,7 @@ The tests' peer and the ``--dry-run`` back end: it listens on its own bus (a pyt
 
 Fault injection per driver (``faults[k]``, a ``FeedbackFaults``): stop, drop (at random,
 ``seed``), delay or corrupt its feedback, or offset its position. It runs in a thread of
-its own (``start`` ... ``close``, or ``with``); ``advance_to`` steps it by hand instead.
+its own (``start`` ... ``close``, or ``with``); ``process`` steps it by hand instead.
 """
 
 from __future__ import annotations
@@ -45,8 +45,7 @@ from systems.rmds_protocol import (
     Function,
     Mode,
     decode,
-    encode,
-    make_frame,
+    encode_fields,
 )
 from vdscsm_drake.drive import CableDriveModel, quadrature_counts_per_rad
 
@@ -78,10 +77,8 @@ class _Driver:
     mode_open: bool = True  # a mode select is taken (right after a reset)
     feedback_period_s: float = 0.0
     next_feedback_s: float = 0.0
-    powered: bool = False
     error: int | None = None
     next_error_s: float = 0.0
-    stalled_for_s: float = 0.0
     last_frame_s: float = -1.0  # the bus timestamp of the last frame to this driver
 
 
@@ -124,7 +121,6 @@ class SimulatedRmds:
             f.name: np.array([getattr(d, f.name) for d in drives], dtype=float)
             for f in dataclasses.fields(CableDriveModel)
         }
-        self._model = CableDriveModel(**stacked)
         self._gear = np.asarray(gear_ratios, dtype=float)
         self._qc_per_rad = np.array(
             [
@@ -139,6 +135,14 @@ class SimulatedRmds:
         self._target = self._angle.copy()
         self._current_limit = np.zeros(count)
         self._speed_limit = np.zeros(count)
+        # The frames' caps act on the model through these two arrays, updated in place.
+        stacked["current_limit_A"], stacked["speed_limit_rad_per_s"] = (
+            self._current_limit,
+            self._speed_limit,
+        )
+        self._model = CableDriveModel(**stacked)
+        self._powered = np.zeros(count, dtype=bool)
+        self._stalled_for_s = np.zeros(count)
         self._load = np.zeros(count)
         self.faults = [FeedbackFaults() for _ in addresses]
         self.interval_violations = 0
@@ -159,11 +163,21 @@ class SimulatedRmds:
         self._thread.start()
         return self
 
-    def close(self) -> None:
+    def stop(self) -> None:
+        """Stops the thread (the bus stays open: ``process`` steps the drivers by hand)."""
         self._stopping.set()
         if self._thread is not None:
             self._thread.join(timeout=1.0)
+        self._thread = None
+        self._stopping.clear()
+
+    def close(self) -> None:
+        self.stop()
         self.bus.shutdown()
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
 
     def __enter__(self) -> SimulatedRmds:
         return self.start()
@@ -177,6 +191,14 @@ class SimulatedRmds:
             if message is not None:
                 self.handle(message)
             self.advance_to(self._clock())
+
+    def process(self) -> None:
+        """Handles every frame received so far, then ``advance_to`` now (by hand)."""
+        message = self.bus.recv(timeout=0.0)
+        while message is not None:
+            self.handle(message)
+            message = self.bus.recv(timeout=0.0)
+        self.advance_to(self._clock())
 
     def advance_to(self, now_s: float) -> None:
         """Steps the motors tick by tick up to ``now_s`` and sends what is due."""
@@ -261,7 +283,7 @@ class SimulatedRmds:
         ):
             self.motion_commands[index] += 1
             if driver.error is None:
-                driver.powered = True
+                self._powered[index] = True
                 self._current_limit[index] = fields["current_limit_mA"] / 1000.0
                 self._speed_limit[index] = (
                     fields["velocity_limit_rpm"] * 2.0 * np.pi / 60.0 / self._gear[index]
@@ -275,25 +297,23 @@ class SimulatedRmds:
         fresh.last_frame_s = driver.last_frame_s
         self._drivers[index] = fresh
         self._target[index] = self._angle[index]
+        self._powered[index] = False
+        self._stalled_for_s[index] = 0.0
 
     def _fault(self, driver: _Driver, index: int, *, code: int, now_s: float) -> None:
-        driver.error, driver.powered, driver.next_error_s = code, False, now_s
+        driver.error, driver.next_error_s = code, now_s
+        self._powered[index] = False
         self._speed[index] = self._current[index] = 0.0
 
     def _step_motors(self) -> None:
-        model = dataclasses.replace(
-            self._model,
-            current_limit_A=self._current_limit,
-            speed_limit_rad_per_s=self._speed_limit,
-        )
-        step = model.step(
+        step = self._model.step(
             angle_rad=self._angle,
             speed_rad_per_s=self._speed,
             target_angle_rad=self._target,
             tension_N=self._load,
             period_s=self._tick,
         )
-        powered = np.array([d.powered for d in self._drivers])
+        powered = self._powered
         self._angle = np.where(powered, step.angle_rad, self._angle)
         self._speed = np.where(powered, step.speed_rad_per_s, 0.0)
         self._current = np.where(powered, step.current_A, 0.0)
@@ -302,10 +322,13 @@ class SimulatedRmds:
             & (np.abs(self._current) >= _STALL_CURRENT_FRACTION * self._current_limit)
             & (np.abs(self._speed) <= _STALL_SPEED_FRACTION * self._speed_limit + 1e-12)
         )
-        for index, driver in enumerate(self._drivers):
-            driver.stalled_for_s = driver.stalled_for_s + self._tick if stalling[index] else 0.0
-            if driver.stalled_for_s >= self._stall_time:
-                self._fault(driver, index, code=ERROR_STALL, now_s=self._next_tick)
+        self._stalled_for_s = np.where(stalling, self._stalled_for_s + self._tick, 0.0)
+        if self._stalled_for_s.max() >= self._stall_time:
+            for index in np.flatnonzero(self._stalled_for_s >= self._stall_time):
+                self._stalled_for_s[index] = 0.0
+                self._fault(
+                    self._drivers[index], int(index), code=ERROR_STALL, now_s=self._next_tick
+                )
 
     def _send_due(self, now: float) -> None:
         for index, driver in enumerate(self._drivers):
@@ -324,14 +347,12 @@ class SimulatedRmds:
         if faults.stopped or self._rng.random() < faults.drop_fraction:
             return
         rpm = self._speed[index] * self._gear[index] * 60.0 / (2.0 * np.pi)
-        can_id, data = encode(
-            make_frame(
-                driver.address,
-                Function.FEEDBACK,
-                current_mA=int(np.clip(round(self._current[index] * 1000.0), -32768, 32767)),
-                velocity_rpm=int(np.clip(round(rpm), -32768, 32767)),
-                position_qc=self.position_qc(index) + faults.position_offset_qc,
-            )
+        can_id, data = encode_fields(
+            driver.address,
+            Function.FEEDBACK,
+            current_mA=min(max(round(float(self._current[index]) * 1000.0), -32768), 32767),
+            velocity_rpm=min(max(round(float(rpm)), -32768), 32767),
+            position_qc=self.position_qc(index) + faults.position_offset_qc,
         )
         message = _message(can_id, data[:6] if faults.corrupt else data)
         if faults.delay_s > 0.0:
@@ -340,7 +361,7 @@ class SimulatedRmds:
             self._transmit(message)
 
     def _send(self, address: Address, function: Function, **fields: int) -> None:
-        self._transmit(_message(*encode(make_frame(address, function, **fields))))
+        self._transmit(_message(*encode_fields(address, function, **fields)))
 
     def _transmit(self, message: can.Message) -> None:
         # A host that closed its end: a real driver's frame would go unanswered too.

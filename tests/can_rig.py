@@ -23,6 +23,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import can
+import numpy as np
 import pytest
 
 from systems.hardware import HardwareInterface, simulated_drivers
@@ -109,13 +110,21 @@ def rig() -> Iterator[Rig]:
         simulator.close()
 
 
-def run_cycles(interface: HardwareInterface, *, duration_s: float, period_s: float = 0.01) -> None:
-    """Control cycles at ``period_s`` holding the start-up pose, for ``duration_s``."""
+def run_cycles(
+    interface: HardwareInterface,
+    *,
+    duration_s: float,
+    period_s: float = 0.01,
+    payout_targets_m: np.ndarray | None = None,
+) -> None:
+    """Control cycles at ``period_s`` for ``duration_s``, to ``payout_targets_m`` (default:
+    the start-up pose)."""
+    targets = interface.initial_payouts_m if payout_targets_m is None else payout_targets_m
     end = time.monotonic() + duration_s
     while time.monotonic() < end:
         interface.cycle(
             time_s=0.0,
-            payout_targets_m=interface.initial_payouts_m,
+            payout_targets_m=targets,
             screw_motor_speed_rad_per_s=0.0,
             period_s=period_s,
             lateness_s=0.0,

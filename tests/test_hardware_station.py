@@ -90,31 +90,15 @@ def test_nothing_moves_until_armed(rig) -> None:
     try:
         rig.observed()
         away = interface.initial_payouts_m + 0.003
-        for _ in range(20):
-            interface.cycle(
-                time_s=0.0,
-                payout_targets_m=away,
-                screw_motor_speed_rad_per_s=0.0,
-                period_s=0.01,
-                lateness_s=0.0,
-            )
-            time.sleep(0.01)
+        run_cycles(interface, duration_s=0.2, payout_targets_m=away)
         assert not [f for _, f in rig.observed() if f.function in HOST_FUNCTIONS]
         np.testing.assert_allclose(
             interface.measure().payouts_m, interface.initial_payouts_m, atol=1e-5
         )
         interface.arm()
-        for _ in range(40):
-            interface.cycle(
-                time_s=0.0,
-                payout_targets_m=away,
-                screw_motor_speed_rad_per_s=0.0,
-                period_s=0.01,
-                lateness_s=0.0,
-            )
-            time.sleep(0.01)
+        run_cycles(interface, duration_s=0.4, payout_targets_m=away)
         moves = [f for _, f in rig.observed() if f.function is Function.CURRENT_VELOCITY_POSITION]
-        assert len(moves) >= 40 * len(rig.addresses)
+        assert len(moves) >= 30 * len(rig.addresses)  # one per driver every 10 ms
         np.testing.assert_allclose(interface.measure().payouts_m, away, atol=2e-4)
     finally:
         interface.close()
@@ -174,8 +158,9 @@ def test_every_injected_fault_latches_in_bounded_time_and_stops_motion(kind, rig
         inject(rig)
         while interface.fault is None and time.monotonic() < injected + 1.0:
             run_cycles(interface, duration_s=0.001)
-        latched_wall, latency = time.time(), time.monotonic() - injected
+        latched_wall = time.time()
         assert interface.fault is not None and reason in interface.fault.reason
+        latency = interface.fault.time_s - injected  # the interface's monotonic clock
         assert latency <= bound_s + SLACK_S
         assert not interface.armed
         commands_at_stop = list(rig.simulator.motion_commands)

@@ -15,14 +15,19 @@ def _frames_to(observed, address, function):
     return [(t, f) for t, f in observed if f.address == address and f.function is function]
 
 
+def _started(rig, *, then_s: float):
+    """A host that has run the start-up, and ``then_s`` later read the feedback."""
+    host = rig.host()
+    host.start(feedback_period_ms=10, wait_s=STARTUP_WAIT_S)
+    time.sleep(then_s)
+    host.poll()
+    return host
+
+
 def test_start_up_sequence_order_waits_and_feedback_period(rig) -> None:
     """Reset, >= the wait, mode 8, >= the wait, config (10 ms), then 0xB every 10 ms."""
-    host = rig.host()
+    host = _started(rig, then_s=0.3)
     try:
-        host.start(feedback_period_ms=10, wait_s=STARTUP_WAIT_S)
-        host.poll(timeout_s=0.05)
-        time.sleep(0.3)
-        host.poll()
         observed = rig.observed()
         for address in rig.addresses:
             (reset,) = _frames_to(observed, address, Function.RESET)
@@ -55,12 +60,8 @@ def test_online_check_finds_every_driver_and_names_a_missing_one(rig) -> None:
 
 def test_feedback_follows_commands_and_frames_keep_1_ms_apart(rig) -> None:
     """A 2000 qc step on every driver is reached, and the spacing rule is kept."""
-    host = rig.host()
+    host = _started(rig, then_s=0.1)
     try:
-        host.start(feedback_period_ms=10, wait_s=STARTUP_WAIT_S)
-        host.poll(timeout_s=0.05)
-        time.sleep(0.05)
-        host.poll()
         start = np.array([f.position_qc for f in host.feedback])
         count = len(rig.addresses)
         for _ in range(40):
@@ -126,12 +127,9 @@ def test_simulated_driver_mode_rules(rig) -> None:
 def test_stall_protection_sends_error_frames_that_become_faults(rig) -> None:
     """A motor held at its current cap without turning stalls after 0.5 s; the driver
     then sends 0xD (0x01) every 100 ms and the host reports each as a fault."""
-    host = rig.host()
+    host = _started(rig, then_s=0.05)
     sim = rig.simulator
     try:
-        host.start(feedback_period_ms=10, wait_s=STARTUP_WAIT_S)
-        time.sleep(0.02)
-        host.poll()
         count = len(rig.addresses)
         # Motor 0 reels in against the tension its 1 A cap balances: at the cap, not turning.
         balanced = CableDriveModel.from_params(rig.params).tension_from_current_N(1.0)
@@ -186,7 +184,7 @@ def test_garbage_frames_are_counted_and_corrupt_frames_from_a_driver_are_faults(
         assert "corrupt frame" in host.faults[-1].reason and host.faults[-1].driver == 0
         assert all(f is not None for f in host.feedback)
         if not REAL_BUS:
-            assert rig.simulator._thread.is_alive()
+            assert rig.simulator.running
     finally:
         garbage.shutdown()
         host.bus.shutdown()
