@@ -4,13 +4,16 @@ hardware build, stepped through ``lab.steps``.
 Each step sets its commands (radius, segment bends) and payload, then runs for its
 duration at real time while the hardware interface logs every frame and every control
 cycle. On the prototype a payload change is the operator's: the run prints what to hang.
-In a dry run (``!SimulatedDrivers``) the simulated drivers are given the cable tensions
-that hold the commanded pose with that payload (``vdscsm_drake.statics.holding_tensions``
-with the pre-tension as the floor), so their currents answer the load as the prototype's
-would; their encoders see only their motors, so the estimated pose is the commanded one.
+With simulated drivers (``!SimulatedDrivers``, a dry run) every step gives them the cable
+tensions of the arm's equilibrium (forward statics, ``vdscsm_drake.statics``) with the
+step's pay-outs (those the controller commands for its bends and radius) and payload:
+what the drives of the prototype would hold, as the simulated station's settled load
+test does. Their encoders see only their motors, so the estimated pose stays the
+commanded one; the equilibrium's sagged end point is in the step's result.
 
-A run stops at the first latched fault. The station's logged outputs are written to
-``station.csv`` and a summary to ``summary.json`` (atomically) in the log folder.
+A run stops within a tenth of a second of the first latched fault; the step it stopped
+in is marked not completed. The station's logged outputs are written to ``station.csv``
+and a summary to ``summary.json`` (atomically) in the log folder.
 """
 
 from __future__ import annotations
@@ -26,21 +29,31 @@ from systems.hardware import HardwareInterface
 from systems.simulation import Log, Snapshot, StationSimulation
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.atomic import write_text_atomic
-from vdscsm_drake.cables import equal_bend_matrix
+from vdscsm_drake.cables import spool_payouts_m
 from vdscsm_drake.params import LabStep, Params, lab_steps
-from vdscsm_drake.statics import Loads, holding_tensions
+from vdscsm_drake.statics import (
+    Equilibrium,
+    Loads,
+    forward_statics,
+    unstretched_lengths_from_payout_m,
+)
 from vdscsm_drake.units import KG_TO_G, M_TO_MM
 
 Report = Callable[[str], None]
+# The run checks for a latched fault this often [s].
+_FAULT_CHECK_S = 0.1
 
 
 @dataclass(frozen=True)
 class StepResult:
-    """The station's outputs at the end of a step."""
+    """The station's outputs at the end of a step (or where a fault stopped it)."""
 
     index: int
     payload_kg: float
+    completed: bool
     final: Snapshot
+    # Dry runs: the arm's equilibrium that the simulated drivers' loads come from.
+    equilibrium: Equilibrium | None
 
 
 @dataclass(frozen=True)
@@ -66,18 +79,27 @@ def run_lab(params: Params, *, interface: HardwareInterface, report: Report) -> 
         payload = step.payload_kg[0] if step.payload_kg else payload
         report(_describe(index, len(steps), step, radius_m=radius, payload_kg=payload))
         simulation.command(segment_targets_rad=targets, radius_m=radius)
-        if step.payload_kg:
-            _hang(
-                interface,
-                arm=arm,
-                targets=targets,
-                radius_m=radius,
-                payload_kg=payload,
-                report=report,
+        equilibrium = None
+        if interface.simulator is not None:
+            equilibrium = _load_simulated_drivers(
+                interface, arm=arm, targets=targets, radius_m=radius, payload_kg=payload
             )
-        simulation.advance(duration_s=step.duration_s)
-        results.append(StepResult(index=index, payload_kg=payload, final=simulation.snapshot()))
-        if interface.fault is not None:
+        elif step.payload_kg:
+            report(f"operator: hang {payload * KG_TO_G:.0f} g at the end now")
+        end = simulation.time_s + step.duration_s
+        while simulation.time_s < end - 1e-9 and interface.fault is None:
+            simulation.advance(duration_s=min(_FAULT_CHECK_S, end - simulation.time_s))
+        completed = interface.fault is None
+        results.append(
+            StepResult(
+                index=index,
+                payload_kg=payload,
+                completed=completed,
+                final=simulation.snapshot(),
+                equilibrium=equilibrium,
+            )
+        )
+        if not completed:
             break
     return LabRun(
         steps=results,
@@ -87,33 +109,37 @@ def run_lab(params: Params, *, interface: HardwareInterface, report: Report) -> 
 
 
 def _describe(index: int, count: int, step: LabStep, *, radius_m: float, payload_kg: float) -> str:
+    bends = f", bends {step.segment_targets_rad} rad" if step.segment_targets_rad else ""
     return (
         f"step {index + 1}/{count}: radius {radius_m * M_TO_MM:.1f} mm,"
-        f" payload {payload_kg * KG_TO_G:.0f} g, {step.duration_s:g} s"
+        f" payload {payload_kg * KG_TO_G:.0f} g{bends}, {step.duration_s:g} s"
     )
 
 
-def _hang(
+def _load_simulated_drivers(
     interface: HardwareInterface,
     *,
     arm: Arm,
     targets: np.ndarray,
     radius_m: float,
     payload_kg: float,
-    report: Report,
-) -> None:
-    simulator = interface.simulator
-    if simulator is None:
-        report(f"operator: hang {payload_kg * KG_TO_G:.0f} g at the end now")
-        return
-    holding = holding_tensions(
-        arm=arm,
-        q_rad=equal_bend_matrix(arm=arm) @ targets,
+) -> Equilibrium:
+    """Gives the simulated drivers the tensions of the arm's equilibrium at the pay-outs
+    the controller commands for ``targets`` and ``radius_m``, with ``payload_kg`` hung."""
+    payouts = spool_payouts_m(
+        segment_bends_rad=targets,
         radius_m=radius_m,
-        loads=Loads.with_hanging_mass(mass_kg=payload_kg),
-        tension_min_N=interface.params.station.pretension_N,
+        pretension_N=interface.params.station.pretension_N,
+        arm=arm,
     )
-    simulator.set_load_tensions([*holding.cable_tensions_N, 0.0])
+    equilibrium = forward_statics(
+        arm=arm,
+        radius_m=radius_m,
+        unstretched_lengths_m=unstretched_lengths_from_payout_m(payout_m=payouts, arm=arm),
+        loads=Loads.with_hanging_mass(mass_kg=payload_kg),
+    )
+    interface.simulator.set_load_tensions([*equilibrium.cable_tensions_N[0], 0.0])
+    return equilibrium
 
 
 def write_lab_results(run: LabRun, *, folder: Path) -> None:
@@ -146,19 +172,30 @@ def write_lab_results(run: LabRun, *, folder: Path) -> None:
 
 
 def lab_summary(run: LabRun) -> dict:
-    """The steps' final states (SI, unit-suffixed keys) and the fault."""
+    """The steps' final states (SI, unit-suffixed keys) and the fault. Tensions are the
+    estimates from the currents, the end position that of the estimated (encoder) pose;
+    dry runs add the equilibrium the simulated drivers were loaded from."""
     return {
         "fault": run.fault,
-        "steps": [
-            {
-                "step": result.index + 1,
-                "time_s": result.final.time_s,
-                "payload_kg": result.payload_kg,
-                "radius_m": result.final.radius_m,
-                "largest_tension_N": float(result.final.cable_tensions_N.max()),
-                "largest_cable_current_A": float(result.final.motor_currents_A[:-1].max()),
-                "end_position_m": result.final.end_position_m.tolist(),
-            }
-            for result in run.steps
-        ],
+        "steps": [_step_summary(result) for result in run.steps],
     }
+
+
+def _step_summary(result: StepResult) -> dict:
+    summary = {
+        "step": result.index + 1,
+        "completed": result.completed,
+        "time_s": result.final.time_s,
+        "payload_kg": result.payload_kg,
+        "radius_m": result.final.radius_m,
+        "largest_tension_N": float(result.final.cable_tensions_N.max()),
+        "largest_cable_current_A": float(result.final.motor_currents_A[:-1].max()),
+        "end_position_m": result.final.end_position_m.tolist(),
+    }
+    if result.equilibrium is not None:
+        summary["dry_run_equilibrium"] = {
+            "converged": bool(result.equilibrium.converged[0]),
+            "end_position_m": result.equilibrium.p_AE_m[0].tolist(),
+            "cable_tensions_N": result.equilibrium.cable_tensions_N[0].tolist(),
+        }
+    return summary

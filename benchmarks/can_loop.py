@@ -5,7 +5,8 @@ python-can ``virtual`` bus with the simulated drivers (the CAN issue).
   drivers' feedback, update the cache, run the safety checks, encode and send seven
   current-velocity-position frames), armed, holding the start-up pose; the simulated
   drivers are stepped between cycles by hand, outside the timing, so only the host's work
-  is measured. Target (with the next figure): p99 under 1 ms;
+  is measured; once without logs and once logging every frame and cycle as a lab run
+  does. Target (with the next figure): p99 under 1 ms;
 - sustained loop: the same cycle scheduled every 2 ms (500 Hz, feedback every 2 ms) on the
   wall clock for a few seconds with the simulated drivers in their own thread, as in a dry
   run. A deadline is missed when a cycle starts more than one period late. Target: 500 Hz
@@ -22,17 +23,19 @@ python-can ``virtual`` bus with the simulated drivers (the CAN issue).
 
 from __future__ import annotations
 
+import tempfile
 import time
 import uuid
+from pathlib import Path
 
 import can
 import numpy as np
 
 from benchmarks.timing import figure
-from systems.hardware import HardwareInterface, simulated_drivers
+from systems.hardware import HardwareInterface, rmds_addresses, simulated_drivers
+from systems.lab_logs import FrameLog
 from systems.rmds_host import RmdsHost
-from systems.rmds_protocol import Address
-from vdscsm_drake.params import Params, driver_addresses, load_params
+from vdscsm_drake.params import Params, load_params
 
 FAST_START = (
     "hardware: {bus: !SimulatedDrivers {reset_time_s: 0.02}, startup_wait_s: 0.03,"
@@ -41,13 +44,25 @@ FAST_START = (
 LOOP_PERIOD_S = 0.002
 
 
-def _connected(params: Params) -> HardwareInterface:
-    """A connected, armed interface on a fresh virtual channel with simulated drivers."""
+def _connected(params: Params, *, log_dir: Path | None = None) -> HardwareInterface:
+    """A connected, armed interface on a fresh virtual channel with simulated drivers;
+    with ``log_dir``, logging every frame and cycle as a lab run does."""
     channel = uuid.uuid4().hex
-    addresses = [Address(group=a.group, number=a.number) for a in driver_addresses(params)]
-    simulator = simulated_drivers(params, addresses=addresses, channel=channel).start()
-    host = RmdsHost(bus=can.Bus(interface="virtual", channel=channel), addresses=addresses)
-    interface = HardwareInterface(params=params, host=host, simulator=simulator)
+    addresses = rmds_addresses(params)
+    simulator = simulated_drivers(
+        params, addresses=addresses, channel=channel, reset_time_s=params.hardware.bus.reset_time_s
+    ).start()
+    frame_log = None if log_dir is None else FrameLog(log_dir / "frames.asc")
+    host = RmdsHost(
+        bus=can.Bus(interface="virtual", channel=channel), addresses=addresses, on_frame=frame_log
+    )
+    interface = HardwareInterface(
+        params=params,
+        host=host,
+        simulator=simulator,
+        frame_log=frame_log,
+        state_log_path=None if log_dir is None else log_dir / "state.csv",
+    )
     interface.connect()
     interface.arm()
     return interface
@@ -74,8 +89,8 @@ def _percentiles_us(samples: list[float]) -> dict[str, float]:
     }
 
 
-def host_cycle_time(*, cycles: int) -> dict:
-    interface = _connected(load_params(overrides=[FAST_START]))
+def host_cycle_time(*, cycles: int, log_dir: Path | None) -> dict:
+    interface = _connected(load_params(overrides=[FAST_START]), log_dir=log_dir)
     try:
         interface.simulator.stop()
         samples = []
@@ -161,7 +176,9 @@ def fault_latency(*, repeats: int) -> dict[str, dict]:
 
 def run(*, quick: bool) -> list[dict]:
     judge = None if quick else True
-    cycle = host_cycle_time(cycles=200 if quick else 5000)
+    cycle = host_cycle_time(cycles=200 if quick else 5000, log_dir=None)
+    with tempfile.TemporaryDirectory() as folder:
+        logged = host_cycle_time(cycles=200 if quick else 5000, log_dir=Path(folder))
     loop_cycle, loop = sustained_loop(duration_s=0.2 if quick else 10.0, threaded=True)
     _, control = sustained_loop(duration_s=0.2 if quick else 10.0, threaded=False)
     latency = fault_latency(repeats=1 if quick else 10)
@@ -184,6 +201,13 @@ def run(*, quick: bool) -> list[dict]:
             cycle,
             target="p99 < 1000",
             met=met_cycle,
+        ),
+        figure(
+            "CAN host time per 7-driver cycle, logging frames (ASC) and state (CSV)",
+            "us",
+            logged,
+            target="p99 < 1000",
+            met=None if quick else logged["p99"] < 1000.0,
         ),
         figure(
             "CAN host cycle time in the sustained 500 Hz loop (drivers in a thread)",

@@ -34,9 +34,11 @@ period of a driver's last feedback (70 ms with the defaults).
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -51,18 +53,18 @@ from systems.rmds_simulator import SimulatedRmds
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import spool_payouts_m
 from vdscsm_drake.drive import CableDriveModel, quadrature_counts_per_rad
-from vdscsm_drake.errors import HardwareError
+from vdscsm_drake.errors import HardwareError, check_in_range
 from vdscsm_drake.params import CanDriver, Params, driver_addresses
 from vdscsm_drake.screw import ScrewMechanism
-from vdscsm_drake.units import A_TO_MA, M_TO_MM
+from vdscsm_drake.units import A_TO_MA, M_TO_MM, RAD_PER_S_TO_RPM
 
-RAD_PER_S_TO_RPM = 60.0 / (2.0 * np.pi)
 # A measured pay-out this far beyond the window is a fault [m]; the rod, one turn [rad].
 _PAYOUT_FAULT_MARGIN_M = 0.002
 _ROD_FAULT_MARGIN_RAD = 2.0 * np.pi
 # How long the start-up waits for the online-check echoes and the first feedback [s].
 _ONLINE_TIMEOUT_S = 0.2
 _FIRST_FEEDBACK_TIMEOUT_S = 0.5
+INT16_MAX = 32767
 
 
 @dataclass(frozen=True)
@@ -112,6 +114,17 @@ class HardwareInterface:
         )
         self._rod0 = float(self._screw.rod_angle_rad(h_m=self._screw.unit.h_m(radius_m=radius0)))
         self._rod_target = self._rod0
+        for name, motor in (
+            ("cable_motor", params.cable_motor),
+            ("screw.motor", params.screw.motor),
+        ):
+            check_in_range(
+                f"{name}.rated_speed_rad_per_s",
+                motor.rated_speed_rad_per_s,
+                high=INT16_MAX / RAD_PER_S_TO_RPM,
+                unit="rad/s",
+                hint="the speed cap of an RMDS frame is at most 32767 rpm",
+            )
         self._current_limits_mA = [round(station.drive_current_limit_A * A_TO_MA)] * (cables + 1)
         self._speed_limits_rpm = [
             round(params.cable_motor.rated_speed_rad_per_s * RAD_PER_S_TO_RPM)
@@ -120,7 +133,7 @@ class HardwareInterface:
         self.armed = False
         self.fault: Fault | None = None
         self._faults_seen = 0
-        self._started = self._closed = False
+        self._started = self._closed = self._stopped = False
         self._state_log = (
             None
             if state_log_path is None
@@ -133,7 +146,7 @@ class HardwareInterface:
         """Start-up, online check and the start-up pose; HardwareError if a driver does
         not answer."""
         hardware = self.params.hardware
-        self._started = True
+        self._started, self._stopped = True, False
         self.host.start(
             feedback_period_ms=hardware.feedback_period_ms, wait_s=hardware.startup_wait_s
         )
@@ -173,8 +186,9 @@ class HardwareInterface:
         self._closed = True
         self.armed = False
         try:
-            if self._started:
-                self._stop()
+            if self._started and not self._stopped:
+                with _signals_blocked():  # a second Ctrl-C must not cut the stop short
+                    self._stop()
         finally:
             if self._frame_log is not None:
                 self._frame_log.close()
@@ -199,7 +213,7 @@ class HardwareInterface:
             turned = np.zeros(len(feedback))
         else:
             qc = np.array(
-                [h if f is None else f.position_qc for h, f in zip(home, feedback, strict=False)]
+                [h if f is None else f.position_qc for h, f in zip(home, feedback, strict=True)]
             )
             turned = (qc - home) / self._qc_per_rad
         currents = np.array([0.0 if f is None else f.current_mA / A_TO_MA for f in feedback])
@@ -222,10 +236,24 @@ class HardwareInterface:
         period_s: float,
         lateness_s: float,
     ) -> Measurement:
-        """One control cycle: read, check, command (when armed and not faulted), log."""
-        self.host.poll()
+        """One control cycle: read, check, command (when armed and not faulted), log.
+
+        ``time_s`` is only logged; ``period_s`` advances the screw's target by the commanded
+        speed; ``lateness_s`` is how far the cycle runs behind real time. A bus that fails to
+        send or receive, and a target that is not a finite number, are faults like any other.
+        """
+        try:
+            self.host.poll()
+            bus_error = None
+        except can.CanError as error:
+            bus_error = f"bus: receiving failed: {error}"
         measured = self.measure()
         found = None if self.fault is not None else self._check(measured, lateness_s=lateness_s)
+        if self.fault is None and bus_error is not None:
+            found = (None, bus_error)
+        finite = np.isfinite(payout_targets_m).all() and np.isfinite(screw_motor_speed_rad_per_s)
+        if self.fault is None and found is None and not finite:
+            found = (None, "a commanded pay-out or screw speed is not a finite number")
         if found is not None:
             self._latch(*found)
         targets = np.clip(
@@ -244,11 +272,14 @@ class HardwareInterface:
                     [self._rod_target - self._rod0],
                 ]
             )
-            self.host.command(
-                positions_qc=np.round(self.home_qc + turns * self._qc_per_rad).astype(int),
-                current_limits_mA=self._current_limits_mA,
-                velocity_limits_rpm=self._speed_limits_rpm,
-            )
+            try:
+                self.host.command(
+                    positions_qc=np.round(self.home_qc + turns * self._qc_per_rad).astype(int),
+                    current_limits_mA=self._current_limits_mA,
+                    velocity_limits_rpm=self._speed_limits_rpm,
+                )
+            except can.CanError as error:
+                self._latch(None, f"bus: sending failed: {error}")
         self._log(time_s, measured, targets)
         return measured
 
@@ -289,19 +320,22 @@ class HardwareInterface:
             )
         if lateness_s > hardware.deadline_s:
             return None, (
-                f"the control cycle ran {lateness_s * 1000:.0f} ms late"
+                f"the control cycle ran {lateness_s * 1000:.1f} ms late"
                 f" (hardware.deadline_s = {hardware.deadline_s * 1000:g} ms)"
             )
         return None
 
     def _latch(self, driver: int | None, reason: str) -> None:
-        where = "the bus" if driver is None else self._names([driver])
-        self.fault = Fault(time_s=self._clock(), driver=driver, reason=f"{where}: {reason}")
+        where = "" if driver is None else f"{self._names([driver])}: "
+        self.fault = Fault(time_s=self._clock(), driver=driver, reason=f"{where}{reason}")
         self.armed = False
         self._stop()
 
     def _stop(self) -> None:
+        """Holds and resets the drivers; a stop that sent every frame is not repeated."""
+        failures = len(self.host.faults)
         self.host.stop(current_limits_mA=self._current_limits_mA)
+        self._stopped = len(self.host.faults) == failures
         if self._frame_log is not None:
             self._frame_log.flush()
 
@@ -351,6 +385,27 @@ class HardwareInterface:
         self._state_log.write(row)
 
 
+@contextlib.contextmanager
+def _signals_blocked() -> Iterator[None]:
+    """SIGINT and SIGTERM held back (delivered afterwards) inside the block, where the
+    platform allows it."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    held = {signal.SIGINT, signal.SIGTERM}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def rmds_addresses(params: Params) -> list[Address]:
+    """The drivers' addresses (``vdscsm_drake.params.driver_addresses``) as protocol
+    addresses: the 3m cable drivers in model order, then the screw driver."""
+    return [Address(group=a.group, number=a.number) for a in driver_addresses(params)]
+
+
 def open_hardware(params: Params, *, log_dir: Path | None = None) -> HardwareInterface:
     """The hardware ``params.hardware.bus`` names, connected (start-up done), disarmed.
 
@@ -360,9 +415,8 @@ def open_hardware(params: Params, *, log_dir: Path | None = None) -> HardwareInt
     With ``log_dir``, every frame goes to ``log_dir/frames.asc`` and the state of every
     control cycle to ``log_dir/state.csv``.
     """
-    hardware = params.hardware
-    addresses = [Address(group=a.group, number=a.number) for a in driver_addresses(params)]
-    bus_config = hardware.bus
+    addresses = rmds_addresses(params)
+    bus_config = params.hardware.bus
     simulator = None
     if isinstance(bus_config, CanDriver):
         try:
@@ -374,12 +428,14 @@ def open_hardware(params: Params, *, log_dir: Path | None = None) -> HardwareInt
         except (can.CanError, OSError, ValueError, ImportError) as error:
             raise HardwareError(
                 f"cannot open the CAN bus hardware.bus = !CanDriver {{interface:"
-                f" {bus_config.interface}, channel: {bus_config.channel}}}: {error}"
-                " (use --dry-run for the simulated drivers)"
+                f" {bus_config.interface}, channel: {bus_config.channel}, bitrate:"
+                f" {bus_config.bitrate}}}: {error} (use --dry-run for the simulated drivers)"
             ) from error
     else:
         channel = bus_config.channel or f"vdscsm-{uuid.uuid4().hex}"
-        simulator = simulated_drivers(params, addresses=addresses, channel=channel).start()
+        simulator = simulated_drivers(
+            params, addresses=addresses, channel=channel, reset_time_s=bus_config.reset_time_s
+        ).start()
         bus = can.Bus(interface="virtual", channel=channel)
     frame_log = state_log = None
     if log_dir is not None:
@@ -400,7 +456,9 @@ def open_hardware(params: Params, *, log_dir: Path | None = None) -> HardwareInt
     return interface
 
 
-def simulated_drivers(params: Params, *, addresses: list[Address], channel: str) -> SimulatedRmds:
+def simulated_drivers(
+    params: Params, *, addresses: list[Address], channel: str, reset_time_s: float
+) -> SimulatedRmds:
     """Simulated RMDS drivers for ``params``'s arm on the virtual ``channel`` (not started),
     the cables holding the pre-tension."""
     cables = 3 * params.chain.num_segments
@@ -411,7 +469,7 @@ def simulated_drivers(params: Params, *, addresses: list[Address], channel: str)
         + [CableDriveModel.screw_from_params(params)],
         gear_ratios=[params.cable_motor.gear_ratio] * cables + [params.screw.motor.gear_ratio],
         counts_per_turn=params.hardware.encoder_counts_per_turn,
-        reset_time_s=getattr(params.hardware.bus, "reset_time_s", 0.5),
+        reset_time_s=reset_time_s,
     )
     simulator.set_load_tensions([params.station.pretension_N] * cables + [0.0])
     return simulator
@@ -426,7 +484,9 @@ class ArmHardware(LeafSystem):
       from the latest cycle's measurement.
 
     The cycle's lateness is how far the wall clock has run past the simulated time since
-    the first cycle; run it under a Simulator at real-time rate 1.
+    the first cycle (or ``restart_pacing``); run it under a Simulator at real-time rate 1,
+    and restart both the Simulator's pacing (``ResetStatistics``) and this one's after a
+    pause between ``AdvanceTo`` calls, or the Simulator runs the missed cycles back to back.
     """
 
     def __init__(self, *, interface: HardwareInterface, period_s: float) -> None:
@@ -450,6 +510,10 @@ class ArmHardware(LeafSystem):
         self.radius = self.DeclareVectorOutputPort(
             "radius", 1, self._CalcRadius, prerequisites_of_calc=ticket
         )
+
+    def restart_pacing(self) -> None:
+        """The next cycle counts as on time (a new start of real-time pacing)."""
+        self._wall_offset_s = None
 
     @staticmethod
     def _pack(measured: Measurement) -> np.ndarray:

@@ -10,14 +10,14 @@ SavvyCAN and python-can read; ``replay`` reads any format python-can reads (ASC,
 from __future__ import annotations
 
 import csv
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import can
 
-from systems.rmds_host import ERROR_NAMES
-from systems.rmds_protocol import Address, FrameError, Function, decode
+from systems.rmds_protocol import ERROR_NAMES, Address, FrameError, Function, decode
 from vdscsm_drake.errors import InputError
 
 
@@ -101,8 +101,13 @@ def replay(path: Path) -> Replay:
     start = last = None
     try:
         messages = list(can.LogReader(str(path)))
-    except ValueError as error:  # an unknown suffix, or a line that is not a frame
-        raise InputError(f"CAN log {path}: {error}") from error
+    except (ValueError, TypeError, struct.error) as error:  # not a log python-can reads
+        raise InputError(
+            f"CAN log {path}: python-can cannot read it as a {path.suffix or 'suffix-less'}"
+            f" log ({error})"
+        ) from error
+    if not messages:
+        raise InputError(f"CAN log {path}: no CAN frames in it")
     for message in messages:
         start = message.timestamp if start is None else start
         last = message.timestamp

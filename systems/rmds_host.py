@@ -31,7 +31,8 @@ from dataclasses import dataclass
 import can
 
 from systems.rmds_protocol import (
-    ERROR_STALL,
+    ERROR_NAMES,
+    MIN_COMMAND_INTERVAL_S,
     Address,
     FrameError,
     Function,
@@ -41,8 +42,8 @@ from systems.rmds_protocol import (
 )
 from vdscsm_drake.errors import InputError
 
-MIN_COMMAND_INTERVAL_S = 0.001
-ERROR_NAMES = {ERROR_STALL: "stall protection"}
+# A frame the bus refused is sent once more after this wait [s] (a full transmit queue).
+_RETRY_WAIT_S = 0.001
 
 
 @dataclass(frozen=True)
@@ -137,20 +138,31 @@ class RmdsHost:
 
     def stop(self, *, current_limits_mA: Sequence[int]) -> None:
         """Holds every driver that has reported where it last was (velocity cap 0), then
-        resets every driver. Sends what it can: a bus that fails is recorded as a fault."""
-        try:
-            for index, feedback in enumerate(self.feedback):
-                if feedback is not None:
-                    self._send(
-                        index,
-                        Function.CURRENT_VELOCITY_POSITION,
-                        current_limit_mA=int(current_limits_mA[index]),
-                        velocity_limit_rpm=0,
-                        position_qc=feedback.position_qc,
-                    )
-            self._send_all(Function.RESET)
-        except can.CanError as error:
-            self.faults.append(Fault(time_s=self._clock(), driver=None, reason=f"bus: {error}"))
+        resets every driver. Every frame is tried (once more after a refusal), so one
+        failing send never skips the others; a frame the bus refuses twice is a fault."""
+        for index, feedback in enumerate(self.feedback):
+            if feedback is not None:
+                self._send_or_record(
+                    index,
+                    Function.CURRENT_VELOCITY_POSITION,
+                    current_limit_mA=int(current_limits_mA[index]),
+                    velocity_limit_rpm=0,
+                    position_qc=feedback.position_qc,
+                )
+        for index in range(len(self.addresses)):
+            self._send_or_record(index, Function.RESET)
+
+    def _send_or_record(self, index: int, function: Function, **fields: int) -> None:
+        for attempt in range(2):
+            try:
+                self._send(index, function, **fields)
+                return
+            except can.CanError as error:
+                if attempt == 1:
+                    reason = f"bus: {function.name} not sent: {error}"
+                    self.faults.append(Fault(time_s=self._clock(), driver=index, reason=reason))
+                else:
+                    self._sleep(_RETRY_WAIT_S)
 
     def poll(self, *, timeout_s: float = 0.0) -> int:
         """Handles every frame received so far (waiting up to ``timeout_s`` for the first);

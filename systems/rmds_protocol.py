@@ -148,6 +148,9 @@ _LAYOUTS: dict[Function, tuple[_Field, ...]] = {
     Function.ONLINE_CHECK: (),
 }
 ERROR_STALL = 0x01
+ERROR_NAMES = {ERROR_STALL: "stall protection"}
+# Frames to one driver at least this far apart (2 ms in open-loop mode) [s].
+MIN_COMMAND_INTERVAL_S = 0.001
 
 
 @dataclass(frozen=True)

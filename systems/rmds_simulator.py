@@ -20,8 +20,8 @@ The tests' peer and the ``--dry-run`` back end: it listens on its own bus (a pyt
   until it is reset (``raise_error`` faults one at once);
 - frames to one driver less than 1 ms apart are counted in ``interval_violations``.
 
-Fault injection per driver (``faults[k]``, a ``FeedbackFaults``): stop, drop (at random,
-``seed``), delay or corrupt its feedback, or offset its position. It runs in a thread of
+Fault injection per driver (``faults[k]``, a ``FeedbackFaults``): stop, drop (the next n
+frames), delay or corrupt its feedback, or offset its position. It runs in a thread of
 its own (``start`` ... ``close``, or ``with``); ``process`` steps it by hand instead.
 """
 
@@ -37,9 +37,9 @@ from dataclasses import dataclass
 import can
 import numpy as np
 
-from systems.rmds_host import MIN_COMMAND_INTERVAL_S
 from systems.rmds_protocol import (
     ERROR_STALL,
+    MIN_COMMAND_INTERVAL_S,
     Address,
     FrameError,
     Function,
@@ -48,6 +48,8 @@ from systems.rmds_protocol import (
     encode_fields,
 )
 from vdscsm_drake.drive import CableDriveModel, quadrature_counts_per_rad
+from vdscsm_drake.errors import InputError
+from vdscsm_drake.units import A_TO_MA, RAD_PER_S_TO_RPM
 
 ERROR_PERIOD_S = 0.1
 # A motor counts as not turning below this fraction of its speed cap, and as at its
@@ -63,7 +65,7 @@ class FeedbackFaults:
     """Faults injected into one driver's feedback."""
 
     stopped: bool = False  # send no feedback
-    drop_fraction: float = 0.0  # drop this fraction of the feedback frames, at random
+    drop_next: int = 0  # drop this many feedback frames from now on
     delay_s: float = 0.0  # send each feedback frame this late
     corrupt: bool = False  # send feedback frames with 6 data bytes instead of 8
     position_offset_qc: int = 0  # add this to the reported position (an encoder glitch)
@@ -103,18 +105,20 @@ class SimulatedRmds:
         reset_time_s: float = 0.5,
         stall_time_s: float = 0.5,
         tick_s: float = 0.001,
-        seed: int = 0,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         count = len(addresses)
         if not len(drives) == len(gear_ratios) == count:
-            raise ValueError("addresses, drives and gear_ratios must have one entry per driver")
+            raise InputError(
+                f"SimulatedRmds: {count} addresses, {len(drives)} drives and"
+                f" {len(gear_ratios)} gear ratios: give one of each per driver"
+            )
         self.bus = bus
         self._clock = clock
         self._tick, self._reset_time, self._stall_time = tick_s, reset_time_s, stall_time_s
         now = clock()
         self._drivers = [
-            _Driver(address=a, resetting_until_s=now + reset_time_s) for a in addresses
+            _Driver(address=a, resetting_until_s=time.time() + reset_time_s) for a in addresses
         ]
         self._by_address = {(a.group, a.number): k for k, a in enumerate(addresses)}
         stacked = {
@@ -147,9 +151,11 @@ class SimulatedRmds:
         self.faults = [FeedbackFaults() for _ in addresses]
         self.interval_violations = 0
         self.ignored_frames = 0
-        self.motion_commands = [0] * count
+        self.motion_commands = [0] * count  # 0x9 frames with a speed cap above 0, per driver
         self._delayed: list[tuple[float, can.Message]] = []
-        self._rng = np.random.default_rng(seed)
+        # The thread and the controls below (called from the test or the dry run) take
+        # turns on the drivers' state.
+        self._lock = threading.Lock()
         self._next_tick = now
         self._stopping = threading.Event()
         self._thread: threading.Thread | None = None
@@ -202,6 +208,10 @@ class SimulatedRmds:
 
     def advance_to(self, now_s: float) -> None:
         """Steps the motors tick by tick up to ``now_s`` and sends what is due."""
+        with self._lock:
+            self._advance_to(now_s)
+
+    def _advance_to(self, now_s: float) -> None:
         if now_s - self._next_tick > _MAX_CATCH_UP_TICKS * self._tick:
             self._next_tick = now_s
         while self._next_tick <= now_s:
@@ -213,11 +223,13 @@ class SimulatedRmds:
 
     def set_load_tensions(self, tensions_N: Sequence[float]) -> None:
         """The cable tension each motor holds against from now on [N] (0 for the screw)."""
-        self._load = np.asarray(tensions_N, dtype=float).copy()
+        with self._lock:
+            self._load = np.asarray(tensions_N, dtype=float).copy()
 
     def raise_error(self, index: int, *, code: int = ERROR_STALL) -> None:
         """Driver ``index`` faults with ``code`` now (0xD frames every 100 ms)."""
-        self._fault(self._drivers[index], index, code=code, now_s=self._clock())
+        with self._lock:
+            self._fault(self._drivers[index], index, code=code, now_s=self._clock())
 
     def position_qc(self, index: int) -> int:
         return round(self._angle[index] * self._qc_per_rad[index])
@@ -247,9 +259,10 @@ class SimulatedRmds:
         except FrameError:
             self.ignored_frames += 1
             return
-        now = self._clock()
-        for index in targets:
-            self._handle(index, frame.function, dict(frame.fields), now, message.timestamp)
+        with self._lock:
+            now = self._clock()
+            for index in targets:
+                self._handle(index, frame.function, dict(frame.fields), now, message.timestamp)
 
     def _handle(
         self, index: int, function: Function, fields: dict[str, int], now: float, sent_s: float
@@ -281,12 +294,13 @@ class SimulatedRmds:
             function is Function.CURRENT_VELOCITY_POSITION
             and driver.mode is Mode.CURRENT_VELOCITY_POSITION
         ):
-            self.motion_commands[index] += 1
+            # A frame with a zero speed cap holds the motor where it is: not a motion.
+            self.motion_commands[index] += fields["velocity_limit_rpm"] > 0
             if driver.error is None:
                 self._powered[index] = True
-                self._current_limit[index] = fields["current_limit_mA"] / 1000.0
+                self._current_limit[index] = fields["current_limit_mA"] / A_TO_MA
                 self._speed_limit[index] = (
-                    fields["velocity_limit_rpm"] * 2.0 * np.pi / 60.0 / self._gear[index]
+                    fields["velocity_limit_rpm"] / RAD_PER_S_TO_RPM / self._gear[index]
                 )
                 self._target[index] = fields["position_qc"] / self._qc_per_rad[index]
         else:
@@ -344,13 +358,16 @@ class SimulatedRmds:
 
     def _send_feedback(self, index: int, driver: _Driver, now: float) -> None:
         faults = self.faults[index]
-        if faults.stopped or self._rng.random() < faults.drop_fraction:
+        if faults.drop_next > 0:
+            faults.drop_next -= 1
             return
-        rpm = self._speed[index] * self._gear[index] * 60.0 / (2.0 * np.pi)
+        if faults.stopped:
+            return
+        rpm = self._speed[index] * self._gear[index] * RAD_PER_S_TO_RPM
         can_id, data = encode_fields(
             driver.address,
             Function.FEEDBACK,
-            current_mA=min(max(round(float(self._current[index]) * 1000.0), -32768), 32767),
+            current_mA=min(max(round(float(self._current[index]) * A_TO_MA), -32768), 32767),
             velocity_rpm=min(max(round(float(rpm)), -32768), 32767),
             position_qc=self.position_qc(index) + faults.position_offset_qc,
         )

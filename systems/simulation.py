@@ -158,6 +158,10 @@ class StationSimulation:
     def advance(self, *, duration_s: float, progress: Progress | None = None) -> None:
         """Simulates ``duration_s`` more, reporting progress after every chunk."""
         check_in_range("duration_s", duration_s, low=0.0, unit="s")
+        if self.station.hardware is not None:
+            # Real time resumes now: no back-to-back catch-up of the time since the last call.
+            self.simulator.ResetStatistics()
+            self.station.diagram.GetSubsystemByName("hardware").restart_pacing()
         end = self.time_s + duration_s
         while self.time_s < end - 1e-12:
             self.simulator.AdvanceTo(min(self.time_s + _CHUNK_S, end))

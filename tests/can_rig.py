@@ -26,12 +26,12 @@ import can
 import numpy as np
 import pytest
 
-from systems.hardware import HardwareInterface, simulated_drivers
+from systems.hardware import HardwareInterface, rmds_addresses, simulated_drivers
 from systems.lab_logs import FrameLog
 from systems.rmds_host import RmdsHost
 from systems.rmds_protocol import Address, Frame, FrameError, decode
 from systems.rmds_simulator import SimulatedRmds
-from vdscsm_drake.params import Params, driver_addresses, load_params
+from vdscsm_drake.params import Params, load_params
 
 INTERFACE = os.environ.get("VDSCSM_CAN_INTERFACE", "virtual")
 REAL_BUS = INTERFACE != "virtual"
@@ -95,11 +95,13 @@ class Rig:
 @pytest.fixture
 def rig() -> Iterator[Rig]:
     params = rig_params()
-    addresses = [Address(group=a.group, number=a.number) for a in driver_addresses(params)]
+    addresses = rmds_addresses(params)
     channel = os.environ.get("VDSCSM_CAN_CHANNEL", "can0") if REAL_BUS else uuid.uuid4().hex
     simulator = None
     if not REAL_BUS:
-        simulator = simulated_drivers(params, addresses=addresses, channel=channel).start()
+        simulator = simulated_drivers(
+            params, addresses=addresses, channel=channel, reset_time_s=SIMULATED_RESET_S
+        ).start()
     rig = Rig(
         params=params, addresses=addresses, channel=channel, simulator=simulator, observer=None
     )

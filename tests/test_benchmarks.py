@@ -26,7 +26,7 @@ def test_quick_benchmarks_write_json_with_every_figure(tmp_path) -> None:
     assert len(report["suites"]["station"]) == 3
     assert all(f["profile"] for f in report["suites"]["station"])
     assert len(report["suites"]["optimisation"]) == 2
-    assert len(report["suites"]["can"]) == 6
+    assert len(report["suites"]["can"]) == 7
     figures = (
         report["suites"]["can"]
         + report["suites"]["kinematics"]

@@ -134,7 +134,7 @@ FRAME_BOUND_S = 0.01 + 0.01
 SLACK_S = 0.05
 FAULTS = {
     "feedback stopped": (_inject_feedback("stopped", True), WATCHDOG_BOUND_S, "no feedback"),
-    "feedback dropped": (_inject_feedback("drop_fraction", 0.95), WATCHDOG_BOUND_S, "no feedback"),
+    "feedback dropped": (_inject_feedback("drop_next", 30), WATCHDOG_BOUND_S, "no feedback"),
     "feedback delayed": (_inject_feedback("delay_s", 0.3), WATCHDOG_BOUND_S, "no feedback"),
     "corrupt feedback": (_inject_feedback("corrupt", True), FRAME_BOUND_S, "corrupt frame"),
     "stall error": (_raise_stall, FRAME_BOUND_S, "0x01 (stall protection)"),
@@ -163,6 +163,7 @@ def test_every_injected_fault_latches_in_bounded_time_and_stops_motion(kind, rig
         latency = interface.fault.time_s - injected  # the interface's monotonic clock
         assert latency <= bound_s + SLACK_S
         assert not interface.armed
+        time.sleep(0.02)  # the drivers' thread handles the stop's frames
         commands_at_stop = list(rig.simulator.motion_commands)
         run_cycles(interface, duration_s=0.2)
         host = [(t, f) for t, f in rig.observed() if f.function in HOST_FUNCTIONS]
@@ -196,8 +197,25 @@ def test_a_late_control_cycle_is_a_fault(rig) -> None:
             period_s=0.01,
             lateness_s=0.6,
         )
-        assert "ran 600 ms late" in interface.fault.reason
+        assert "ran 600.0 ms late" in interface.fault.reason
         assert not interface.armed
+    finally:
+        interface.close()
+
+
+def test_a_bus_that_fails_to_send_is_a_fault_not_a_crash(rig, monkeypatch) -> None:
+    interface = rig.interface()
+    try:
+        interface.arm()
+
+        def fail(message, timeout=None):
+            raise can.CanOperationError("Transmit buffer full")
+
+        monkeypatch.setattr(interface.host.bus, "send", fail)
+        run_cycles(interface, duration_s=0.02)
+        assert "bus: sending failed: Transmit buffer full" in interface.fault.reason
+        assert not interface.armed
+        assert any("Transmit buffer full" in f.reason for f in interface.host.faults)
     finally:
         interface.close()
 
@@ -245,6 +263,20 @@ def test_ctrl_c_during_a_station_run_holds_and_resets(rig) -> None:
         simulation.advance(duration_s=5.0, progress=interrupt)
     time.sleep(0.01)
     assert _stop_frames(rig) == (len(rig.addresses), len(rig.addresses))
+
+
+def test_a_pause_between_advances_is_not_caught_up_back_to_back(rig) -> None:
+    """After a pause the Simulator resumes real-time pacing instead of running the missed
+    cycles at once (which would jump the controller's integral and the screw target)."""
+    with rig.interface() as interface:
+        simulation = StationSimulation(rig.params, hardware=interface)
+        interface.arm()
+        simulation.advance(duration_s=0.1)
+        time.sleep(0.3)
+        started = time.perf_counter()
+        simulation.advance(duration_s=0.2)
+        assert time.perf_counter() - started >= 0.18
+        assert interface.fault is None
 
 
 def test_payload_is_hung_by_hand_on_the_hardware_build(rig) -> None:

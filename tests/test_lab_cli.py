@@ -7,11 +7,14 @@ import signal
 import subprocess
 import sys
 import time
+import uuid
 
 import pytest
 
+from systems.hardware import rmds_addresses, simulated_drivers
 from systems.lab_logs import replay
 from tests.test_cli import run
+from vdscsm_drake.params import load_params
 
 # Short steps with the simulated drivers' quick reset (the start-up then takes ~0.2 s).
 FAST = [
@@ -32,6 +35,7 @@ def test_dry_run_writes_logs_that_replay_into_the_same_positions(capsys, tmp_pat
     )
     assert code == 0, err
     assert data["fault"] is None and [s["step"] for s in data["steps"]] == [1, 2]
+    assert all(s["completed"] and s["dry_run_equilibrium"]["converged"] for s in data["steps"])
     heavier, lighter = data["steps"][1], data["steps"][0]
     assert heavier["largest_tension_N"] > 2 * lighter["largest_tension_N"]
     assert heavier["largest_cable_current_A"] > lighter["largest_cable_current_A"]
@@ -59,12 +63,39 @@ def test_dry_run_writes_logs_that_replay_into_the_same_positions(capsys, tmp_pat
 
 
 def test_without_arming_the_prototype_is_started_checked_and_left_still(capsys, tmp_path) -> None:
-    code, _, err = run(capsys, "lab", "--log", str(tmp_path), *FAST, *STEPS)
+    """A !CanDriver bus (here python-can's virtual interface, simulated drivers on the
+    other end) is only started and checked unless --arm is given."""
+    params = load_params()
+    channel = uuid.uuid4().hex
+    simulator = simulated_drivers(
+        params, addresses=rmds_addresses(params), channel=channel, reset_time_s=0.05
+    ).start()
+    try:
+        bus = f"hardware={{bus: !CanDriver {{interface: virtual, channel: {channel}}},"
+        code, _, err = run(
+            capsys, "lab", "--log", str(tmp_path), "--set", bus + " startup_wait_s: 0.06}", *STEPS
+        )
+    finally:
+        simulator.close()
     assert code == 0
     assert "7 drivers online" in err and "disarmed: rerun with --arm" in err
     decoded = replay(tmp_path / "frames.asc")
     assert all(d.motion_commands == 0 for d in decoded.drivers.values())
     assert all(d.resets == 2 for d in decoded.drivers.values())
+    assert simulator.motion_commands == [0] * 7
+
+
+def test_an_overload_latches_a_fault_and_exits_1(capsys, tmp_path) -> None:
+    """8 kg pulls the cables off the spools at the current cap: the pay-out limit trips."""
+    overload = ["--set", "lab={steps: [{duration_s: 3, payload_kg: [8.0]}, {duration_s: 1}]}"]
+    code, data, _ = run(capsys, "lab", "--log", str(tmp_path), "--json", *FAST, *overload)
+    assert code == 1
+    assert "beyond hardware.payout_limit_m = 100 mm" in data["fault"]
+    (step,) = data["steps"]
+    assert not step["completed"] and step["time_s"] < 3.0
+    assert step["dry_run_equilibrium"]["converged"]
+    decoded = replay(tmp_path / "frames.asc")
+    assert all(d.holds == 1 and d.resets == 2 for d in decoded.drivers.values())
 
 
 def test_bus_that_does_not_open_is_one_line_and_exit_1(capsys) -> None:
@@ -73,11 +104,19 @@ def test_bus_that_does_not_open_is_one_line_and_exit_1(capsys) -> None:
     assert err.count("\n") == 1 and "cannot open the CAN bus" in err and "--dry-run" in err
 
 
-def test_bad_hardware_settings_and_missing_logs_are_exit_2(capsys) -> None:
+def test_bad_hardware_settings_and_missing_logs_are_exit_2(capsys, tmp_path) -> None:
     code, _, err = run(capsys, "lab", "--dry-run", "--set", "hardware.feedback_period_ms=0")
     assert code == 2 and "hardware.feedback_period_ms = 0 ms is out of range" in err
     code, _, err = run(capsys, "replay", "/nonexistent/frames.asc")
     assert code == 2 and err.count("\n") == 1
+    csv_file = tmp_path / "state.csv"
+    csv_file.write_text("time_s,armed\n0.0,1\n")
+    code, _, err = run(capsys, "replay", str(csv_file))
+    assert code == 2 and "python-can cannot read it as a .csv log" in err
+    empty = tmp_path / "empty.asc"
+    empty.write_text("garbage\n")
+    code, _, err = run(capsys, "replay", str(empty))
+    assert code == 2 and "no CAN frames in it" in err
 
 
 @pytest.mark.skipif(shutil.which("vdscsm") is None, reason="the console script is not installed")
@@ -110,7 +149,7 @@ def test_interrupted_run_holds_resets_and_leaves_readable_logs(stop, tmp_path) -
     assert rows_before > 20  # flushed as it goes
     process.send_signal(stop)
     _, err = process.communicate(timeout=30)
-    assert process.returncode == 130, err
+    assert process.returncode == (130 if stop == signal.SIGINT else 143), err
     assert "interrupted: holding and resetting the drivers" in err
     assert "Traceback" not in err
     decoded = replay(tmp_path / "frames.asc")

@@ -6,9 +6,18 @@ import can
 import numpy as np
 import pytest
 
-from systems.rmds_protocol import Address, Function, Mode, encode, make_frame
+from systems.rmds_protocol import (
+    MIN_COMMAND_INTERVAL_S,
+    Address,
+    Function,
+    Mode,
+    encode,
+    make_frame,
+)
 from tests.can_rig import REAL_BUS, STARTUP_WAIT_S, simulated_only
 from vdscsm_drake.drive import CableDriveModel
+
+HOST_SENT = {Function.CURRENT_VELOCITY_POSITION, Function.RESET}
 
 
 def _frames_to(observed, address, function):
@@ -74,7 +83,21 @@ def test_feedback_follows_commands_and_frames_keep_1_ms_apart(rig) -> None:
             host.poll()
         reached = np.array([f.position_qc for f in host.feedback]) - start
         np.testing.assert_allclose(reached, 2000, atol=40)
+        # Back to back: the second command to each driver waits out the 1 ms.
+        rig.observed()
+        for _ in range(2):
+            host.command(
+                positions_qc=start,
+                current_limits_mA=[1500] * count,
+                velocity_limits_rpm=[3000] * count,
+            )
         host.stop(current_limits_mA=[1500] * count)
+        time.sleep(0.05)
+        observed = rig.observed()
+        for address in rig.addresses:
+            sent = [t for t, f in observed if f.address == address and f.function in HOST_SENT]
+            assert len(sent) == 4  # two commands, the hold, the reset
+            assert np.diff(sent).min() >= MIN_COMMAND_INTERVAL_S - 1e-4
         if not REAL_BUS:
             assert rig.simulator.interval_violations == 0
             assert rig.simulator.ignored_frames == 0
@@ -146,48 +169,67 @@ def test_stall_protection_sends_error_frames_that_become_faults(rig) -> None:
             time.sleep(0.01)
             host.poll()
         stalls = [f for f in host.faults if f.driver == 0]
-        assert stalls and all("0x01 (stall protection)" in f.reason for f in stalls)
+        assert all("0x01 (stall protection)" in f.reason for f in stalls)
         assert all(f.driver == 0 for f in host.faults)
         times = [f.time_s for f in stalls]
-        if len(times) > 1:
-            assert np.median(np.diff(times)) == pytest.approx(0.1, abs=0.03)
+        assert len(times) >= 3  # stalled after 0.5 s of the 1 s, then every 100 ms
+        assert np.median(np.diff(times)) == pytest.approx(0.1, abs=0.03)
     finally:
         host.bus.shutdown()
 
 
-def test_garbage_frames_are_counted_and_corrupt_frames_from_a_driver_are_faults(rig) -> None:
-    """Random IDs, lengths, extended and remote frames from another node crash nothing."""
+def test_garbage_frames_from_other_nodes_are_counted_and_crash_nothing(rig) -> None:
+    """Random IDs of other groups, lengths, extended and remote frames."""
     host = rig.host()
-    rng = np.random.default_rng(7)
     garbage = rig.bus()
     try:
         host.start(feedback_period_ms=10, wait_s=STARTUP_WAIT_S)
-        for _ in range(300):
-            extended = bool(rng.integers(0, 2))
-            garbage.send(
-                can.Message(
-                    arbitration_id=int(rng.integers(0x100, 0x7FF)) | (0x10000 if extended else 0),
-                    is_extended_id=extended,
-                    data=bytes(rng.integers(0, 256, int(rng.integers(0, 9)))),
-                )
-            )
+        _send_garbage(garbage, np.random.default_rng(7), low_id=0x100, count=300)
         garbage.send(can.Message(arbitration_id=0x7AB, is_extended_id=False, is_remote_frame=True))
         time.sleep(0.05)
         host.poll()
-        assert host.foreign_frames > 0
-        # Whatever lands on one of our drivers' IDs with a bad length is a fault, no more.
-        assert all(f.driver is not None and "corrupt" in f.reason for f in host.faults)
+        assert host.foreign_frames >= 300 and host.faults == []
         corrupt = can.Message(arbitration_id=0x01B, is_extended_id=False, data=b"\x00\x01")
         garbage.send(corrupt)
         time.sleep(0.02)
         host.poll()
         assert "corrupt frame" in host.faults[-1].reason and host.faults[-1].driver == 0
         assert all(f is not None for f in host.feedback)
-        if not REAL_BUS:
-            assert rig.simulator.running
     finally:
         garbage.shutdown()
         host.bus.shutdown()
+
+
+@simulated_only
+def test_garbage_on_the_drivers_own_ids_crashes_neither_side(rig) -> None:
+    """Random frames on group 0 (the drivers' IDs: every function, any length, fields out
+    of range) reach both the host and the simulated drivers."""
+    host = rig.host()
+    garbage = rig.bus()
+    try:
+        host.start(feedback_period_ms=10, wait_s=STARTUP_WAIT_S)
+        _send_garbage(garbage, np.random.default_rng(8), low_id=0x000, count=2000, high_id=0x100)
+        time.sleep(0.1)
+        host.poll()
+        assert rig.simulator.running
+        assert rig.simulator.ignored_frames > 0
+        assert all("corrupt frame" in f.reason or "driver error" in f.reason for f in host.faults)
+        assert any("corrupt frame" in f.reason for f in host.faults)
+    finally:
+        garbage.shutdown()
+        host.bus.shutdown()
+
+
+def _send_garbage(bus, rng, *, low_id: int, count: int, high_id: int = 0x800) -> None:
+    for _ in range(count):
+        extended = bool(rng.integers(0, 8) == 0)
+        bus.send(
+            can.Message(
+                arbitration_id=int(rng.integers(low_id, high_id)) | (0x10000 if extended else 0),
+                is_extended_id=extended,
+                data=bytes(rng.integers(0, 256, int(rng.integers(0, 9)))),
+            )
+        )
 
 
 @simulated_only

@@ -26,6 +26,42 @@ def test_golden_open_loop_frames_from_the_manual() -> None:
     assert can_id == 0x012 and data == bytes.fromhex("FE0C555555555555")
 
 
+@pytest.mark.parametrize(
+    ("function", "fields", "can_id", "data"),
+    [
+        (Function.RESET, {}, 0x010, "55 55 55 55 55 55 55 55"),
+        (Function.MODE_SELECT, {"mode": 8}, 0x011, "08 55 55 55 55 55 55 55"),
+        (
+            Function.CURRENT_VELOCITY_POSITION,
+            {"current_limit_mA": 1500, "velocity_limit_rpm": 10800, "position_qc": -253952},
+            0x019,
+            "05 DC 2A 30 FF FC 20 00",
+        ),
+        (
+            Function.CONFIG,
+            {"feedback_period_ms": 10, "misc_period_ms": 0},
+            0x01A,
+            "0A 00 55 55 55 55 55 55",
+        ),
+        (
+            Function.FEEDBACK,
+            {"current_mA": -36, "velocity_rpm": 1200, "position_qc": 70000},
+            0x01B,
+            "FF DC 04 B0 00 01 11 70",
+        ),
+        (Function.ERROR, {"error": 0x01}, 0x01D, "01 55 55 55 55 55 55 55"),
+        (Function.ONLINE_CHECK, {}, 0x01F, "55 55 55 55 55 55 55 55"),
+    ],
+)
+def test_golden_frames_of_the_functions_the_host_and_drivers_use(
+    function, fields, can_id, data
+) -> None:
+    """Hand-computed bytes (group 0, number 1): big-endian, two's complement, 0x55 pad."""
+    address = Address(group=0, number=1)
+    assert encode(make_frame(address, function, **fields)) == (can_id, bytes.fromhex(data))
+    assert decode(can_id, bytes.fromhex(data)) == make_frame(address, function, **fields)
+
+
 def test_position_fields_are_big_endian_signed_with_padding() -> None:
     frame = make_frame(
         Address(group=2, number=7), Function.CURRENT_POSITION, current_limit_mA=1500, position_qc=-2

@@ -207,16 +207,22 @@ def joint_angles_from_cable_lengths(
     arm: Arm,
     tolerance_m: float = 1e-12,
     max_iterations: int = 50,
+    segment_bends_start_rad: np.ndarray | None = None,
 ) -> CableInverse:
     """eq. (7) over the chain: the angles whose cable lengths are ``cable_lengths_m``.
 
     3m cable lengths cannot fix 4m angles, so this assumes the two joints of a segment bend
     equally (they are driven by the same cables); the 2m segment angles are then found by
-    iterating with the pseudo-inverse of J_Lc S (3m x 2m). A set of lengths that no such
-    pose produces is reported with ``converged = False`` and its residual.
+    iterating with the pseudo-inverse of J_Lc S (3m x 2m), from straight or from
+    ``segment_bends_start_rad`` (2m, e.g. the last answer when tracking a moving arm). A
+    set of lengths that no such pose produces is reported with ``converged = False`` and
+    its residual.
     """
     lengths2 = np.asarray(cable_lengths_m, dtype=float).reshape(-1, arm.num_cables)
     S = equal_bend_matrix(arm=arm)
+    start = np.zeros((lengths2.shape[0], 2 * arm.num_segments))
+    if segment_bends_start_rad is not None:
+        start[:] = segment_bends_start_rad
 
     def residual_and_jacobian(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         kin = cable_kinematics(q_rad=x @ S.T, radius_m=radius_m, arm=arm)
@@ -224,7 +230,7 @@ def joint_angles_from_cable_lengths(
 
     solution: PseudoInverseSolution = solve_by_pseudo_inverse(
         residual_and_jacobian,
-        x_initial=np.zeros((lengths2.shape[0], 2 * arm.num_segments)),
+        x_initial=start,
         tolerance=tolerance_m,
         max_iterations=max_iterations,
     )
@@ -251,11 +257,21 @@ def spool_payouts_m(
 
 
 def joint_angles_from_payouts(
-    *, payouts_m: np.ndarray, radius_m: float, pretension_N: float, arm: Arm
+    *,
+    payouts_m: np.ndarray,
+    radius_m: float,
+    pretension_N: float,
+    arm: Arm,
+    segment_bends_start_rad: np.ndarray | None = None,
 ) -> CableInverse:
     """The inverse of ``spool_payouts_m``: the equal-bend pose whose cables, stretched by
     ``pretension_N``, take these pay-outs (``joint_angles_from_cable_lengths``)."""
     lengths = (np.asarray(payouts_m, dtype=float) + straight_cable_lengths_m(arm=arm)) * (
         1.0 + pretension_N / arm.cable_axial_rigidity_N
     )
-    return joint_angles_from_cable_lengths(cable_lengths_m=lengths, radius_m=radius_m, arm=arm)
+    return joint_angles_from_cable_lengths(
+        cable_lengths_m=lengths,
+        radius_m=radius_m,
+        arm=arm,
+        segment_bends_start_rad=segment_bends_start_rad,
+    )

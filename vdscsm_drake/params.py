@@ -281,8 +281,8 @@ class LabStep:
 class LabParams:
     """A scripted experiment on the prototype."""
 
-    # The steps in order; empty: the paper's load test at 32 mm (drive the screw there
-    # with 200 g hung, hold horizontal, then 500 g and 1000 g), 24 s.
+    # The steps in order; empty: a load test at 32 mm (drive the screw there with 200 g
+    # hung, hold horizontal, then 500 g and 1000 g, the paper's masses), 24 s.
     steps: list[LabStep] = field(default_factory=list)
 
 
@@ -730,10 +730,18 @@ def validate_params(params: Params) -> None:
         "hardware.feedback_period_ms", hardware.feedback_period_ms, low=1, high=255, unit="ms"
     )
     check_in_range("hardware.startup_wait_s", hardware.startup_wait_s, low=0.0, high=10.0, unit="s")
-    for name in ("feedback_timeout_s", "deadline_s"):
-        check_in_range(
-            f"hardware.{name}", getattr(hardware, name), low=0.0, high=1.0, unit="s", low_open=True
-        )
+    check_in_range(
+        "hardware.feedback_timeout_s",
+        hardware.feedback_timeout_s,
+        low=hardware.feedback_period_ms / 1000.0,
+        high=1.0,
+        unit="s",
+        low_open=True,
+        hint="longer than hardware.feedback_period_ms",
+    )
+    check_in_range(
+        "hardware.deadline_s", hardware.deadline_s, low=0.0, high=1.0, unit="s", low_open=True
+    )
     check_in_range(
         "hardware.payout_limit_m",
         hardware.payout_limit_m,
@@ -785,7 +793,7 @@ def validate_params(params: Params) -> None:
 
 
 def lab_steps(params: Params) -> list[LabStep]:
-    """``lab.steps``, or the paper's load test at 32 mm when it is empty."""
+    """``lab.steps``, or the load test at 32 mm with the paper's masses when it is empty."""
     if params.lab.steps:
         return list(params.lab.steps)
     return [

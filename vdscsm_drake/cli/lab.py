@@ -1,9 +1,10 @@
 """``vdscsm lab | replay``: scripted runs on the prototype over CAN, and their frame logs.
 
 ``lab`` opens ``hardware.bus`` (``--dry-run``: simulated drivers instead), runs the
-start-up and the online check, and, when armed (``--arm``; a dry run arms itself), runs
-``lab.steps``. The drivers are held and reset on every way out: the end of the run, a
-latched fault (exit 1), an error, Ctrl-C or SIGTERM (exit 130).
+start-up and the online check, and, when armed (``--arm``; simulated drivers arm
+themselves), runs ``lab.steps``. The drivers are held and reset on every way out: the end
+of the run, a latched fault or a hardware error (exit 1), Ctrl-C (exit 130) or SIGTERM
+(exit 143).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from pathlib import Path
 from vdscsm_drake.cli.common import emit
 from vdscsm_drake.errors import HardwareError
 from vdscsm_drake.params import Params, SimulatedDrivers, lab_steps
-from vdscsm_drake.units import A_TO_MA, M_TO_MM
+from vdscsm_drake.units import A_TO_MA, KG_TO_G, M_TO_MM
 
 
 def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
@@ -50,8 +51,12 @@ def _say(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
 
 
-def _interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, handled as Ctrl-C is."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise _Terminated
 
 
 def run_lab_command(args: argparse.Namespace, params: Params) -> int:
@@ -60,12 +65,12 @@ def run_lab_command(args: argparse.Namespace, params: Params) -> int:
 
     if args.dry_run and not isinstance(params.hardware.bus, SimulatedDrivers):
         params.hardware.bus = SimulatedDrivers()
-    previous = signal.signal(signal.SIGTERM, _interrupt)
+    previous = signal.signal(signal.SIGTERM, _terminate)
     interface = None
     try:
         interface = open_hardware(params, log_dir=args.log)
         _say(f"{len(interface.host.addresses)} drivers online")
-        if not (args.arm or args.dry_run):
+        if not (args.arm or isinstance(params.hardware.bus, SimulatedDrivers)):
             _say("disarmed: rerun with --arm to run the steps; the drivers are reset")
             return 0
         total = sum(step.duration_s for step in lab_steps(params))
@@ -74,10 +79,14 @@ def run_lab_command(args: argparse.Namespace, params: Params) -> int:
         if args.log is not None:
             write_lab_results(run, folder=args.log)
         summary = lab_summary(run)
-        lines = [f"{'step':>4} {'payload g':>9} {'radius mm':>9} {'T max N':>7} {'I max mA':>8}"]
+        lines = [
+            "step  payload [g]  radius at the end [mm]  largest tension [N]"
+            "  largest cable current [mA]"
+        ]
         lines += [
-            f"{s['step']:>4} {s['payload_kg'] * 1000:>9.0f} {s['radius_m'] * M_TO_MM:>9.2f}"
-            f" {s['largest_tension_N']:>7.2f} {s['largest_cable_current_A'] * A_TO_MA:>8.0f}"
+            f"{s['step']:>4}  {s['payload_kg'] * KG_TO_G:>11.0f}  {s['radius_m'] * M_TO_MM:>22.2f}"
+            f"  {s['largest_tension_N']:>19.2f}  {s['largest_cable_current_A'] * A_TO_MA:>26.0f}"
+            + ("" if s["completed"] else "  (stopped by the fault)")
             for s in summary["steps"]
         ]
         if run.fault is not None:
@@ -87,12 +96,12 @@ def run_lab_command(args: argparse.Namespace, params: Params) -> int:
     except HardwareError as error:
         print(f"vdscsm: hardware: {error}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as interrupt:
         _say("interrupted: holding and resetting the drivers")
-        return 130
+        return 143 if isinstance(interrupt, _Terminated) else 130
     finally:
         if interface is not None:
-            interface.close()
+            interface.close()  # holds back Ctrl-C and SIGTERM while it stops the drivers
         signal.signal(signal.SIGTERM, previous)
 
 
