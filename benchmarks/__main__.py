@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from benchmarks import can_loop, kinematics, optimisation, statics, station
+from benchmarks import can_loop, kinematics, optimisation, peers, statics, station
 from benchmarks.timing import machine
 from vdscsm_drake.atomic import write_text_atomic
 from vdscsm_drake.memory import keep_freed_memory
@@ -27,6 +27,7 @@ SUITES = {
     "statics": statics.run,
     "station": station.run,
     "optimisation": optimisation.run,
+    "peers": peers.run,
 }
 
 
@@ -64,16 +65,36 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def format_table(report: dict) -> str:
-    rows = [("figure", "median", "spread", "unit", "target", "met")]
+    rows = [("figure", "median", "spread", "unit", "target", "met", "project / peer")]
     for figures in report["suites"].values():
         for f in figures:
+            if f["median"] is None:  # a peer that is not installed or disagrees
+                rows.append((f["name"], "-", "-", f["unit"], f["target"] or "", "", ""))
+                continue
             spread = (
                 f"{f['p10']:.3g}-{f['p90']:.3g}" if "p10" in f else f"{f['min']:.3g}-{f['max']:.3g}"
             )
             met = {True: "yes", False: "NO", None: ""}[f["target_met"]]
             extra = f" (success {100 * f['success_rate']:.1f} %)" if "success_rate" in f else ""
+            ratios = [
+                f"{label} {f[key]:.3g}"
+                for key, label in (
+                    ("ratio_batched", "batched"),
+                    ("ratio_single", "single"),
+                    ("ratio_time", "time"),
+                )
+                if key in f
+            ]
             rows.append(
-                (f["name"] + extra, f"{f['median']:.4g}", spread, f["unit"], f["target"] or "", met)
+                (
+                    f["name"] + extra,
+                    f"{f['median']:.4g}",
+                    spread,
+                    f["unit"],
+                    f["target"] or "",
+                    met,
+                    ", ".join(ratios),
+                )
             )
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     return "\n".join(

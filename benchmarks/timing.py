@@ -76,7 +76,7 @@ def calibration_us() -> float:
 def machine() -> dict[str, object]:
     """The facts a reader needs to compare two benchmark files."""
     versions = {}
-    for package in ("drake", "numpy", "scipy", "python-can"):
+    for package in ("drake", "numpy", "scipy", "python-can", "roboticstoolbox-python", "pin"):
         try:
             versions[package] = metadata.version(package)
         except metadata.PackageNotFoundError:

@@ -34,6 +34,15 @@ def test_quick_benchmarks_write_json_with_every_figure(tmp_path) -> None:
         + report["suites"]["station"]
         + report["suites"]["optimisation"]
     )
+    peers = report["suites"]["peers"]
+    assert len(peers) == 24
+    for figure in peers:
+        if figure["median"] is None:  # a peer the bench extra would install
+            assert figure["unit"].startswith("not installed")
+        else:
+            assert figure["median"] > 0
+        if "agreement" in figure:  # every peer that ran computes what the project does
+            assert max(figure["agreement"].values()) < 1e-9
     for figure in figures:
         assert figure["median"] > 0 and figure["unit"]
         assert figure["target_met"] is None  # quick runs judge nothing

@@ -75,7 +75,7 @@ def whitney_ik(
         p_AE_target_m: (3,) or (N, 3) targets in the arm frame A [m].
         R_AE_target: optional (3, 3) or (N, 3, 3) target orientations of the end frame E.
         q_initial_rad: optional (4m,) or (N, 4m) first start; default a planar arc towards
-            each target (``_arc_start``).
+            each target (``arc_start_rad``).
         tolerance_m: position tolerance [m], > 0.
         orientation_tolerance_rad: orientation tolerance when R_AE_target is given [rad].
         orientation_weight_m_per_rad: how rotation error is traded against position error
@@ -103,7 +103,7 @@ def whitney_ik(
     problem = _Problem(targets, R_target, orientation_weight_m_per_rad, limit)
 
     if q_initial_rad is None:
-        q_start = _arc_start(targets, arm)
+        q_start = arc_start_rad(targets, arm)
     else:
         q_given = arm.check_angles(q_initial_rad, name="q_initial_rad")
         check_in_range(
@@ -168,7 +168,7 @@ def whitney_ik(
     )
 
 
-def _arc_start(targets: np.ndarray, arm: Arm) -> np.ndarray:
+def arc_start_rad(targets: np.ndarray, arm: Arm) -> np.ndarray:
     """Equal small bends at every joint, in the plane that holds the arm axis and the target.
 
     The chain then lies near a circular arc whose chord points at the target, i.e. whose
