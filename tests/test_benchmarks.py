@@ -35,16 +35,20 @@ def test_quick_benchmarks_write_json_with_every_figure(tmp_path) -> None:
         + report["suites"]["optimisation"]
     )
     peers = report["suites"]["peers"]
-    assert len(peers) == 24
+    assert len(peers) == 25
     for figure in peers:
+        assert figure["target_met"] is None  # quick runs judge nothing
         if figure["median"] is None:  # a peer the bench extra would install
             assert figure["unit"].startswith("not installed")
+            assert figure["name"] in done.stdout
         else:
             assert figure["median"] > 0
         if "agreement" in figure:  # every peer that ran computes what the project does
             assert max(figure["agreement"].values()) < 1e-9
+        if figure["name"].startswith("project") and "success_rate" in figure:
+            assert figure["success_rate"] == 1.0
     for figure in figures:
         assert figure["median"] > 0 and figure["unit"]
-        assert figure["target_met"] is None  # quick runs judge nothing
+        assert figure["target_met"] is None
     assert all(f["success_rate"] == 1.0 for f in figures if "success_rate" in f)
     assert "fk+jacobian+J_Lc batched" in done.stdout  # the printed table

@@ -1,5 +1,7 @@
 """MathematicalProgram IK on the plant, re-verified with the model."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
@@ -7,6 +9,7 @@ from pydrake.systems.framework import DiagramBuilder
 from tests.conftest import random_angles
 from vdscsm_drake.drake_ik import drake_ik
 from vdscsm_drake.errors import InputError
+from vdscsm_drake.ik import arc_start_rad, whitney_ik
 from vdscsm_drake.kinematics import forward_kinematics
 from vdscsm_drake.plant import add_arm_plant
 
@@ -26,7 +29,7 @@ def _check(result, target, arm) -> None:
     assert result.solver in ("SNOPT", "IPOPT")
 
 
-def test_reachable_targets_are_solved_from_whitney_and_from_a_straight_guess(
+def test_reachable_targets_are_solved_from_the_arc_and_from_a_near_straight_guess(
     arm_plant, rng
 ) -> None:
     arm = arm_plant.arm
@@ -39,6 +42,27 @@ def test_reachable_targets_are_solved_from_whitney_and_from_a_straight_guess(
             _check(result, target, arm)
             solved += 1
     assert solved >= 39
+
+
+def test_whitney_is_the_fallback_when_snopt_misses_from_the_arc(arm_plant, monkeypatch) -> None:
+    """The first solve (from the arc) is made to fail; the second starts from Whitney's."""
+    import vdscsm_drake.drake_ik as module
+
+    arm = arm_plant.arm
+    target = forward_kinematics(q_rad=np.full(arm.num_angles, 0.1), arm=arm).p_AE[0]
+    solve_from, starts = module._solve_from, []
+
+    def failing_first(arm_plant, target, guess, **options):
+        starts.append(guess)
+        result = solve_from(arm_plant, target, guess, **options)
+        return replace(result, success=False) if len(starts) == 1 else result
+
+    monkeypatch.setattr(module, "_solve_from", failing_first)
+    result = drake_ik(arm_plant=arm_plant, p_AE_target_m=target)
+    assert result.success and len(starts) == 2
+    np.testing.assert_allclose(starts[0], arc_start_rad(p_AE_targets_m=target, arm=arm)[0])
+    whitney = whitney_ik(arm=arm, p_AE_target_m=target).q_rad[0]
+    np.testing.assert_allclose(starts[1], whitney)
 
 
 def test_equal_bend_constraint_holds(arm_plant, rng) -> None:

@@ -9,8 +9,9 @@ when the springs share the bend equally). The 4m angles are redundant for a 3-D 
 the cost ||q - q_guess||^2 picks the solution nearest the initial guess: the planar arc
 towards the target (``ik.arc_start_rad``, Whitney's own first start), and, when SNOPT does
 not reach the target from it, Whitney's solution (``ik.whitney_ik``); either is projected
-onto equal bends when they are asked for. Starting from the arc halves the time per target
-against always solving Whitney first (1.14 -> 0.69 ms median, 100 % solved either way).
+onto equal bends when they are asked for. The arc start spares most targets Whitney's own
+solve (the README's performance section has the times); a target that cannot be reached
+costs both solves.
 
 Every result is checked again with the model, and success is the model's verdict: the
 residual ||p_AE(q) - target|| from ``kinematics.forward_kinematics`` below
@@ -80,7 +81,7 @@ def drake_ik(
     attempt = _solve_from(
         arm_plant,
         target,
-        arc_start_rad(target[None, :], arm)[0],
+        arc_start_rad(p_AE_targets_m=target, arm=arm)[0],
         equal_bend=equal_bend,
         tolerance_m=tolerance_m,
     )

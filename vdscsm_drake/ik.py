@@ -103,7 +103,7 @@ def whitney_ik(
     problem = _Problem(targets, R_target, orientation_weight_m_per_rad, limit)
 
     if q_initial_rad is None:
-        q_start = arc_start_rad(targets, arm)
+        q_start = arc_start_rad(p_AE_targets_m=targets, arm=arm)
     else:
         q_given = arm.check_angles(q_initial_rad, name="q_initial_rad")
         check_in_range(
@@ -168,14 +168,16 @@ def whitney_ik(
     )
 
 
-def arc_start_rad(targets: np.ndarray, arm: Arm) -> np.ndarray:
-    """Equal small bends at every joint, in the plane that holds the arm axis and the target.
+def arc_start_rad(*, p_AE_targets_m: np.ndarray, arm: Arm) -> np.ndarray:
+    """Equal small bends at every joint, in the plane that holds the arm axis and the target:
+    q (N, 4m) [rad] for targets p_AE (N, 3) [m] in the arm frame.
 
     The chain then lies near a circular arc whose chord points at the target, i.e. whose
     total bend is twice the target's angle from the arm axis, spread over the 2m joints and
     the end link. Positive pitch moves the end towards -Z and positive yaw towards +Y. This
     start saves about two iterations over the straight pose.
     """
+    targets = np.asarray(p_AE_targets_m, dtype=float).reshape(-1, 3)
     lateral = np.hypot(targets[:, 1], targets[:, 2])
     bend = np.minimum(
         2.0 * np.arctan2(lateral, targets[:, 0]) / (arm.num_joints + 1), arm.joint_limit_rad
