@@ -182,7 +182,6 @@ def run(*, quick: bool) -> list[dict]:
     loop_cycle, loop = sustained_loop(duration_s=0.2 if quick else 10.0, threaded=True)
     _, control = sustained_loop(duration_s=0.2 if quick else 10.0, threaded=False)
     latency = fault_latency(repeats=1 if quick else 10)
-    met_cycle = None if quick else cycle["p99"] < 1000.0
     met_loop = (
         None
         if quick
@@ -194,27 +193,23 @@ def run(*, quick: bool) -> list[dict]:
     # systems.hardware's bounds: timeout + feedback period + control period; one control
     # period after the error frame, which the driver sends within its 1 ms tick.
     bounds_ms = {"feedback stopped": 50.0 + 10.0 + 10.0, "driver error frame": 10.0 + 1.0 + 1.0}
+
+    def cycle_figure(name: str, stats: dict) -> dict:
+        return figure(
+            name,
+            "us",
+            stats,
+            target="p99 < 1000",
+            met=None if quick else stats["p99"] < 1000.0,
+        )
+
     return [
-        figure(
-            "CAN host time per 7-driver cycle (decode 7, check, encode+send 7)",
-            "us",
-            cycle,
-            target="p99 < 1000",
-            met=met_cycle,
+        cycle_figure("CAN host time per 7-driver cycle (decode 7, check, encode+send 7)", cycle),
+        cycle_figure(
+            "CAN host time per 7-driver cycle, logging frames (ASC) and state (CSV)", logged
         ),
-        figure(
-            "CAN host time per 7-driver cycle, logging frames (ASC) and state (CSV)",
-            "us",
-            logged,
-            target="p99 < 1000",
-            met=None if quick else logged["p99"] < 1000.0,
-        ),
-        figure(
-            "CAN host cycle time in the sustained 500 Hz loop (drivers in a thread)",
-            "us",
-            loop_cycle,
-            target="p99 < 1000",
-            met=None if quick else loop_cycle["p99"] < 1000.0,
+        cycle_figure(
+            "CAN host cycle time in the sustained 500 Hz loop (drivers in a thread)", loop_cycle
         ),
         figure(
             f"CAN sustained loop rate, 7 drivers, missed deadlines {loop['missed_deadlines']}",
