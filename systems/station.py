@@ -126,7 +126,14 @@ def build_station(
     if hardware:
         if meshcat is not None:
             raise InputError("build_station: meshcat draws the simulated arm (hardware=False)")
-        return _hardware_station(builder, controller, params, interface or open_hardware(params))
+        if interface is not None:
+            return _hardware_station(builder, controller, params, interface)
+        opened = open_hardware(params)
+        try:
+            return _hardware_station(builder, controller, params, opened)
+        except BaseException:
+            opened.close()  # hold and reset the drivers it started
+            raise
     station = params.station
     radius0 = params.unit.radius_m
     arm_plant = add_arm_plant(builder, params=params, time_step_s=station.plant_time_step_s)
