@@ -77,6 +77,19 @@ def test_hardware_station_exports_the_simulated_ports(rig) -> None:
         interface.close()
 
 
+@simulated_only
+def test_build_station_opens_the_configured_hardware_itself() -> None:
+    """Without an interface it opens hardware.bus (here simulated drivers), started and
+    disarmed; the caller closes it."""
+    station = build_station(rig_params(), hardware=True)
+    try:
+        assert station.hardware.home_qc is not None and not station.hardware.armed
+        assert station.hardware.simulator.running
+    finally:
+        station.hardware.close()
+    assert not station.hardware.simulator.running
+
+
 def test_build_station_refuses_mixed_arguments(rig) -> None:
     with rig.interface() as interface:
         with pytest.raises(InputError, match="only used with hardware=True"):
