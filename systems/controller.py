@@ -106,12 +106,8 @@ class ArmController(LeafSystem):
         )
         radius = float(self.radius.Eval(context)[0])
         screw = self._screw
-        wanted = screw.rod_angle_rad(
-            h_m=screw.unit.h_m(radius_m=float(self.radius_target.Eval(context)[0]))
-        )
-        rod_speed = self._radius_gain * (
-            wanted - screw.rod_angle_rad(h_m=screw.unit.h_m(radius_m=radius))
-        )
+        wanted = screw.rod_angle_for_radius_rad(radius_m=float(self.radius_target.Eval(context)[0]))
+        rod_speed = self._radius_gain * (wanted - screw.rod_angle_for_radius_rad(radius_m=radius))
         motor_speed = min(
             max(rod_speed * screw.motor_gear_ratio, -self._speed_limit), self._speed_limit
         )

@@ -112,7 +112,7 @@ class HardwareInterface:
             pretension_N=station.pretension_N,
             arm=arm,
         )
-        self._rod0 = float(self._screw.rod_angle_rad(h_m=self._screw.unit.h_m(radius_m=radius0)))
+        self._rod0 = float(self._screw.rod_angle_for_radius_rad(radius_m=radius0))
         self._rod_target = self._rod0
         for name, motor in (
             ("cable_motor", params.cable_motor),
@@ -224,7 +224,7 @@ class HardwareInterface:
             payouts_m=self.initial_payouts_m - self._spool_m * turned[:c],
             currents_A=currents,
             rod_angle_rad=rod,
-            radius_m=float(self._screw.unit.radius_m(h_m=self._screw.h_m(rod_angle_rad=inside))),
+            radius_m=float(self._screw.radius_at_rod_angle_m(rod_angle_rad=inside)),
         )
 
     def cycle(

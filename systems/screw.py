@@ -28,7 +28,7 @@ class VariableDiameterScrew(LeafSystem):
         super().__init__()
         self._screw = screw
         self._period = period_s
-        initial_angle = float(screw.rod_angle_rad(h_m=screw.unit.h_m(radius_m=initial_radius_m)))
+        initial_angle = float(screw.rod_angle_for_radius_rad(radius_m=initial_radius_m))
         # [rod angle [rad], rod speed over the last period [rad/s]]
         self._state = self.DeclareDiscreteState(np.array([initial_angle, 0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._Update)

@@ -25,7 +25,7 @@ from systems.station import INPUT_PORTS, OUTPUT_PORTS, build_station
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.atomic import write_text_atomic
 from vdscsm_drake.errors import InputError, check_in_range
-from vdscsm_drake.params import Params
+from vdscsm_drake.params import Params, check_segment_bends
 
 # Simulated time per call of the simulator between progress reports and settling checks [s].
 _CHUNK_S = 0.1
@@ -118,18 +118,12 @@ class StationSimulation:
             np.zeros(2 * arm.num_segments) if segment_targets_rad is None else segment_targets_rad
         )
         targets = np.asarray(targets, dtype=float)
-        if targets.shape != (2 * arm.num_segments,):
-            raise InputError(
-                f"segment_targets_rad has shape {targets.shape}: expected"
-                f" ({2 * arm.num_segments},), [phi_1, psi_1, ..., phi_m, psi_m]"
-            )
-        check_in_range(
+        check_segment_bends(
             "segment_targets_rad",
             targets,
-            low=-arm.joint_limit_rad,
-            high=arm.joint_limit_rad,
-            unit="rad",
-            hint="chain.joint_limit_rad",
+            num_segments=arm.num_segments,
+            joint_limit_rad=arm.joint_limit_rad,
+            allow_empty=False,
         )
         self.diagram.GetInputPort("segment_targets").FixValue(self.context, targets)
         if radius_m is not None:

@@ -2,7 +2,6 @@
 SIGTERM, and one-line errors."""
 
 import csv
-import shutil
 import signal
 import subprocess
 import sys
@@ -119,14 +118,15 @@ def test_bad_hardware_settings_and_missing_logs_are_exit_2(capsys, tmp_path) -> 
     assert code == 2 and "no CAN frames in it" in err
 
 
-@pytest.mark.skipif(shutil.which("vdscsm") is None, reason="the console script is not installed")
 @pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM])
 def test_interrupted_run_holds_resets_and_leaves_readable_logs(stop, tmp_path) -> None:
     """Ctrl-C or SIGTERM in the middle of a run: exit 130, every driver held and reset, and
     both logs readable up to the end."""
     process = subprocess.Popen(
         [
-            shutil.which("vdscsm"),
+            sys.executable,
+            "-m",
+            "vdscsm_drake",
             "lab",
             "--dry-run",
             "--log",

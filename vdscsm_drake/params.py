@@ -23,6 +23,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
@@ -671,28 +672,23 @@ def validate_params(params: Params) -> None:
 
     simulation = params.simulation
     positive("simulation.duration_s", simulation.duration_s, "s")
-    targets = simulation.segment_targets_rad
-    if targets and len(targets) != 2 * m:
-        raise InputError(
-            f"simulation.segment_targets_rad has {len(targets)} values: expected 2m = {2 * m}"
-            " ([phi_1, psi_1, ..., phi_m, psi_m]) or none"
-        )
-    check_in_range(
-        "simulation.segment_targets_rad",
-        targets,
-        low=-chain.joint_limit_rad,
-        high=chain.joint_limit_rad,
-        unit="rad",
-        hint="chain.joint_limit_rad",
-    )
-    if len(simulation.radius_target_m) > 1:
-        raise InputError("simulation.radius_target_m takes one value or none")
-    check_in_range(
+
+    def bends(name: str, values: list[float]) -> None:
+        check_segment_bends(name, values, num_segments=m, joint_limit_rad=chain.joint_limit_rad)
+
+    def one_or_none(
+        name: str, values: list[float], *, low: float, high: float, unit: str, hint: str = ""
+    ) -> None:
+        if len(values) > 1:
+            raise InputError(f"{name} takes one value or none")
+        check_in_range(name, values, low=low, high=high, unit=unit, hint=hint)
+
+    operating = {"low": unit.radius_min_m, "high": unit.radius_max_m, "unit": "m"}
+    bends("simulation.segment_targets_rad", simulation.segment_targets_rad)
+    one_or_none(
         "simulation.radius_target_m",
         simulation.radius_target_m,
-        low=unit.radius_min_m,
-        high=unit.radius_max_m,
-        unit="m",
+        **operating,
         hint="the operating range",
     )
 
@@ -764,32 +760,9 @@ def validate_params(params: Params) -> None:
         check_in_range(
             f"{where}.duration_s", step.duration_s, low=0.0, high=3600.0, unit="s", low_open=True
         )
-        for name, values, count in (
-            ("radius_m", step.radius_m, 1),
-            ("segment_targets_rad", step.segment_targets_rad, 2 * m),
-            ("payload_kg", step.payload_kg, 1),
-        ):
-            if values and len(values) != count:
-                raise InputError(
-                    f"{where}.{name} has {len(values)} values: expected {count} or none"
-                )
-        check_in_range(
-            f"{where}.radius_m",
-            step.radius_m,
-            low=unit.radius_min_m,
-            high=unit.radius_max_m,
-            unit="m",
-            hint="the operating range",
-        )
-        check_in_range(
-            f"{where}.segment_targets_rad",
-            step.segment_targets_rad,
-            low=-chain.joint_limit_rad,
-            high=chain.joint_limit_rad,
-            unit="rad",
-            hint="chain.joint_limit_rad",
-        )
-        check_in_range(f"{where}.payload_kg", step.payload_kg, low=0.0, high=10.0, unit="kg")
+        one_or_none(f"{where}.radius_m", step.radius_m, **operating, hint="the operating range")
+        bends(f"{where}.segment_targets_rad", step.segment_targets_rad)
+        one_or_none(f"{where}.payload_kg", step.payload_kg, low=0.0, high=10.0, unit="kg")
 
 
 def lab_steps(params: Params) -> list[LabStep]:
@@ -801,6 +774,33 @@ def lab_steps(params: Params) -> list[LabStep]:
         LabStep(duration_s=6.0, payload_kg=[0.5]),
         LabStep(duration_s=6.0, payload_kg=[1.0]),
     ]
+
+
+def check_segment_bends(
+    name: str,
+    values: Sequence[float],
+    *,
+    num_segments: int,
+    joint_limit_rad: float,
+    allow_empty: bool = True,
+) -> None:
+    """InputError unless ``values`` are 2m segment bends [phi_1, psi_1, ..., phi_m, psi_m]
+    within +-``joint_limit_rad`` (or none, when ``allow_empty``) [rad]."""
+    count = 2 * num_segments
+    shape = np.shape(values)
+    if shape != (count,) and (not allow_empty or shape not in ((0,), ())):
+        raise InputError(
+            f"{name} has shape {shape}: expected {count} values (2m,"
+            f" [phi_1, psi_1, ..., phi_m, psi_m]){' or none' if allow_empty else ''}"
+        )
+    check_in_range(
+        name,
+        values,
+        low=-joint_limit_rad,
+        high=joint_limit_rad,
+        unit="rad",
+        hint="chain.joint_limit_rad",
+    )
 
 
 def driver_addresses(params: Params) -> list[DriverAddress]:

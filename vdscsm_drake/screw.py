@@ -75,9 +75,17 @@ class ScrewMechanism:
         self.unit.check_h(h_m)
         return (self.unit.h_max_m - np.asarray(h_m, dtype=float)) * 2 * math.pi / self.lead_m
 
+    def rod_angle_for_radius_rad(self, *, radius_m: np.ndarray | float):
+        """Rod angle that gives the radius r (eq. 1 inverted, then the lead) [rad]."""
+        return self.rod_angle_rad(h_m=self.unit.h_m(radius_m=radius_m))
+
+    def radius_at_rod_angle_m(self, *, rod_angle_rad: np.ndarray | float):
+        """Corner-block radius at a rod angle (the lead, then eq. 1) [m]."""
+        return self.unit.radius_m(h_m=self.h_m(rod_angle_rad=rod_angle_rad))
+
     def turns_from_closed(self, *, radius_m: np.ndarray | float):
         """Rod turns from the closed end of the range to this radius [turn]."""
-        return self.rod_angle_rad(h_m=self.unit.h_m(radius_m=radius_m)) / (2 * math.pi)
+        return self.rod_angle_for_radius_rad(radius_m=radius_m) / (2 * math.pi)
 
     def radius_rate_m_per_s(
         self, *, h_m: np.ndarray | float, rod_speed_rad_per_s: np.ndarray | float
