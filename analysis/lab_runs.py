@@ -144,30 +144,7 @@ def _load_simulated_drivers(
 
 def write_lab_results(run: LabRun, *, folder: Path) -> None:
     """``station.csv`` (the station's outputs, SI) and ``summary.json``, atomically."""
-    log = run.log
-    n = log.joint_state.shape[1] // 2
-    cables = log.cable_tensions_N.shape[1]
-    header = (
-        ["time_s", "radius_m"]
-        + [f"q{i + 1}_rad" for i in range(n)]
-        + [f"tension_{i + 1}_N" for i in range(cables)]
-        + [f"payout_{i + 1}_m" for i in range(cables)]
-        + [f"current_{i + 1}_A" for i in range(cables)]
-        + ["screw_current_A", "end_x_m", "end_y_m", "end_z_m"]
-    )
-    table = np.column_stack(
-        [
-            log.time_s,
-            log.radius_m,
-            log.joint_state[:, :n],
-            log.cable_tensions_N,
-            log.spool_payouts_m,
-            log.motor_currents_A,
-            log.end_position_m,
-        ]
-    )
-    rows = [",".join(header)] + [",".join(f"{v:.7g}" for v in row) for row in table]
-    write_text_atomic(folder / "station.csv", "\n".join(rows) + "\n")
+    run.log.write_csv(folder / "station.csv")
     write_text_atomic(folder / "summary.json", json.dumps(lab_summary(run), indent=2) + "\n")
 
 

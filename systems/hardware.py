@@ -99,10 +99,12 @@ class HardwareInterface:
         if len(host.addresses) != cables + 1:
             raise HardwareError(f"{len(host.addresses)} drivers for {cables} cables and the screw")
         hardware, station = params.hardware, params.station
-        gears = [params.cable_motor.gear_ratio] * cables + [params.screw.motor.gear_ratio]
         counts = hardware.encoder_counts_per_turn
         self._qc_per_rad = np.array(
-            [quadrature_counts_per_rad(counts_per_turn=counts, gear_ratio=n) for n in gears]
+            [
+                quadrature_counts_per_rad(counts_per_turn=counts, gear_ratio=n)
+                for n in driver_gear_ratios(params)
+            ]
         )
         self._spool_m = params.cables.spool_radius_m
         radius0 = params.unit.radius_m
@@ -400,6 +402,12 @@ def _signals_blocked() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
+def driver_gear_ratios(params: Params) -> list[float]:
+    """The gearhead ratio behind each driver: the 3m cable motors', then the screw motor's."""
+    cables = 3 * params.chain.num_segments
+    return [params.cable_motor.gear_ratio] * cables + [params.screw.motor.gear_ratio]
+
+
 def rmds_addresses(params: Params) -> list[Address]:
     """The drivers' addresses (``vdscsm_drake.params.driver_addresses``) as protocol
     addresses: the 3m cable drivers in model order, then the screw driver."""
@@ -467,7 +475,7 @@ def simulated_drivers(
         addresses=addresses,
         drives=[CableDriveModel.from_params(params)] * cables
         + [CableDriveModel.screw_from_params(params)],
-        gear_ratios=[params.cable_motor.gear_ratio] * cables + [params.screw.motor.gear_ratio],
+        gear_ratios=driver_gear_ratios(params),
         counts_per_turn=params.hardware.encoder_counts_per_turn,
         reset_time_s=reset_time_s,
     )

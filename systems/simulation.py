@@ -23,7 +23,7 @@ from pydrake.systems.primitives import LogVectorOutput
 from systems.hardware import HardwareInterface
 from systems.station import INPUT_PORTS, OUTPUT_PORTS, build_station
 from vdscsm_drake.arm import Arm
-from vdscsm_drake.atomic import write_text_atomic
+from vdscsm_drake.atomic import atomic_path, write_text_atomic
 from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.params import Params, check_segment_bends
 
@@ -44,6 +44,33 @@ class Log:
     spool_payouts_m: np.ndarray  # (K, 3m)
     motor_currents_A: np.ndarray  # (K, 3m + 1), the screw motor's last
     end_position_m: np.ndarray  # (K, 3)
+
+    def write_csv(self, path: Path) -> Path:
+        """Every sample as one CSV row (SI, unit-suffixed columns), written atomically."""
+        n = self.joint_state.shape[1] // 2
+        header = (
+            ["time_s", "radius_m"]
+            + [f"q{i + 1}_rad" for i in range(n)]
+            + [f"v{i + 1}_rad_per_s" for i in range(n)]
+            + [f"tension_{i + 1}_N" for i in range(self.cable_tensions_N.shape[1])]
+            + [f"payout_{i + 1}_m" for i in range(self.spool_payouts_m.shape[1])]
+            + [f"current_{i + 1}_A" for i in range(self.motor_currents_A.shape[1])]
+            + ["end_x_m", "end_y_m", "end_z_m"]
+        )
+        table = np.column_stack(
+            [
+                self.time_s,
+                self.radius_m,
+                self.joint_state,
+                self.cable_tensions_N,
+                self.spool_payouts_m,
+                self.motor_currents_A,
+                self.end_position_m,
+            ]
+        )
+        with atomic_path(path) as temporary:
+            np.savetxt(temporary, table, delimiter=",", header=",".join(header), comments="")
+        return path
 
 
 @dataclass(frozen=True)

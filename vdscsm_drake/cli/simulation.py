@@ -55,7 +55,6 @@ def run_simulate(args: argparse.Namespace, params: Params) -> int:
     from pydrake.geometry import Meshcat, MeshcatParams
 
     from systems.simulation import run_scenario
-    from vdscsm_drake.atomic import atomic_path
 
     if args.duration is not None:
         check_in_range("--duration", args.duration, low=0.0, unit="s", low_open=True)
@@ -71,30 +70,7 @@ def run_simulate(args: argparse.Namespace, params: Params) -> int:
         progress=_progress,
     )
     if args.csv is not None:
-        log = run.log
-        n = log.joint_state.shape[1] // 2
-        header = (
-            ["time_s", "radius_m"]
-            + [f"q{i + 1}_rad" for i in range(n)]
-            + [f"v{i + 1}_rad_per_s" for i in range(n)]
-            + [f"tension_{i + 1}_N" for i in range(log.cable_tensions_N.shape[1])]
-            + [f"payout_{i + 1}_m" for i in range(log.spool_payouts_m.shape[1])]
-            + [f"current_{i + 1}_A" for i in range(log.motor_currents_A.shape[1])]
-            + ["end_x_m", "end_y_m", "end_z_m"]
-        )
-        table = np.column_stack(
-            [
-                log.time_s,
-                log.radius_m,
-                log.joint_state,
-                log.cable_tensions_N,
-                log.spool_payouts_m,
-                log.motor_currents_A,
-                log.end_position_m,
-            ]
-        )
-        with atomic_path(args.csv) as temporary:
-            np.savetxt(temporary, table, delimiter=",", header=",".join(header), comments="")
+        run.log.write_csv(args.csv)
     final = run.final
     data = {
         "duration_s": final.time_s,
