@@ -142,10 +142,12 @@ def _load_simulated_drivers(
     return equilibrium
 
 
-def write_lab_results(run: LabRun, *, folder: Path) -> None:
-    """``station.csv`` (the station's outputs, SI) and ``summary.json``, atomically."""
-    run.log.write_csv(folder / "station.csv")
-    write_text_atomic(folder / "summary.json", json.dumps(lab_summary(run), indent=2) + "\n")
+def write_lab_results(run: LabRun, *, folder: Path, run_id: str) -> None:
+    """``station.csv`` (the station's outputs, SI) and ``summary.json``, atomically, both
+    naming the run."""
+    run.log.write_csv(folder / "station.csv", run_id=run_id)
+    summary = {"run_id": run_id, **lab_summary(run)}
+    write_text_atomic(folder / "summary.json", json.dumps(summary, indent=2) + "\n")
 
 
 def lab_summary(run: LabRun) -> dict:

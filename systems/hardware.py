@@ -2,7 +2,8 @@
 
 ``HardwareInterface`` turns the station's SI commands into RMDS frames and the drivers'
 feedback back into SI, and keeps the arm safe, on the host, because the drivers have no
-command watchdog:
+command watchdog. The fault table (fault, detection, bound, reaction) is in
+``docs/safety.md``; in short:
 
 - start-up (``connect``): the manual's sequence, the online check of every driver, and
   the first feedback of every driver, taken as the start-up pose (the encoders are
@@ -10,17 +11,29 @@ command watchdog:
 - nothing moves until ``arm`` is called (explicit arming); then every control cycle sends
   each driver a current-velocity-position frame: the current cap
   ``station.drive_current_limit_A``, the motor's rated speed as the speed cap, and the
-  target, clipped to the pay-out window ``hardware.payout_limit_m`` around the start-up
-  pose and, for the screw, to the rod angles of the operating radius range;
+  target. A cable's target is its pay-out reference, which follows the commanded pay-out
+  at most at ``hardware.cable_speed_limit_m_per_s`` (a step is ramped); the screw's
+  target follows the commanded screw speed, capped at the screw motor's rated speed,
+  inside the rod angles of the operating radius range;
 - every cycle checks, in this order: faults the host saw (CAN error frames, 0xD error
-  frames, corrupt frames from a driver), the age of every driver's latest feedback
-  (``hardware.feedback_timeout_s``), the measured currents (``hardware.current_fault_A``),
-  pay-outs (the window plus 2 mm) and rod angle (the range plus one rod turn), and the
-  cycle's lateness behind real time (``hardware.deadline_s``). The first one latches the
+  frames, corrupt frames from a driver, command frames to a driver that this host did
+  not send), the age of every driver's latest feedback (``hardware.feedback_timeout_s``),
+  the plausibility of every driver's motion since the last cycle (no faster than its
+  speed cap allows: an encoder that jumped, a driver that rebooted), repeated identical
+  feedback from a driver commanded to move (``hardware.stale_feedback_frames``), the
+  measured currents (``hardware.current_fault_A``), pay-outs (the window
+  ``hardware.payout_limit_m`` plus 2 mm) and rod angle (the range plus one rod turn), the
+  following error between each cable's reference and its pay-out
+  (``hardware.following_error_m``), the cycle's lateness behind real time
+  (``hardware.deadline_s``), the supervisor process, and the commands themselves (a
+  pay-out target outside the window or not finite, a screw speed that is not finite).
+  Any exception of the bus, of whatever type, is a fault too. The first one latches the
   fault: the interface disarms, holds every driver where it is and resets them all, and
   sends no motion command again;
-- ``close`` (every exit path: the ``with`` block, the CLI's ``finally`` and its SIGTERM
-  and Ctrl-C handling) holds and resets the drivers and closes the bus and the logs.
+- ``close`` (every exit path: the ``with`` block, the CLI's ``finally`` and its handling
+  of SIGINT, SIGTERM, SIGHUP and SIGQUIT) holds and resets the drivers, shielded from
+  further signals (``vdscsm_drake.interrupts``), and closes the bus and the logs. For
+  SIGKILL and crashes, ``systems.supervisor`` does the stop from a second process.
 
 A fault is latched at the first control cycle that sees it: within one control period of
 an error frame, and within ``feedback_timeout_s`` plus a feedback period plus a control
@@ -35,10 +48,10 @@ period of a driver's last feedback (70 ms with the defaults).
 from __future__ import annotations
 
 import contextlib
-import signal
+import logging
 import time
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,18 +59,21 @@ import can
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from systems.lab_logs import FrameLog, StateLog
-from systems.rmds_host import Fault, RmdsHost
+from systems.lab_logs import FrameLog, LogFolder, StateLog
+from systems.rmds_host import Fault, Feedback, RmdsHost
 from systems.rmds_protocol import Address
 from systems.rmds_simulator import SimulatedRmds
+from systems.supervisor import Supervisor
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import spool_payouts_m
 from vdscsm_drake.drive import CableDriveModel, quadrature_counts_per_rad
 from vdscsm_drake.errors import HardwareError, check_in_range
+from vdscsm_drake.interrupts import shielded
 from vdscsm_drake.params import CanDriver, Params, driver_addresses
 from vdscsm_drake.screw import ScrewMechanism
 from vdscsm_drake.units import A_TO_MA, M_TO_MM, RAD_PER_S_TO_RPM
 
+_logger = logging.getLogger(__name__)
 # A measured pay-out this far beyond the window is a fault [m]; the rod, one turn [rad].
 _PAYOUT_FAULT_MARGIN_M = 0.002
 _ROD_FAULT_MARGIN_RAD = 2.0 * np.pi
@@ -65,6 +81,14 @@ _ROD_FAULT_MARGIN_RAD = 2.0 * np.pi
 _ONLINE_TIMEOUT_S = 0.2
 _FIRST_FEEDBACK_TIMEOUT_S = 0.5
 INT16_MAX = 32767
+# Motion plausibility: a driver moves at most this factor times its speed cap, over the
+# time between its feedback frames plus two feedback periods (frames arrive bunched),
+# plus this many counts (encoder noise).
+_SPEED_MARGIN = 1.5
+_PLAUSIBLE_MARGIN_QC = 64
+# A driver counts as commanded to move when its target is this far from where it reports
+# [m of cable; for the screw, the same counts].
+_MOVE_THRESHOLD_M = 0.0002
 
 
 @dataclass(frozen=True)
@@ -88,10 +112,13 @@ class HardwareInterface:
         simulator: SimulatedRmds | None = None,
         frame_log: FrameLog | None = None,
         state_log_path: Path | None = None,
+        run_id: str = "",
+        supervisor: Supervisor | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.params, self.host, self.simulator = params, host, simulator
         self._frame_log = frame_log
+        self._supervisor = supervisor
         self._clock = clock
         arm = Arm.from_params(params)
         self._screw = ScrewMechanism.from_params(params)
@@ -114,6 +141,7 @@ class HardwareInterface:
             pretension_N=station.pretension_N,
             arm=arm,
         )
+        self._reference_m = self.initial_payouts_m.copy()
         self._rod0 = float(self._screw.rod_angle_for_radius_rad(radius_m=radius0))
         self._rod_target = self._rod0
         for name, motor in (
@@ -127,10 +155,20 @@ class HardwareInterface:
                 unit="rad/s",
                 hint="the speed cap of an RMDS frame is at most 32767 rpm",
             )
-        self._current_limits_mA = [round(station.drive_current_limit_A * A_TO_MA)] * (cables + 1)
+        self._current_limits_mA = hold_current_limits_mA(params)
         self._speed_limits_rpm = [
             round(params.cable_motor.rated_speed_rad_per_s * RAD_PER_S_TO_RPM)
         ] * cables + [round(params.screw.motor.rated_speed_rad_per_s * RAD_PER_S_TO_RPM)]
+        gears = np.array(driver_gear_ratios(params))
+        # Each driver's speed cap at its output [qc/s], and the screw's rod speed cap.
+        self._speed_caps_qc_per_s = (
+            np.array(self._speed_limits_rpm) / RAD_PER_S_TO_RPM / gears * self._qc_per_rad
+        )
+        self._rod_speed_cap_rad_per_s = params.screw.motor.rated_speed_rad_per_s / gears[-1]
+        self._move_threshold_qc = np.full(cables + 1, _MOVE_THRESHOLD_M / self._spool_m)
+        self._move_threshold_qc *= self._qc_per_rad
+        self._checked: list[Feedback | None] = [None] * (cables + 1)
+        self._targets_qc: np.ndarray | None = None
         self.home_qc: np.ndarray | None = None
         self.armed = False
         self.fault: Fault | None = None
@@ -139,7 +177,7 @@ class HardwareInterface:
         self._state_log = (
             None
             if state_log_path is None
-            else StateLog(state_log_path, columns=self._state_columns())
+            else StateLog(state_log_path, columns=self._state_columns(), run_id=run_id)
         )
 
     # -- life cycle -----------------------------------------------------------------------
@@ -171,6 +209,7 @@ class HardwareInterface:
                 f" {_FIRST_FEEDBACK_TIMEOUT_S * 1000:.0f} ms of the start-up"
             )
         self.home_qc = np.array([f.position_qc for f in self.host.feedback], dtype=float)
+        self._checked = list(self.host.feedback)
 
     def arm(self) -> None:
         """Allows motion from the next control cycle on."""
@@ -178,27 +217,36 @@ class HardwareInterface:
             raise HardwareError(f"cannot arm: a fault is latched ({self.fault.reason})")
         if self.home_qc is None:
             raise HardwareError("cannot arm before connect()")
-        self._rod_target = self.measure().rod_angle_rad
+        measured = self.measure()
+        self._rod_target = measured.rod_angle_rad
+        self._reference_m = measured.payouts_m.copy()
         self.armed = True
 
     def close(self) -> None:
-        """Holds and resets the drivers (when started), closes the logs and the bus."""
+        """Holds and resets the drivers (when started), then closes the logs, the bus and
+        the supervisor. The stop is shielded from stop signals (one that arrives is raised
+        afterwards); a failure to close something after the stop is logged (an error of
+        this module's logger) and the rest is still closed."""
         if self._closed:
             return
         self._closed = True
         self.armed = False
-        try:
+        with shielded():
             if self._started and not self._stopped:
-                with _signals_blocked():  # a second Ctrl-C must not cut the stop short
-                    self._stop()
-        finally:
-            if self._frame_log is not None:
-                self._frame_log.close()
-            if self._state_log is not None:
-                self._state_log.close()
-            self.host.bus.shutdown()
-            if self.simulator is not None:
-                self.simulator.close()
+                self._stop()
+            closers = [
+                self._frame_log and self._frame_log.close,
+                self._state_log and self._state_log.close,
+                self.host.bus.shutdown,
+                self.simulator and self.simulator.close,
+                self._supervisor
+                and (self._supervisor.release if self._stopped or not self._started else None),
+            ]
+            for closer in filter(None, closers):
+                try:
+                    closer()
+                except Exception as error:  # everything else is still closed
+                    _logger.error("closing the hardware: %s: %s", type(error).__name__, error)
 
     def __enter__(self) -> HardwareInterface:
         return self
@@ -240,50 +288,81 @@ class HardwareInterface:
     ) -> Measurement:
         """One control cycle: read, check, command (when armed and not faulted), log.
 
-        ``time_s`` is only logged; ``period_s`` advances the screw's target by the commanded
-        speed; ``lateness_s`` is how far the cycle runs behind real time. A bus that fails to
-        send or receive, and a target that is not a finite number, are faults like any other.
+        ``time_s`` is only logged; ``period_s`` advances the pay-out references and the
+        screw's target; ``lateness_s`` is how far the cycle runs behind real time. A bus
+        that fails to send or receive, with any exception, and a command outside what the
+        module docstring allows, are faults like any other.
         """
+        bus_error = None
         try:
             self.host.poll()
-            bus_error = None
-        except can.CanError as error:
-            bus_error = f"bus: receiving failed: {error}"
+        except Exception as error:
+            bus_error = f"bus: receiving failed: {type(error).__name__}: {error}"
         measured = self.measure()
-        found = None if self.fault is not None else self._check(measured, lateness_s=lateness_s)
-        if self.fault is None and bus_error is not None:
-            found = (None, bus_error)
-        finite = np.isfinite(payout_targets_m).all() and np.isfinite(screw_motor_speed_rad_per_s)
-        if self.fault is None and found is None and not finite:
-            found = (None, "a commanded pay-out or screw speed is not a finite number")
-        if found is not None:
-            self._latch(*found)
-        targets = np.clip(
-            payout_targets_m,
-            self.initial_payouts_m - self.params.hardware.payout_limit_m,
-            self.initial_payouts_m + self.params.hardware.payout_limit_m,
-        )
+        if self.fault is None:
+            found = self._check(measured, lateness_s=lateness_s)
+            if found is None and bus_error is not None:
+                found = (None, bus_error)
+            if found is None:
+                found = self._check_commands(payout_targets_m, screw_motor_speed_rad_per_s)
+            if found is not None:
+                self._latch(*found)
         if self.armed:
-            rod_speed = screw_motor_speed_rad_per_s / self.params.screw.motor.gear_ratio
-            self._rod_target = float(
-                np.clip(self._rod_target + period_s * rod_speed, 0.0, self._screw.rod_angle_max_rad)
-            )
-            turns = np.concatenate(
-                [
-                    (self.initial_payouts_m - targets) / self._spool_m,
-                    [self._rod_target - self._rod0],
-                ]
-            )
+            self._advance_targets(payout_targets_m, screw_motor_speed_rad_per_s, period_s)
             try:
                 self.host.command(
-                    positions_qc=np.round(self.home_qc + turns * self._qc_per_rad).astype(int),
+                    positions_qc=self._targets_qc.astype(int).tolist(),
                     current_limits_mA=self._current_limits_mA,
                     velocity_limits_rpm=self._speed_limits_rpm,
                 )
-            except can.CanError as error:
-                self._latch(None, f"bus: sending failed: {error}")
-        self._log(time_s, measured, targets)
+            except Exception as error:
+                self._latch(None, f"bus: sending failed: {type(error).__name__}: {error}")
+        self._log(time_s, measured, self._reference_m)
         return measured
+
+    def _advance_targets(
+        self, payout_targets_m: np.ndarray, screw_speed_rad_per_s: float, period_s: float
+    ) -> None:
+        """Moves the pay-out references towards the targets at the cable speed limit and
+        the rod target at the commanded speed, capped at the rated speed, in the range."""
+        step = self.params.hardware.cable_speed_limit_m_per_s * period_s
+        self._reference_m = self._reference_m + np.clip(
+            payout_targets_m - self._reference_m, -step, step
+        )
+        rod_speed = np.clip(
+            screw_speed_rad_per_s / self.params.screw.motor.gear_ratio,
+            -self._rod_speed_cap_rad_per_s,
+            self._rod_speed_cap_rad_per_s,
+        )
+        self._rod_target = float(
+            np.clip(self._rod_target + period_s * rod_speed, 0.0, self._screw.rod_angle_max_rad)
+        )
+        turns = np.concatenate(
+            [
+                (self.initial_payouts_m - self._reference_m) / self._spool_m,
+                [self._rod_target - self._rod0],
+            ]
+        )
+        self._targets_qc = np.round(self.home_qc + turns * self._qc_per_rad)
+
+    def _check_commands(
+        self, payout_targets_m: np.ndarray, screw_speed_rad_per_s: float
+    ) -> tuple[int | None, str] | None:
+        """A command the interface refuses: not finite, or a pay-out outside the window."""
+        targets = np.asarray(payout_targets_m, dtype=float)
+        if not (np.isfinite(targets).all() and np.isfinite(screw_speed_rad_per_s)):
+            return None, "a commanded pay-out or screw speed is not a finite number"
+        limit = self.params.hardware.payout_limit_m
+        beyond = np.flatnonzero(np.abs(targets - self.initial_payouts_m) > limit)
+        if beyond.size:
+            k = int(beyond[0])
+            with np.errstate(over="ignore"):  # 1e308 m shows as inf mm
+                offset = (targets[k] - self.initial_payouts_m[k]) * M_TO_MM
+            return k, (
+                f"commanded pay-out {offset:+.6g} mm from the start-up pose, beyond"
+                f" hardware.payout_limit_m = {limit * M_TO_MM:g} mm: refused"
+            )
+        return None
 
     def _check(self, measured: Measurement, *, lateness_s: float) -> tuple[int | None, str] | None:
         """The first fault this cycle sees, as (driver index or None for the bus, reason)."""
@@ -301,6 +380,9 @@ class HardwareInterface:
                     f"no feedback for {age * 1000:.0f} ms"
                     f" (hardware.feedback_timeout_s = {timeout * 1000:g} ms)"
                 )
+        found = self._check_motion()
+        if found is not None:
+            return found
         for index, current in enumerate(measured.currents_A):
             if abs(current) > hardware.current_fault_A:
                 return index, (
@@ -320,18 +402,61 @@ class HardwareInterface:
                 self._cables,
                 f"rod angle {rod:.1f} rad outside the screw's range [0, {rod_max:.1f}] rad",
             )
+        if self.armed:
+            errors = np.abs(self._reference_m - measured.payouts_m)
+            worst = int(np.argmax(errors))
+            if errors[worst] > hardware.following_error_m:
+                return worst, (
+                    f"following error {errors[worst] * M_TO_MM:.1f} mm between the pay-out"
+                    f" reference and the measured pay-out, beyond hardware.following_error_m ="
+                    f" {hardware.following_error_m * M_TO_MM:g} mm"
+                )
         if lateness_s > hardware.deadline_s:
             return None, (
                 f"the control cycle ran {lateness_s * 1000:.1f} ms late"
                 f" (hardware.deadline_s = {hardware.deadline_s * 1000:g} ms)"
             )
+        if self._supervisor is not None and not self._supervisor.alive():
+            return None, "the supervisor process has exited: nothing would stop a crashed host"
+        return None
+
+    def _check_motion(self) -> tuple[int, str] | None:
+        """Each driver's motion since the last cycle against its speed cap, and feedback
+        that repeats byte for byte while the driver is commanded to move."""
+        period = self.params.hardware.feedback_period_ms / 1000.0
+        found = None
+        for index, feedback in enumerate(self.host.feedback):
+            before = self._checked[index]
+            if feedback is None or before is None or feedback is before:
+                continue
+            moved = abs(feedback.position_qc - before.position_qc)
+            span = feedback.received_s - before.received_s + 2.0 * period
+            allowed = _SPEED_MARGIN * self._speed_caps_qc_per_s[index] * span
+            if found is None and moved > allowed + _PLAUSIBLE_MARGIN_QC:
+                found = index, (
+                    f"position jumped {moved} qc between feedback frames, more than its speed"
+                    f" cap allows ({allowed + _PLAUSIBLE_MARGIN_QC:.0f} qc): an encoder jump or"
+                    " a driver that restarted"
+                )
+            self._checked[index] = feedback
+        if found is not None or self._targets_qc is None:
+            return found
+        frames = self.params.hardware.stale_feedback_frames
+        for index, feedback in enumerate(self.host.feedback):
+            away = abs(self._targets_qc[index] - feedback.position_qc)
+            if self.host.repeats[index] >= frames and away > self._move_threshold_qc[index]:
+                return index, (
+                    f"{self.host.repeats[index] + 1} identical feedback frames in a row while"
+                    f" commanded {away:.0f} qc away: stale or replayed feedback"
+                )
         return None
 
     def _latch(self, driver: int | None, reason: str) -> None:
         where = "" if driver is None else f"{self._names([driver])}: "
         self.fault = Fault(time_s=self._clock(), driver=driver, reason=f"{where}{reason}")
         self.armed = False
-        self._stop()
+        with shielded():
+            self._stop()
 
     def _stop(self) -> None:
         """Holds and resets the drivers; a stop that sent every frame is not repeated."""
@@ -339,7 +464,8 @@ class HardwareInterface:
         self.host.stop(current_limits_mA=self._current_limits_mA)
         self._stopped = len(self.host.faults) == failures
         if self._frame_log is not None:
-            self._frame_log.flush()
+            with contextlib.suppress(OSError):  # a full disk must not skip the rest
+                self._frame_log.flush()
 
     # -- names and logs -------------------------------------------------------------------
 
@@ -387,19 +513,11 @@ class HardwareInterface:
         self._state_log.write(row)
 
 
-@contextlib.contextmanager
-def _signals_blocked() -> Iterator[None]:
-    """SIGINT and SIGTERM held back (delivered afterwards) inside the block, where the
-    platform allows it."""
-    if not hasattr(signal, "pthread_sigmask"):
-        yield
-        return
-    held = {signal.SIGINT, signal.SIGTERM}
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+def hold_current_limits_mA(params: Params) -> list[int]:
+    """The current cap of every driver's frames, holds included [mA]."""
+    return [round(params.station.drive_current_limit_A * A_TO_MA)] * (
+        3 * params.chain.num_segments + 1
+    )
 
 
 def driver_gear_ratios(params: Params) -> list[float]:
@@ -414,54 +532,87 @@ def rmds_addresses(params: Params) -> list[Address]:
     return [Address(group=a.group, number=a.number) for a in driver_addresses(params)]
 
 
-def open_hardware(params: Params, *, log_dir: Path | None = None) -> HardwareInterface:
+def open_hardware(params: Params, *, log: LogFolder | None = None) -> HardwareInterface:
     """The hardware ``params.hardware.bus`` names, connected (start-up done), disarmed.
 
-    ``!CanDriver``: the bus python-can opens with that interface, channel and bit rate.
+    ``!CanDriver``: the bus python-can opens with that interface, channel and bit rate,
+    with the supervisor process watching this one (``hardware.supervisor``; not on the
+    in-process ``virtual`` interface, which no other process can share).
     ``!SimulatedDrivers``: simulated drivers (``SimulatedRmds``, the cable drives' and
     the screw's models at the station's gains, holding the pre-tension) on a virtual bus.
-    With ``log_dir``, every frame goes to ``log_dir/frames.asc`` and the state of every
-    control cycle to ``log_dir/state.csv``.
+    With ``log`` (opened first, so that a bad folder fails before any frame), every frame
+    goes to ``frames.asc`` and the state of every control cycle to ``state.csv`` in it.
+    Whatever this opened is closed again when it fails.
     """
     addresses = rmds_addresses(params)
     bus_config = params.hardware.bus
-    simulator = None
-    if isinstance(bus_config, CanDriver):
-        try:
-            bus = can.Bus(
-                interface=bus_config.interface,
-                channel=bus_config.channel,
-                bitrate=bus_config.bitrate,
+    with contextlib.ExitStack() as opened:
+        simulator = supervisor = None
+        if isinstance(bus_config, CanDriver):
+            bus = _open_bus(bus_config)
+            opened.callback(bus.shutdown)
+            if params.hardware.supervisor and bus_config.interface != "virtual":
+                supervisor = _start_supervisor(params, addresses)
+                opened.callback(supervisor.kill)
+        else:
+            channel = bus_config.channel or f"vdscsm-{uuid.uuid4().hex}"
+            simulator = simulated_drivers(
+                params, addresses=addresses, channel=channel, reset_time_s=bus_config.reset_time_s
             )
-        except (can.CanError, OSError, ValueError, ImportError) as error:
-            raise HardwareError(
-                f"cannot open the CAN bus hardware.bus = !CanDriver {{interface:"
-                f" {bus_config.interface}, channel: {bus_config.channel}, bitrate:"
-                f" {bus_config.bitrate}}}: {error} (use --dry-run for the simulated drivers)"
-            ) from error
-    else:
-        channel = bus_config.channel or f"vdscsm-{uuid.uuid4().hex}"
-        simulator = simulated_drivers(
-            params, addresses=addresses, channel=channel, reset_time_s=bus_config.reset_time_s
-        ).start()
-        bus = can.Bus(interface="virtual", channel=channel)
-    frame_log = state_log = None
-    if log_dir is not None:
-        log_dir.mkdir(parents=True, exist_ok=True)
-        frame_log, state_log = FrameLog(log_dir / "frames.asc"), log_dir / "state.csv"
-    interface = HardwareInterface(
-        params=params,
-        host=RmdsHost(bus=bus, addresses=addresses, on_frame=frame_log),
-        simulator=simulator,
-        frame_log=frame_log,
-        state_log_path=state_log,
-    )
+            opened.callback(simulator.close)
+            simulator.start()
+            bus = can.Bus(interface="virtual", channel=channel)
+            opened.callback(bus.shutdown)
+        frame_log = state_log = None
+        if log is not None:
+            frame_log = FrameLog(log.path / "frames.asc", run_id=log.run_id)
+            opened.callback(frame_log.close)
+            state_log = log.path / "state.csv"
+        interface = HardwareInterface(
+            params=params,
+            host=RmdsHost(bus=bus, addresses=addresses, on_frame=frame_log),
+            simulator=simulator,
+            frame_log=frame_log,
+            state_log_path=state_log,
+            run_id="" if log is None else log.run_id,
+            supervisor=supervisor,
+        )
+        opened.pop_all()  # from here on, the interface closes them
     try:
         interface.connect()
     except BaseException:
         interface.close()
         raise
     return interface
+
+
+def _open_bus(config: CanDriver) -> can.BusABC:
+    try:
+        return can.Bus(interface=config.interface, channel=config.channel, bitrate=config.bitrate)
+    except Exception as error:
+        raise HardwareError(
+            f"cannot open the CAN bus hardware.bus = !CanDriver {{interface:"
+            f" {config.interface}, channel: {config.channel}, bitrate:"
+            f" {config.bitrate}}}: {error} (use --dry-run for the simulated drivers)"
+        ) from error
+
+
+def _start_supervisor(params: Params, addresses: list[Address]) -> Supervisor:
+    config = params.hardware.bus
+    try:
+        return Supervisor.start(
+            interface=config.interface,
+            channel=config.channel,
+            bitrate=config.bitrate,
+            addresses=addresses,
+            current_limits_mA=hold_current_limits_mA(params),
+            feedback_period_s=params.hardware.feedback_period_ms / 1000.0,
+        )
+    except (OSError, RuntimeError) as error:
+        raise HardwareError(
+            f"{error} (hardware.supervisor: false runs without it, and then kill -9 leaves"
+            " the motors powered)"
+        ) from error
 
 
 def simulated_drivers(

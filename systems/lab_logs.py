@@ -1,16 +1,25 @@
-"""The logs of a lab run: every CAN frame (``FrameLog``) and the hardware state every
-control cycle (``StateLog``), both flushed as they go so that they stay readable after a
-crash or Ctrl-C; ``replay`` decodes a frame log back into what the drivers did.
+"""The logs of a lab run: its folder (``LogFolder``: locked for the run, every file named
+by the run's id), every CAN frame (``FrameLog``) and the hardware state every control
+cycle (``StateLog``), both flushed as they go (the frame log from the very first frame of
+the start-up) so that they stay readable after a crash, kill -9 or Ctrl-C; ``replay``
+decodes a frame log back into what the drivers did.
 
 The frame log is Vector's ASC text format (python-can's ``ASCWriter``), which CANalyzer,
-SavvyCAN and python-can read; ``replay`` reads any format python-can reads (ASC, BLF, TRC,
-...), so a log recorded with another tool decodes as well.
+SavvyCAN and python-can read, with the run id in a comment line of its header; ``replay``
+reads any format python-can reads (ASC, BLF, TRC, ...), so a log recorded with another
+tool decodes as well.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import datetime
+import fcntl
+import json
+import os
 import struct
+import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,20 +27,95 @@ from pathlib import Path
 import can
 
 from systems.rmds_protocol import ERROR_NAMES, Address, FrameError, Function, decode
+from vdscsm_drake.atomic import write_text_atomic
 from vdscsm_drake.errors import InputError
+
+# The files of one run, in the order it writes them; ``run.json`` names the run.
+RUN_FILES = ("run.json", "frames.asc", "state.csv", "station.csv", "summary.json")
+
+
+class LogFolder:
+    """A run's log folder: created, locked against a second run (``flock`` on ``.lock``,
+    released when the process ends, however it ends), the files of an earlier run moved
+    aside into ``superseded-<its run id>/``, and ``run.json`` written with this run's id.
+
+    Raises InputError (before any hardware is touched) for a path that is not a folder,
+    cannot be created or written, or is locked by another run.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.run_id = uuid.uuid4().hex[:12]
+        self.superseded: Path | None = None  # where an earlier run's files were moved
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+            self._lock = os.open(path / ".lock", os.O_RDWR | os.O_CREAT, 0o666)
+        except FileExistsError:
+            raise InputError(f"log folder {path}: exists and is not a folder") from None
+        except OSError as error:
+            raise InputError(f"log folder {path}: {error.strerror}") from None
+        try:
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            owner = os.pread(self._lock, 64, 0).decode(errors="replace").strip() or "?"
+            os.close(self._lock)
+            raise InputError(
+                f"log folder {path}: another run (pid {owner}) is writing into it;"
+                " choose another folder"
+            ) from None
+        os.ftruncate(self._lock, 0)
+        os.pwrite(self._lock, f"{os.getpid()}\n".encode(), 0)
+        self._move_aside_earlier_run()
+        started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+        run = {"run_id": self.run_id, "started_utc": started, "pid": os.getpid()}
+        write_text_atomic(path / "run.json", json.dumps(run, indent=2) + "\n")
+
+    def _move_aside_earlier_run(self) -> None:
+        earlier = [name for name in RUN_FILES if (self.path / name).exists()]
+        if not earlier:
+            return
+        try:
+            old_id = str(json.loads((self.path / "run.json").read_text())["run_id"])
+        except (OSError, ValueError, KeyError, TypeError):
+            old_id = "unnamed"
+        folder = self.path / f"superseded-{old_id}"
+        suffix = 1
+        while folder.exists():
+            suffix += 1
+            folder = self.path / f"superseded-{old_id}-{suffix}"
+        folder.mkdir()
+        for name in earlier:
+            (self.path / name).rename(folder / name)
+        self.superseded = folder
+
+    def close(self) -> None:
+        """Releases the lock (the ``.lock`` file stays: removing it would race)."""
+        with contextlib.suppress(OSError):
+            os.close(self._lock)
+
+    def __enter__(self) -> LogFolder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 class FrameLog:
-    """Every frame given to it, into an ASC file (a frame-log callback for ``RmdsHost``)."""
+    """Every frame given to it, into an ASC file (a frame-log callback for ``RmdsHost``),
+    flushed after every frame."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, *, run_id: str = "") -> None:
         if path.suffix.lower() != ".asc":
             raise InputError(f"frame log {path}: only .asc is written (it can be flushed)")
         self.path = path
         self._writer = can.ASCWriter(str(path))
+        if run_id:
+            self._writer.file.write(f"// vdscsm run_id {run_id}\n")
+        self.flush()
 
     def __call__(self, message: can.Message) -> None:
         self._writer.on_message_received(message)
+        self._writer.file.flush()
 
     def flush(self) -> None:
         self._writer.file.flush()
@@ -41,17 +125,19 @@ class FrameLog:
 
 
 class StateLog:
-    """One CSV row per control cycle, flushed after every row."""
+    """One CSV row per control cycle, flushed after every row; with ``run_id``, its first
+    column names the run."""
 
-    def __init__(self, path: Path, *, columns: Sequence[str]) -> None:
+    def __init__(self, path: Path, *, columns: Sequence[str], run_id: str = "") -> None:
         self.path = path
+        self._prefix = [run_id] if run_id else []
         self._file = path.open("w", newline="", encoding="utf-8")
         self._writer = csv.writer(self._file)
-        self._writer.writerow(columns)
+        self._writer.writerow((["run_id"] if run_id else []) + list(columns))
         self._file.flush()
 
     def write(self, row: Sequence[object]) -> None:
-        self._writer.writerow(row)
+        self._writer.writerow(self._prefix + list(row))
         self._file.flush()
 
     def close(self) -> None:

@@ -10,11 +10,16 @@ the rest of the software numbers them) and knows nothing about the arm:
   cap and an absolute target in every frame, so a lost frame never leaves a driver with
   an open-ended command);
 - ``poll``: drains the received frames into a feedback cache (the latest 0xB frame of
-  every driver with the host's monotonic time it arrived), and turns CAN error frames,
-  0xD error frames and corrupt frames from one of its drivers into ``faults``. Frames
+  every driver with the host's monotonic time it arrived, and how many frames in a row
+  were byte-identical, ``repeats``), and turns CAN error frames, 0xD error frames,
+  corrupt frames from one of its drivers and command frames to one of its drivers that
+  this host did not send (another host on the bus) into ``faults``. Its own frames, where
+  an interface echoes them, are told apart by their bytes for ``_ECHO_WINDOW_S``. Frames
   that are not RMDS frames of its drivers (other devices, garbage) are counted in
   ``foreign_frames`` and otherwise ignored;
-- ``stop``: every driver held where it last reported (velocity cap 0), then reset.
+- ``stop``: every driver held where it last reported (velocity cap 0), then reset; then,
+  for ``_CONFIRM_PERIODS`` feedback periods, a driver that still sends feedback after its
+  reset (one that reappeared in a mode) is reset again, up to ``_RESET_ROUNDS`` times.
 
 Frames to one driver are kept at least ``MIN_COMMAND_INTERVAL_S`` apart (the manual's
 1 ms), by waiting when needed. ``on_frame`` sees every frame sent and received, for the
@@ -24,6 +29,7 @@ CAN log. Deciding what a fault means (latching, stopping) is the caller's job
 
 from __future__ import annotations
 
+import collections
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -44,6 +50,16 @@ from vdscsm_drake.errors import InputError
 
 # A frame the bus refused is sent once more after this wait [s] (a full transmit queue).
 _RETRY_WAIT_S = 0.001
+# A received frame equal to one this host sent this recently is its own echo [s].
+_ECHO_WINDOW_S = 0.1
+# The stop watches this many feedback periods for drivers that still report, and resets
+# those again, at most this many more times.
+_CONFIRM_PERIODS = 3
+_RESET_ROUNDS = 2
+# What the drivers send; any other function on a driver's ID is a command to it.
+_DRIVER_FUNCTIONS = frozenset(
+    {Function.FEEDBACK, Function.MISC_FEEDBACK, Function.ERROR, Function.ONLINE_CHECK}
+)
 
 
 @dataclass(frozen=True)
@@ -90,13 +106,25 @@ class RmdsHost:
         self._clock, self._sleep = clock, sleep
         self._last_sent = [-1.0] * len(self.addresses)
         self.feedback: list[Feedback | None] = [None] * len(self.addresses)
+        # Consecutive byte-identical feedback frames of each driver (0: the latest differs).
+        self.repeats = [0] * len(self.addresses)
+        self._last_data: list[bytes | None] = [None] * len(self.addresses)
         self.faults: list[Fault] = []
         self.foreign_frames = 0
         self._echoed: set[int] = set()
+        self._sent: collections.deque[tuple[float, int, bytes]] = collections.deque()
+        # The drivers' feedback period [s], set by ``start``; 0: unknown (the stop then
+        # does not watch for drivers that still report).
+        self.feedback_period_s = 0.0
+        # Bus time of the last reset frame sent to each driver (frames' timestamps), and
+        # the drivers whose feedback was sent half a feedback period or more after it.
+        self._reset_at: list[float | None] = [None] * len(self.addresses)
+        self._reporting_after_reset: set[int] = set()
 
     def start(self, *, feedback_period_ms: int, wait_s: float) -> None:
         """Reset, wait, select current-velocity-position mode, wait, configure the feedback
         period (the 0xC frame off), driver by driver as the manual orders it."""
+        self.feedback_period_s = feedback_period_ms / 1000.0
         self._send_all(Function.RESET)
         self._sleep(wait_s)
         self._send_all(Function.MODE_SELECT, mode=int(Mode.CURRENT_VELOCITY_POSITION))
@@ -138,8 +166,10 @@ class RmdsHost:
 
     def stop(self, *, current_limits_mA: Sequence[int]) -> None:
         """Holds every driver that has reported where it last was (velocity cap 0), then
-        resets every driver. Every frame is tried (once more after a refusal), so one
-        failing send never skips the others; a frame the bus refuses twice is a fault."""
+        resets every driver, and resets again a driver that still reports after that (see
+        the module docstring). Every frame is tried (once more after a refusal), whatever
+        the bus raises, so one failing send never skips the others; a frame the bus
+        refuses twice is a fault."""
         for index, feedback in enumerate(self.feedback):
             if feedback is not None:
                 self._send_or_record(
@@ -149,17 +179,44 @@ class RmdsHost:
                     velocity_limit_rpm=0,
                     position_qc=feedback.position_qc,
                 )
-        for index in range(len(self.addresses)):
-            self._send_or_record(index, Function.RESET)
+        resetting = list(range(len(self.addresses)))
+        for _ in range(1 + _RESET_ROUNDS):
+            for index in resetting:
+                self._send_or_record(index, Function.RESET)
+            if self.feedback_period_s <= 0.0:
+                return
+            self._reporting_after_reset.clear()
+            end = self._clock() + _CONFIRM_PERIODS * self.feedback_period_s
+            while self._clock() < end:
+                self._poll_quietly(timeout_s=min(0.005, max(end - self._clock(), 0.0)))
+            resetting = sorted(self._reporting_after_reset)
+            if not resetting:
+                return
+        names = ", ".join(str(self.addresses[k]) for k in resetting)
+        self.faults.append(
+            Fault(
+                time_s=self._clock(),
+                driver=resetting[0],
+                reason=f"still reporting after {1 + _RESET_ROUNDS} resets: {names}",
+            )
+        )
+
+    def _poll_quietly(self, *, timeout_s: float) -> None:
+        """``poll``, with a failing bus recorded as a fault instead of raised."""
+        try:
+            self.poll(timeout_s=timeout_s)
+        except Exception as error:
+            self.faults.append(Fault(time_s=self._clock(), driver=None, reason=f"bus: {error}"))
+            self._sleep(timeout_s)
 
     def _send_or_record(self, index: int, function: Function, **fields: int) -> None:
         for attempt in range(2):
             try:
                 self._send(index, function, **fields)
                 return
-            except can.CanError as error:
+            except Exception as error:  # any exception: the other frames are still sent
                 if attempt == 1:
-                    reason = f"bus: {function.name} not sent: {error}"
+                    reason = f"bus: {function.name} not sent: {type(error).__name__}: {error}"
                     self.faults.append(Fault(time_s=self._clock(), driver=index, reason=reason))
                 else:
                     self._sleep(_RETRY_WAIT_S)
@@ -187,23 +244,51 @@ class RmdsHost:
         if message.is_extended_id or message.is_remote_frame or index is None:
             self.foreign_frames += 1
             return
+        data = bytes(message.data)
         try:
-            frame = decode(can_id, bytes(message.data))
+            frame = decode(can_id, data)
         except FrameError as error:
             self.faults.append(Fault(time_s=now, driver=index, reason=f"corrupt frame: {error}"))
             return
-        if frame.function is Function.FEEDBACK:
+        function = frame.function
+        if function is Function.FEEDBACK:
             self.feedback[index] = Feedback(**dict(frame.fields), received_s=now)
-        elif frame.function is Function.ERROR:
+            self.repeats[index] = self.repeats[index] + 1 if data == self._last_data[index] else 0
+            self._last_data[index] = data
+            reset_at = self._reset_at[index]
+            if reset_at is not None and message.timestamp > reset_at + self.feedback_period_s / 2:
+                self._reporting_after_reset.add(index)
+        elif function is Function.ERROR:
             code = frame.value("error")
             name = ERROR_NAMES.get(code, "unknown error")
             self.faults.append(
                 Fault(time_s=now, driver=index, reason=f"driver error 0x{code:02X} ({name})")
             )
-        elif frame.function is Function.ONLINE_CHECK:
+        elif function is Function.ONLINE_CHECK:
             self._echoed.add(index)
-        else:  # a command to this driver from another host, or misc feedback: not ours
+        elif function not in _DRIVER_FUNCTIONS and not self._own_echo(can_id, data, now):
+            self.faults.append(
+                Fault(
+                    time_s=now,
+                    driver=index,
+                    reason=f"another host on the bus: a {function.name} frame to this driver"
+                    " that this host did not send",
+                )
+            )
+        else:  # misc feedback: not used
             self.foreign_frames += 1
+
+    def _own_echo(self, can_id: int, data: bytes, now: float) -> bool:
+        """Whether (ID, data) is a frame this host sent within ``_ECHO_WINDOW_S`` (and
+        forgets it: an echo comes once)."""
+        sent = self._sent
+        while sent and sent[0][0] < now - _ECHO_WINDOW_S:
+            sent.popleft()
+        for entry in sent:
+            if entry[1] == can_id and entry[2] == data:
+                sent.remove(entry)
+                return True
+        return False
 
     def _send_all(self, function: Function, **fields: int) -> None:
         for index in range(len(self.addresses)):
@@ -222,6 +307,11 @@ class RmdsHost:
             is_rx=False,
         )
         self.bus.send(message)
-        self._last_sent[index] = self._clock()
+        now = self._last_sent[index] = self._clock()
+        self._sent.append((now, can_id, data))
+        if len(self._sent) > 4 * len(self.addresses):
+            self._sent.popleft()
+        if function is Function.RESET:
+            self._reset_at[index] = message.timestamp
         if self._on_frame is not None:
             self._on_frame(message)

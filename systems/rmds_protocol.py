@@ -8,6 +8,12 @@ InputError naming the field, never a silent wrap. ``decode`` turns any (ID, data
 into the frame it encodes, and refuses frames that are not RMDS frames with a
 ``FrameError`` (a garbage frame on the bus is reported, never a crash).
 
+Padding: ``encode`` always pads with 0x55, byte-exact. ``decode`` checks the ID, the
+length and every field's range, but not the padding bytes: the manual documents 0x55 for
+unused bytes without saying that the drivers check it, a driver's fields carry all that a
+frame means, and CAN's CRC already protects every bit on the wire. Refusing other padding
+would turn a harmless firmware difference into a fault that stops every run.
+
 Units at this edge are the driver's: pwm (+-5000), mA, rpm (motor shaft), quadrature
 counts (qc) and ms.
 """
@@ -68,6 +74,10 @@ class Address:
     number: int  # 0-15, 0 = every driver of the group
 
     def __post_init__(self) -> None:
+        for name in ("group", "number"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool):
+                raise TypeError(f"Address.{name} must be an int, got {value!r}")
         check_in_range("group", self.group, low=0, high=7)
         check_in_range("number", self.number, low=0, high=15, hint="0 broadcasts to the group")
 

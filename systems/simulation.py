@@ -45,8 +45,9 @@ class Log:
     motor_currents_A: np.ndarray  # (K, 3m + 1), the screw motor's last
     end_position_m: np.ndarray  # (K, 3)
 
-    def write_csv(self, path: Path) -> Path:
-        """Every sample as one CSV row (SI, unit-suffixed columns), written atomically."""
+    def write_csv(self, path: Path, *, run_id: str = "") -> Path:
+        """Every sample as one CSV row (SI, unit-suffixed columns), written atomically;
+        with ``run_id``, a first column names the lab run."""
         n = self.joint_state.shape[1] // 2
         header = (
             ["time_s", "radius_m"]
@@ -68,8 +69,18 @@ class Log:
                 self.end_position_m,
             ]
         )
+        if run_id:
+            header = ["run_id", *header]
+            table = np.column_stack([np.full(len(table), run_id, dtype=object), table])
         with atomic_path(path) as temporary:
-            np.savetxt(temporary, table, delimiter=",", header=",".join(header), comments="")
+            np.savetxt(
+                temporary,
+                table,
+                delimiter=",",
+                header=",".join(header),
+                comments="",
+                fmt=(["%s"] if run_id else []) + ["%.18e"] * (len(header) - bool(run_id)),
+            )
         return path
 
 

@@ -117,88 +117,6 @@ def test_nothing_moves_until_armed(rig) -> None:
         interface.close()
 
 
-def _inject_feedback(name, value):
-    def inject(rig):
-        setattr(rig.simulator.faults[2], name, value)
-
-    return inject
-
-
-def _inject_offset(driver, counts):
-    def inject(rig):
-        rig.simulator.faults[driver].position_offset_qc = counts
-
-    return inject
-
-
-def _raise_stall(rig):
-    rig.simulator.raise_error(3)
-
-
-def _send_error_frame(rig):
-    rig.observer.send(can.Message(is_error_frame=True, is_extended_id=False))
-
-
-WATCHDOG_S = 0.1
-# What the module docstring of systems.hardware promises, and what the test allows on top
-# for a busy machine's scheduling.
-WATCHDOG_BOUND_S = WATCHDOG_S + 0.01 + 0.01
-FRAME_BOUND_S = 0.01 + 0.01
-SLACK_S = 0.05
-FAULTS = {
-    "feedback stopped": (_inject_feedback("stopped", True), WATCHDOG_BOUND_S, "no feedback"),
-    "feedback dropped": (_inject_feedback("drop_next", 30), WATCHDOG_BOUND_S, "no feedback"),
-    "feedback delayed": (_inject_feedback("delay_s", 0.3), WATCHDOG_BOUND_S, "no feedback"),
-    "corrupt feedback": (_inject_feedback("corrupt", True), FRAME_BOUND_S, "corrupt frame"),
-    "stall error": (_raise_stall, FRAME_BOUND_S, "0x01 (stall protection)"),
-    "CAN error frame": (_send_error_frame, FRAME_BOUND_S, "CAN error frame"),
-    "pay-out jump": (_inject_offset(0, 10**6), FRAME_BOUND_S, "beyond hardware.payout_limit_m"),
-    "screw jump": (_inject_offset(6, -(10**8)), FRAME_BOUND_S, "outside the screw's range"),
-}
-
-
-@simulated_only
-@pytest.mark.parametrize("kind", list(FAULTS))
-def test_every_injected_fault_latches_in_bounded_time_and_stops_motion(kind, rig) -> None:
-    inject, bound_s, reason = FAULTS[kind]
-    params = rig_params(f"hardware: {{feedback_timeout_s: {WATCHDOG_S}}}")
-    interface = rig.interface(params)
-    try:
-        interface.arm()
-        run_cycles(interface, duration_s=0.1)
-        assert interface.fault is None
-        injected = time.monotonic()
-        inject(rig)
-        while interface.fault is None and time.monotonic() < injected + 1.0:
-            run_cycles(interface, duration_s=0.001)
-        latched_wall = time.time()
-        assert interface.fault is not None and reason in interface.fault.reason
-        latency = interface.fault.time_s - injected  # the interface's monotonic clock
-        assert latency <= bound_s + SLACK_S
-        assert not interface.armed
-        time.sleep(0.02)  # the drivers' thread handles the stop's frames
-        commands_at_stop = list(rig.simulator.motion_commands)
-        run_cycles(interface, duration_s=0.2)
-        host = [(t, f) for t, f in rig.observed() if f.function in HOST_FUNCTIONS]
-        first_hold = next(
-            i
-            for i, (_, f) in enumerate(host)
-            if f.function is Function.CURRENT_VELOCITY_POSITION
-            and f.value("velocity_limit_rpm") == 0
-        )
-        stop = [f for _, f in host[first_hold:]]
-        holds = [f for f in stop if f.function is Function.CURRENT_VELOCITY_POSITION]
-        resets = [f for f in stop if f.function is Function.RESET]
-        assert all(f.value("velocity_limit_rpm") == 0 for f in holds)
-        assert len(holds) == len(resets) == len(rig.addresses) == len(stop) // 2
-        assert all(t <= latched_wall for t, _ in host)  # nothing after the latch
-        assert rig.simulator.motion_commands == commands_at_stop
-        with pytest.raises(HardwareError, match="fault is latched"):
-            interface.arm()
-    finally:
-        interface.close()
-
-
 def test_a_late_control_cycle_is_a_fault(rig) -> None:
     interface = rig.interface()
     try:
@@ -226,7 +144,7 @@ def test_a_bus_that_fails_to_send_is_a_fault_not_a_crash(rig, monkeypatch) -> No
 
         monkeypatch.setattr(interface.host.bus, "send", fail)
         run_cycles(interface, duration_s=0.02)
-        assert "bus: sending failed: Transmit buffer full" in interface.fault.reason
+        assert "bus: sending failed: CanOperationError: Transmit buffer full" in interface.fault.reason
         assert not interface.armed
         assert any("Transmit buffer full" in f.reason for f in interface.host.faults)
     finally:

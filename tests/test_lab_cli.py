@@ -52,11 +52,11 @@ def test_dry_run_writes_logs_that_replay_into_the_same_positions(capsys, tmp_pat
     for name, driver in zip(names, decoded.drivers.values(), strict=True):
         assert driver.resets == 2 and driver.holds == 1  # start-up; stop at the end
         assert driver.motion_commands == pytest.approx(100, abs=5)
-        # The last feedback logged in the state is the last one in the frame log (or the
-        # one before it: the stop's own feedback may arrive after the last cycle).
+        # The last feedback logged in the state is among the last in the frame log (the
+        # stop drains the feedback that arrives until the resets take effect).
         last_state = int(rows[-1][f"{name}_position_qc"])
         positions = [r.position_qc for r in decoded.feedback if r.address == driver.address]
-        assert last_state in positions[-3:]
+        assert last_state in positions[-8:]
     code, out, _ = run(capsys, "replay", str(tmp_path / "frames.asc"), "--json")
     assert code == 0 and out["drivers"]["0:7"]["resets"] == 2
 
@@ -85,11 +85,11 @@ def test_without_arming_the_prototype_is_started_checked_and_left_still(capsys, 
 
 
 def test_an_overload_latches_a_fault_and_exits_1(capsys, tmp_path) -> None:
-    """8 kg pulls the cables off the spools at the current cap: the pay-out limit trips."""
+    """8 kg pulls the cables off the spools at the current cap: the following error trips."""
     overload = ["--set", "lab={steps: [{duration_s: 3, payload_kg: [8.0]}, {duration_s: 1}]}"]
     code, data, _ = run(capsys, "lab", "--log", str(tmp_path), "--json", *FAST, *overload)
     assert code == 1
-    assert "beyond hardware.payout_limit_m = 100 mm" in data["fault"]
+    assert "beyond hardware.following_error_m = 5 mm" in data["fault"]
     (step,) = data["steps"]
     assert not step["completed"] and step["time_s"] < 3.0
     assert step["dry_run_equilibrium"]["converged"]

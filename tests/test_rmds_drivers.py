@@ -213,8 +213,10 @@ def test_garbage_on_the_drivers_own_ids_crashes_neither_side(rig) -> None:
         host.poll()
         assert rig.simulator.running
         assert rig.simulator.ignored_frames > 0
-        assert all("corrupt frame" in f.reason or "driver error" in f.reason for f in host.faults)
+        expected = ("corrupt frame", "driver error", "another host on the bus")
+        assert all(any(e in f.reason for e in expected) for f in host.faults)
         assert any("corrupt frame" in f.reason for f in host.faults)
+        assert any("another host on the bus" in f.reason for f in host.faults)
     finally:
         garbage.shutdown()
         host.bus.shutdown()

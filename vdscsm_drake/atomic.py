@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from collections.abc import Iterator
@@ -24,8 +25,19 @@ def atomic_path(path: Path | str) -> Iterator[Path]:
 
     On an exception the temporary file is removed and ``path`` is left as it was. The file
     gets the usual permissions (0o666 less the umask), not mkstemp's private 0o600.
+
+    A symbolic link is followed: the file it points to is replaced, the link stays. A
+    target that exists and is not a regular file (``/dev/null``, a FIFO, a terminal) is
+    never replaced: the yielded path is the target itself, written in place (there is
+    nothing to make atomic). A folder is an IsADirectoryError naming ``path``.
     """
-    target = Path(path)
+    given = Path(path)
+    target = Path(os.path.realpath(given))
+    if target.is_dir():
+        raise IsADirectoryError(errno.EISDIR, "is a folder, not a file", str(given))
+    if target.exists() and not target.is_file():
+        yield target
+        return
     target.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(
         dir=target.parent, prefix=f".{target.name}.", suffix=".tmp"

@@ -259,6 +259,23 @@ class HardwareParams:
     # Coil current that is a fault [A], [station.drive_current_limit_A, 32.767]; the
     # drivers cap the current at station.drive_current_limit_A. Assumed: 2 A.
     current_fault_A: float = 2.0
+    # Fastest the host moves a cable's pay-out reference towards its target [m/s],
+    # (0, 0.1]: a step of the target is ramped at this speed, never sent at once.
+    # Assumed: 50 mm/s, about half the spool's speed at the motor's rated speed.
+    cable_speed_limit_m_per_s: float = 0.05
+    # Largest difference between a cable's pay-out reference and its measured pay-out
+    # [m], (0, 0.05]; beyond it is a fault (a motor that cannot follow, a slipped
+    # encoder). Assumed: 5 mm.
+    following_error_m: float = 0.005
+    # Byte-identical feedback frames in a row from a driver commanded away from where it
+    # reports, that are a fault (stale or replayed feedback) [-], [3, 100]. Assumed: 10,
+    # 100 ms at the default feedback period.
+    stale_feedback_frames: int = 10
+    # Start the supervisor process (``systems.supervisor``) that stops the drivers if the
+    # host dies without stopping them (SIGKILL, a crash). Only on a !CanDriver bus other
+    # than python-can's in-process ``virtual``; turn it off only for an interface that one
+    # process alone can open (a serial adapter), and then kill -9 leaves the motors powered.
+    supervisor: bool = True
 
 
 @dataclass
@@ -753,6 +770,26 @@ def validate_params(params: Params) -> None:
         high=32.767,
         unit="A",
         hint="from station.drive_current_limit_A up to the frames' 32767 mA",
+    )
+
+    check_in_range(
+        "hardware.cable_speed_limit_m_per_s",
+        hardware.cable_speed_limit_m_per_s,
+        low=0.0,
+        high=0.1,
+        unit="m/s",
+        low_open=True,
+    )
+    check_in_range(
+        "hardware.following_error_m",
+        hardware.following_error_m,
+        low=0.0,
+        high=0.05,
+        unit="m",
+        low_open=True,
+    )
+    check_in_range(
+        "hardware.stale_feedback_frames", hardware.stale_feedback_frames, low=3, high=100
     )
 
     for index, step in enumerate(params.lab.steps):

@@ -2,7 +2,9 @@
 
 Inputs and text output are in mm and deg (labelled); --json prints SI values under keys
 that carry their unit (radius_m, q_rad). Bad input prints one line and exits 2; an IK
-target that is not reached, or cable lengths that no pose produces, exit 1.
+target that is not reached, or cable lengths that no pose produces, exit 1. Ctrl-C,
+SIGTERM, SIGHUP and SIGQUIT end any command with one line and 128 + the signal number
+(130 for Ctrl-C), after its ``finally`` blocks (a lab run's stop of the drivers) ran.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from vdscsm_drake import __version__
 from vdscsm_drake.cli import demonstrations, lab, model, reproduce, simulation, statics
 from vdscsm_drake.cli.common import Parser, common_options, join_negative_lists
 from vdscsm_drake.errors import InputError
+from vdscsm_drake.interrupts import Interrupted, handled_signals
 from vdscsm_drake.memory import keep_freed_memory
 from vdscsm_drake.params import load_params, override_from_assignment
 
@@ -27,12 +30,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     keep_freed_memory()
     args_list = join_negative_lists(list(sys.argv[1:] if argv is None else argv))
     try:
-        args = build_parser().parse_args(args_list)
-        params = load_params(
-            scenario_file=args.scenario,
-            overrides=[override_from_assignment(item) for item in args.set],
-        )
-        return args.run(args, params)
+        with handled_signals():
+            args = build_parser().parse_args(args_list)
+            params = load_params(
+                scenario_file=args.scenario,
+                overrides=[override_from_assignment(item) for item in args.set],
+            )
+            return args.run(args, params)
     except InputError as error:
         print(f"vdscsm: error: {error}", file=sys.stderr)
         return 2
@@ -40,6 +44,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         where = f"{error.filename}: " if error.filename else ""
         print(f"vdscsm: error: {where}{error.strerror or error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as interrupt:
+        code = interrupt.exit_code if isinstance(interrupt, Interrupted) else 130
+        print(f"vdscsm: interrupted ({interrupt or 'SIGINT'})", file=sys.stderr)
+        return code
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -3,19 +3,20 @@
 ``lab`` opens ``hardware.bus`` (``--dry-run``: simulated drivers instead), runs the
 start-up and the online check, and, when armed (``--arm``; simulated drivers arm
 themselves), runs ``lab.steps``. The drivers are held and reset on every way out: the end
-of the run, a latched fault or a hardware error (exit 1), Ctrl-C (exit 130) or SIGTERM
-(exit 143).
+of the run, a latched fault or a hardware error (exit 1), Ctrl-C (exit 130), SIGTERM
+(143), SIGHUP (129) or SIGQUIT (131); for SIGKILL, the supervisor process
+(``systems.supervisor``). The log folder is checked and locked before any frame is sent.
 """
 
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from pathlib import Path
 
 from vdscsm_drake.cli.common import emit
 from vdscsm_drake.errors import HardwareError
+from vdscsm_drake.interrupts import Interrupted
 from vdscsm_drake.params import Params, SimulatedDrivers, lab_steps
 from vdscsm_drake.units import A_TO_MA, KG_TO_G, M_TO_MM
 
@@ -51,24 +52,19 @@ def _say(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
 
 
-class _Terminated(KeyboardInterrupt):
-    """SIGTERM, handled as Ctrl-C is."""
-
-
-def _terminate(signum: int, frame: object) -> None:
-    raise _Terminated
-
-
 def run_lab_command(args: argparse.Namespace, params: Params) -> int:
     from analysis.lab_runs import lab_summary, run_lab, write_lab_results
     from systems.hardware import open_hardware
+    from systems.lab_logs import LogFolder
 
     if args.dry_run and not isinstance(params.hardware.bus, SimulatedDrivers):
         params.hardware.bus = SimulatedDrivers()
-    previous = signal.signal(signal.SIGTERM, _terminate)
-    interface = None
+    log = interface = None
     try:
-        interface = open_hardware(params, log_dir=args.log)
+        log = None if args.log is None else LogFolder(args.log)
+        if log is not None and log.superseded is not None:
+            _say(f"the earlier run in {args.log} was moved to {log.superseded}")
+        interface = open_hardware(params, log=log)
         _say(f"{len(interface.host.addresses)} drivers online")
         if not (args.arm or isinstance(params.hardware.bus, SimulatedDrivers)):
             _say("disarmed: rerun with --arm to run the steps; the drivers are reset")
@@ -76,8 +72,8 @@ def run_lab_command(args: argparse.Namespace, params: Params) -> int:
         total = sum(step.duration_s for step in lab_steps(params))
         _say(f"armed: {len(lab_steps(params))} steps, {total:g} s")
         run = run_lab(params, interface=interface, report=_say)
-        if args.log is not None:
-            write_lab_results(run, folder=args.log)
+        if log is not None:
+            write_lab_results(run, folder=log.path, run_id=log.run_id)
         summary = lab_summary(run)
         lines = [
             "step  payload [g]  radius at the end [mm]  largest tension [N]"
@@ -97,12 +93,14 @@ def run_lab_command(args: argparse.Namespace, params: Params) -> int:
         print(f"vdscsm: hardware: {error}", file=sys.stderr)
         return 1
     except KeyboardInterrupt as interrupt:
-        _say("interrupted: holding and resetting the drivers")
-        return 143 if isinstance(interrupt, _Terminated) else 130
+        if interface is not None:
+            _say("interrupted: holding and resetting the drivers")
+        return interrupt.exit_code if isinstance(interrupt, Interrupted) else 130
     finally:
         if interface is not None:
-            interface.close()  # holds back Ctrl-C and SIGTERM while it stops the drivers
-        signal.signal(signal.SIGTERM, previous)
+            interface.close()  # shielded from further signals while it stops the drivers
+        if log is not None:
+            log.close()
 
 
 def run_replay(args: argparse.Namespace, params: Params) -> int:

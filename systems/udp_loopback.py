@@ -1,0 +1,81 @@
+"""``udp_loopback``: python-can's ``udp_multicast`` interface kept on this machine.
+
+A CAN bus between processes that needs no kernel module (``vcan`` is not available
+everywhere): every bus on the same multicast group (the channel, e.g. ``239.74.163.9``)
+and port sees every frame the others send, and its own. The sockets send and join the
+group on the loopback interface only, with a time-to-live of 0, so no frame leaves the
+machine. It is registered as a python-can interface by this package's entry points:
+
+    can.Bus(interface="udp_loopback", channel="239.74.163.9")
+
+or, in a scenario, ``hardware.bus: !CanDriver {interface: udp_loopback, channel: ...}``.
+It runs the host, the simulated drivers and the supervisor as separate processes (the
+signal tests). Needs ``msgpack``, as ``udp_multicast`` does.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import socket
+import struct
+from typing import Any
+
+import can
+from can.interfaces.udp_multicast.bus import GeneralPurposeUdpMulticastBus, UdpMulticastBus
+from can.interfaces.udp_multicast.utils import is_msgpack_installed
+from can.bus import CanProtocol
+
+DEFAULT_GROUP = "239.74.163.9"
+DEFAULT_PORT = 43114
+_LOOPBACK = socket.inet_aton("127.0.0.1")
+_SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+
+
+class _LoopbackGroup(GeneralPurposeUdpMulticastBus):
+    """An IPv4 multicast socket that sends and listens on the loopback interface only."""
+
+    def _create_socket(self, address_family: socket.AddressFamily) -> socket.socket:
+        if address_family != socket.AF_INET:
+            raise can.CanInitializationError("udp_loopback: the channel is an IPv4 group")
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, struct.pack("@I", 0))
+            sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, _LOOPBACK)
+            sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            if hasattr(socket, "SO_REUSEPORT"):
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+                self.timestamp_nanosecond = True
+            except OSError:
+                self.timestamp_nanosecond = False
+            sock.bind((self.group, self.port))
+            membership = socket.inet_aton(self.group) + _LOOPBACK
+            sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, membership)
+        except OSError as error:
+            sock.close()
+            raise can.CanInitializationError(f"udp_loopback: {error}") from error
+        return sock
+
+
+class UdpLoopbackBus(UdpMulticastBus):
+    """A classic-CAN bus on an IPv4 multicast ``channel`` and ``port``, on loopback only."""
+
+    def __init__(
+        self, channel: str = DEFAULT_GROUP, port: int = DEFAULT_PORT, **kwargs: Any
+    ) -> None:
+        is_msgpack_installed()
+        try:
+            multicast = ipaddress.IPv4Address(channel).is_multicast
+        except ValueError:
+            multicast = False
+        if not multicast:
+            raise can.CanInitializationError(
+                f"udp_loopback: channel {channel!r} is not an IPv4 multicast group"
+                " (224.0.0.0 to 239.255.255.255)"
+            )
+        kwargs.pop("bitrate", None)  # there is no bit rate on a socket
+        can.BusABC.__init__(self, channel, **kwargs)
+        self._multicast = _LoopbackGroup(channel, port, 0)
+        self._can_protocol = CanProtocol.CAN_20

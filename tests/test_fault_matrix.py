@@ -1,0 +1,358 @@
+"""The fault matrix of ``docs/safety.md`` on the virtual bus: every fault is latched (or
+the command refused) within its documented bound, nothing but hold and reset is sent after
+it, and every driver gets both."""
+
+import time
+
+import can
+import numpy as np
+import pytest
+
+from systems.rmds_protocol import Address, Function, encode_fields
+from tests.can_rig import rig_params, run_cycles, simulated_only
+from vdscsm_drake.errors import HardwareError
+
+HOST_FUNCTIONS = {Function.CURRENT_VELOCITY_POSITION, Function.RESET}
+WATCHDOG_S = 0.1
+CONTROL_S = 0.01
+FEEDBACK_S = 0.01
+# The bounds of docs/safety.md with the rig's settings, and what the test allows on top
+# for a busy machine's scheduling.
+WATCHDOG_BOUND_S = WATCHDOG_S + FEEDBACK_S + CONTROL_S
+FRAME_BOUND_S = CONTROL_S + FEEDBACK_S
+STALE_BOUND_S = 10 * FEEDBACK_S + CONTROL_S
+SLACK_S = 0.05
+
+
+def _feedback(name, value):
+    def inject(rig, interface):
+        setattr(rig.simulator.faults[2], name, value)
+
+    return inject
+
+
+def _offset(driver, counts):
+    def inject(rig, interface):
+        rig.simulator.faults[driver].position_offset_qc = counts
+
+    return inject
+
+
+def _stall(rig, interface):
+    rig.simulator.raise_error(3)
+
+
+def _error_frame(rig, interface):
+    rig.observer.send(can.Message(is_error_frame=True, is_extended_id=False))
+
+
+def _failing(method, error, calls=1):
+    """The bus's ``method`` raises ``error`` for the next ``calls`` calls, then works."""
+
+    def inject(rig, interface):
+        bus = interface.host.bus
+        original = getattr(bus, method)
+        left = [calls]
+
+        def failing(*args, **kwargs):
+            if left[0] > 0:
+                left[0] -= 1
+                raise error
+            return original(*args, **kwargs)
+
+        setattr(bus, method, failing)
+
+    return inject
+
+
+def _stop_frames_fail_once(rig, interface):
+    """A fault, then a bus that refuses the first try of every frame of the stop with a
+    ValueError (python-can's serial interface raises one for some timestamps)."""
+    bus = interface.host.bus
+    original = bus.send
+    tries: dict[tuple[int, bytes], int] = {}
+
+    def flaky(message, timeout=None):
+        key = (message.arbitration_id, bytes(message.data))
+        tries[key] = tries.get(key, 0) + 1
+        function = message.arbitration_id & 0xF
+        hold = function == 0x9 and message.data[2:4] == b"\x00\x00"
+        if tries[key] == 1 and (function == 0x0 or hold):
+            REFUSED.append(key)
+            raise ValueError("invalid timestamp")
+        return original(message, timeout)
+
+    bus.send = flaky
+    rig.simulator.raise_error(1)
+
+
+REFUSED: list[tuple[int, bytes]] = []
+
+
+def _another_host(rig, interface):
+    address = rig.addresses[3]
+    fields = {"current_limit_mA": 500, "velocity_limit_rpm": 100, "position_qc": 122}
+    can_id, data = encode_fields(address, Function.CURRENT_VELOCITY_POSITION, **fields)
+    rig.observer.send(can.Message(arbitration_id=can_id, is_extended_id=False, data=data))
+
+
+class _Replayer:
+    """Driver 2 falls silent; another node replays its last feedback frame at its rate."""
+
+    def __init__(self) -> None:
+        self.frame = None
+
+    def __call__(self, rig, interface):
+        rig.simulator.faults[2].stopped = True
+        address = rig.addresses[2]
+        last = interface.host.feedback[2]
+        self.frame = encode_fields(
+            address,
+            Function.FEEDBACK,
+            current_mA=last.current_mA,
+            velocity_rpm=last.velocity_rpm,
+            position_qc=last.position_qc,
+        )
+        self.rig = rig
+
+    def tick(self):
+        if self.frame is not None:
+            can_id, data = self.frame
+            message = can.Message(arbitration_id=can_id, is_extended_id=False, data=data)
+            self.rig.observer.send(message)
+
+
+def _away(rig, interface):
+    return interface.initial_payouts_m + 0.003
+
+
+def _far(offset_m):
+    def targets(rig, interface):
+        moved = interface.initial_payouts_m.copy()
+        moved[1] += offset_m
+        return moved
+
+    return targets
+
+
+# name: (injection, bound [s], words of the latched reason, targets after the injection,
+# extra hardware settings)
+FAULTS = {
+    "feedback stopped": (_feedback("stopped", True), WATCHDOG_BOUND_S, "no feedback"),
+    "feedback dropped": (_feedback("drop_next", 30), WATCHDOG_BOUND_S, "no feedback"),
+    "feedback delayed": (_feedback("delay_s", 0.3), WATCHDOG_BOUND_S, "no feedback"),
+    "corrupt feedback": (_feedback("corrupt", True), FRAME_BOUND_S, "corrupt frame"),
+    "stall error": (_stall, FRAME_BOUND_S, "0x01 (stall protection)"),
+    "CAN error frame": (_error_frame, FRAME_BOUND_S, "CAN error frame"),
+    "driver restarted, encoder at 0 (14.8 mm)": (
+        _offset(0, -99_988),
+        FRAME_BOUND_S,
+        "position jumped 99988 qc",
+    ),
+    "encoder offset 50000 qc (7.4 mm)": (_offset(4, 50_000), FRAME_BOUND_S, "position jumped"),
+    "screw encoder jump": (_offset(6, -(10**8)), FRAME_BOUND_S, "position jumped"),
+    "following error": (
+        _offset(5, 10_000),  # 1.5 mm: a slip below the jump test, above a 1 mm limit
+        FRAME_BOUND_S,
+        "beyond hardware.following_error_m = 1 mm",
+        None,
+        "following_error_m: 0.001",
+    ),
+    "send raises OSError": (
+        _failing("send", OSError(105, "No buffer space available")),
+        FRAME_BOUND_S,
+        "bus: sending failed: OSError",
+    ),
+    "send raises CanError": (
+        _failing("send", can.CanOperationError("Transmit buffer full")),
+        FRAME_BOUND_S,
+        "bus: sending failed: CanOperationError",
+    ),
+    "recv raises OSError": (
+        _failing("recv", OSError(100, "Network is down")),
+        FRAME_BOUND_S,
+        "bus: receiving failed: OSError",
+    ),
+    "every stop frame refused once (ValueError)": (
+        _stop_frames_fail_once,
+        FRAME_BOUND_S,
+        "0x01 (stall protection)",
+    ),
+    "another host commands a driver": (_another_host, FRAME_BOUND_S, "another host on the bus"),
+    "pay-out target +500 mm": (
+        lambda rig, interface: None,
+        FRAME_BOUND_S,
+        "commanded pay-out +500 mm",
+        _far(0.5),
+    ),
+    "pay-out target 1e308 m": (
+        lambda rig, interface: None,
+        FRAME_BOUND_S,
+        "beyond hardware.payout_limit_m = 100 mm: refused",
+        _far(1e308),
+    ),
+    "pay-out target NaN": (
+        lambda rig, interface: None,
+        FRAME_BOUND_S,
+        "not a finite number",
+        _far(np.nan),
+    ),
+}
+
+
+def _frames_after(rig, wall_s: float):
+    return [(t, f) for t, f in rig.observed() if f.function in HOST_FUNCTIONS]
+
+
+def _check_stop(rig, host_frames, latched_wall):
+    first_hold = next(
+        i
+        for i, (_, f) in enumerate(host_frames)
+        if f.function is Function.CURRENT_VELOCITY_POSITION and f.value("velocity_limit_rpm") == 0
+    )
+    stop = [f for _, f in host_frames[first_hold:]]
+    holds = [f for f in stop if f.function is Function.CURRENT_VELOCITY_POSITION]
+    resets = [f for f in stop if f.function is Function.RESET]
+    assert all(f.value("velocity_limit_rpm") == 0 for f in holds)  # no motion after it
+    assert {f.address for f in holds} == set(rig.addresses)
+    assert {f.address for f in resets} == set(rig.addresses)
+    last_hold = max(i for i, f in enumerate(stop) if f.function is not Function.RESET)
+    first_reset = min(i for i, f in enumerate(stop) if f.function is Function.RESET)
+    assert last_hold < first_reset  # hold, then reset
+    assert all(t <= latched_wall for t, _ in host_frames)  # nothing after the latch
+
+
+@simulated_only
+@pytest.mark.parametrize("kind", [*FAULTS, "stale feedback replayed by another node"])
+def test_every_fault_latches_in_its_bound_and_stops_every_driver(kind, rig) -> None:
+    replayer = None
+    if kind == "stale feedback replayed by another node":
+        replayer = _Replayer()
+        inject, bound_s, reason, targets, extra = (
+            replayer,
+            STALE_BOUND_S,
+            "identical feedback frames in a row",
+            _away,
+            None,
+        )
+    else:
+        inject, bound_s, reason, targets, extra = (*FAULTS[kind], None, None)[:5]
+    settings = f"feedback_timeout_s: {WATCHDOG_S}" + (f", {extra}" if extra else "")
+    interface = rig.interface(rig_params(f"hardware: {{{settings}}}"))
+    try:
+        interface.arm()
+        run_cycles(interface, duration_s=0.1)
+        assert interface.fault is None
+        rig.observed()
+        injected = time.monotonic()
+        inject(rig, interface)
+        commanded = None if targets is None else targets(rig, interface)
+        while interface.fault is None and time.monotonic() < injected + 1.0:
+            if replayer is not None:
+                replayer.tick()
+            run_cycles(interface, duration_s=0.001, payout_targets_m=commanded)
+        latched_wall = time.time()
+        assert interface.fault is not None, "no fault latched"
+        assert reason in interface.fault.reason
+        assert interface.fault.time_s - injected <= bound_s + SLACK_S
+        assert not interface.armed
+        time.sleep(0.02)  # the drivers' thread handles the stop's frames
+        commands_at_stop = list(rig.simulator.motion_commands)
+        run_cycles(interface, duration_s=0.2, payout_targets_m=commanded)
+        _check_stop(rig, _frames_after(rig, latched_wall), latched_wall)
+        assert rig.simulator.motion_commands == commands_at_stop
+        if inject is _stop_frames_fail_once:
+            assert len(REFUSED) >= 2 * len(rig.addresses)  # every hold and reset, once
+        with pytest.raises(HardwareError, match="fault is latched"):
+            interface.arm()
+    finally:
+        interface.close()
+
+
+def _commanded_positions(rig, index: int) -> list[int]:
+    address = rig.addresses[index]
+    return [
+        f.value("position_qc")
+        for _, f in rig.observed()
+        if f.function is Function.CURRENT_VELOCITY_POSITION and f.address == address
+    ]
+
+
+def test_a_90_mm_step_is_ramped_at_the_cable_speed_limit(rig) -> None:
+    with rig.interface() as interface:
+        interface.arm()
+        rig.observed()
+        step = interface.initial_payouts_m.copy()
+        step[0] += 0.09
+        for _ in range(10):
+            interface.cycle(
+                time_s=0.0,
+                payout_targets_m=step,
+                screw_motor_speed_rad_per_s=0.0,
+                period_s=CONTROL_S,
+                lateness_s=0.0,
+            )
+            time.sleep(CONTROL_S)
+        assert interface.fault is None
+        positions = np.array(_commanded_positions(rig, 0), dtype=float)
+        qc_per_m = interface._qc_per_rad[0] / rig.params.cables.spool_radius_m
+        per_cycle_m = np.abs(np.diff(positions)) / qc_per_m
+        limit_m = rig.params.hardware.cable_speed_limit_m_per_s * CONTROL_S
+        assert per_cycle_m.max() <= limit_m + 1.0 / qc_per_m
+        assert per_cycle_m.max() >= 0.99 * limit_m  # it moves at the limit, not slower
+
+
+def test_a_huge_screw_speed_is_capped_at_the_rated_speed(rig) -> None:
+    with rig.interface() as interface:
+        interface.arm()
+        rig.observed()
+        for _ in range(5):
+            interface.cycle(
+                time_s=0.0,
+                payout_targets_m=interface.initial_payouts_m,
+                screw_motor_speed_rad_per_s=1e9,
+                period_s=CONTROL_S,
+                lateness_s=0.0,
+            )
+            time.sleep(CONTROL_S)
+        screw = len(rig.addresses) - 1
+        positions = np.array(_commanded_positions(rig, screw), dtype=float)
+        motor = rig.params.screw.motor
+        cap_qc = motor.rated_speed_rad_per_s / motor.gear_ratio * CONTROL_S
+        cap_qc *= interface._qc_per_rad[screw]
+        assert np.abs(np.diff(positions)).max() <= cap_qc + 1.0
+
+
+def test_a_driver_that_keeps_reporting_after_the_reset_is_reset_again(rig) -> None:
+    """A driver that comes back in a mode right after the stop's reset (a second host
+    configured it, a reboot into a saved mode) gets another reset."""
+    with rig.interface() as interface:
+        interface.arm()
+        run_cycles(interface, duration_s=0.05)
+        simulator = rig.simulator
+        original = simulator._reset
+
+        def reboot_into_mode(driver, index, sent_s):
+            original(driver, index, sent_s)
+            if index == 2 and not getattr(simulator, "_rebooted", False):
+                simulator._rebooted = True  # once: it comes back in a mode, feeding
+                fresh = simulator._drivers[index]
+                fresh.resetting_until_s = sent_s
+                fresh.mode = driver.mode
+                fresh.feedback_period_s = FEEDBACK_S
+                fresh.next_feedback_s = time.monotonic()
+
+        simulator._reset = reboot_into_mode
+        rig.observed()
+    time.sleep(0.02)
+    resets = [f.address for _, f in rig.observed() if f.function is Function.RESET]
+    assert resets.count(rig.addresses[2]) == 2
+    assert all(resets.count(a) == 1 for a in rig.addresses if a != rig.addresses[2])
+
+
+def test_address_takes_integers_only() -> None:
+    for bad in (0.5, True, "0"):
+        with pytest.raises(TypeError, match="group"):
+            Address(group=bad, number=1)
+        with pytest.raises(TypeError, match="number"):
+            Address(group=0, number=bad)
