@@ -433,10 +433,13 @@ class HardwareInterface:
             span = feedback.received_s - before.received_s + 2.0 * period
             allowed = _SPEED_MARGIN * self._speed_caps_qc_per_s[index] * span
             if found is None and moved > allowed + _PLAUSIBLE_MARGIN_QC:
-                found = index, (
-                    f"position jumped {moved} qc between feedback frames, more than its speed"
-                    f" cap allows ({allowed + _PLAUSIBLE_MARGIN_QC:.0f} qc): an encoder jump or"
-                    " a driver that restarted"
+                found = (
+                    index,
+                    (
+                        f"position jumped {moved} qc between feedback frames, more than its speed"
+                        f" cap allows ({allowed + _PLAUSIBLE_MARGIN_QC:.0f} qc): an encoder jump or"
+                        " a driver that restarted"
+                    ),
                 )
             self._checked[index] = feedback
         if found is not None or self._targets_qc is None:
@@ -454,6 +457,7 @@ class HardwareInterface:
     def _latch(self, driver: int | None, reason: str) -> None:
         where = "" if driver is None else f"{self._names([driver])}: "
         self.fault = Fault(time_s=self._clock(), driver=driver, reason=f"{where}{reason}")
+        _logger.warning("fault latched: %s", self.fault.reason)
         self.armed = False
         with shielded():
             self._stop()
@@ -463,6 +467,8 @@ class HardwareInterface:
         failures = len(self.host.faults)
         self.host.stop(current_limits_mA=self._current_limits_mA)
         self._stopped = len(self.host.faults) == failures
+        for fault in self.host.faults[failures:]:
+            _logger.error("stopping the drivers: %s", fault.reason)
         if self._frame_log is not None:
             with contextlib.suppress(OSError):  # a full disk must not skip the rest
                 self._frame_log.flush()
@@ -616,13 +622,18 @@ def _start_supervisor(params: Params, addresses: list[Address]) -> Supervisor:
 
 
 def simulated_drivers(
-    params: Params, *, addresses: list[Address], channel: str, reset_time_s: float
+    params: Params,
+    *,
+    addresses: list[Address],
+    channel: str,
+    reset_time_s: float,
+    interface: str = "virtual",
 ) -> SimulatedRmds:
-    """Simulated RMDS drivers for ``params``'s arm on the virtual ``channel`` (not started),
-    the cables holding the pre-tension."""
+    """Simulated RMDS drivers for ``params``'s arm on ``channel`` of the python-can
+    ``interface`` (not started), the cables holding the pre-tension."""
     cables = 3 * params.chain.num_segments
     simulator = SimulatedRmds(
-        bus=can.Bus(interface="virtual", channel=channel),
+        bus=can.Bus(interface=interface, channel=channel),
         addresses=addresses,
         drives=[CableDriveModel.from_params(params)] * cables
         + [CableDriveModel.screw_from_params(params)],

@@ -50,8 +50,10 @@ from vdscsm_drake.errors import InputError
 
 # A frame the bus refused is sent once more after this wait [s] (a full transmit queue).
 _RETRY_WAIT_S = 0.001
-# A received frame equal to one this host sent this recently is its own echo [s].
+# A received frame equal to one this host sent within this time (by the frames' bus
+# timestamps) is its own echo [s]; the host remembers this many frames per driver.
 _ECHO_WINDOW_S = 0.1
+_ECHO_MEMORY_PER_DRIVER = 16
 # The stop watches this many feedback periods for drivers that still report, and resets
 # those again, at most this many more times.
 _CONFIRM_PERIODS = 3
@@ -266,7 +268,9 @@ class RmdsHost:
             )
         elif function is Function.ONLINE_CHECK:
             self._echoed.add(index)
-        elif function not in _DRIVER_FUNCTIONS and not self._own_echo(can_id, data, now):
+        elif function not in _DRIVER_FUNCTIONS and not self._own_echo(
+            can_id, data, message.timestamp
+        ):
             self.faults.append(
                 Fault(
                     time_s=now,
@@ -278,11 +282,11 @@ class RmdsHost:
         else:  # misc feedback: not used
             self.foreign_frames += 1
 
-    def _own_echo(self, can_id: int, data: bytes, now: float) -> bool:
-        """Whether (ID, data) is a frame this host sent within ``_ECHO_WINDOW_S`` (and
-        forgets it: an echo comes once)."""
+    def _own_echo(self, can_id: int, data: bytes, bus_time_s: float) -> bool:
+        """Whether (ID, data) is a frame this host sent within ``_ECHO_WINDOW_S`` of the
+        received frame's bus timestamp (and forgets it: an echo comes once)."""
         sent = self._sent
-        while sent and sent[0][0] < now - _ECHO_WINDOW_S:
+        while sent and sent[0][0] < bus_time_s - _ECHO_WINDOW_S:
             sent.popleft()
         for entry in sent:
             if entry[1] == can_id and entry[2] == data:
@@ -306,11 +310,13 @@ class RmdsHost:
             data=data,
             is_rx=False,
         )
-        self.bus.send(message)
-        now = self._last_sent[index] = self._clock()
-        self._sent.append((now, can_id, data))
-        if len(self._sent) > 4 * len(self.addresses):
+        # Remembered before it is sent: a signal raised right after the send must not
+        # leave its echo unknown (an unsent frame remembered does no harm).
+        self._sent.append((message.timestamp, can_id, data))
+        if len(self._sent) > _ECHO_MEMORY_PER_DRIVER * len(self.addresses):
             self._sent.popleft()
+        self.bus.send(message)
+        self._last_sent[index] = self._clock()
         if function is Function.RESET:
             self._reset_at[index] = message.timestamp
         if self._on_frame is not None:

@@ -29,6 +29,21 @@ DEFAULT_GROUP = "239.74.163.9"
 DEFAULT_PORT = 43114
 _LOOPBACK = socket.inet_aton("127.0.0.1")
 _SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+_RECEIVE_BUFFER_BYTES = 16 * 1024 * 1024
+
+
+def _enlarge_receive_buffer(sock: socket.socket) -> None:
+    """Room for seconds of traffic, so that a process that stalls (a garbage collection,
+    a busy machine) loses no frame: SO_RCVBUFFORCE where allowed, else as much as the
+    system's limit gives."""
+    for option in (getattr(socket, "SO_RCVBUFFORCE", None), socket.SO_RCVBUF):
+        if option is None:
+            continue
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, option, _RECEIVE_BUFFER_BYTES)
+            return
+        except OSError:
+            continue
 
 
 class _LoopbackGroup(GeneralPurposeUdpMulticastBus):
@@ -42,6 +57,7 @@ class _LoopbackGroup(GeneralPurposeUdpMulticastBus):
             sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, struct.pack("@I", 0))
             sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, _LOOPBACK)
             sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+            _enlarge_receive_buffer(sock)
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             if hasattr(socket, "SO_REUSEPORT"):
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)

@@ -144,7 +144,9 @@ def test_a_bus_that_fails_to_send_is_a_fault_not_a_crash(rig, monkeypatch) -> No
 
         monkeypatch.setattr(interface.host.bus, "send", fail)
         run_cycles(interface, duration_s=0.02)
-        assert "bus: sending failed: CanOperationError: Transmit buffer full" in interface.fault.reason
+        assert (
+            "bus: sending failed: CanOperationError: Transmit buffer full" in interface.fault.reason
+        )
         assert not interface.armed
         assert any("Transmit buffer full" in f.reason for f in interface.host.faults)
     finally:
