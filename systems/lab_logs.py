@@ -18,7 +18,6 @@ import datetime
 import fcntl
 import json
 import os
-import struct
 import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -179,6 +178,8 @@ class Replay:
 
 def replay(path: Path) -> Replay:
     """Decodes every frame of a CAN log (any format python-can reads)."""
+    if path.is_dir():
+        raise InputError(f"CAN log {path}: is a folder; give a log file in it (frames.asc)")
     if not path.is_file():
         raise FileNotFoundError(2, "No such file", str(path))
     drivers: dict[tuple[int, int], DriverReplay] = {}
@@ -187,7 +188,7 @@ def replay(path: Path) -> Replay:
     start = last = None
     try:
         messages = list(can.LogReader(str(path)))
-    except (ValueError, TypeError, struct.error) as error:  # not a log python-can reads
+    except Exception as error:  # a reader of any format may raise anything on garbage
         raise InputError(
             f"CAN log {path}: python-can cannot read it as a {path.suffix or 'suffix-less'}"
             f" log ({error})"

@@ -21,9 +21,9 @@ import struct
 from typing import Any
 
 import can
+from can.bus import CanProtocol
 from can.interfaces.udp_multicast.bus import GeneralPurposeUdpMulticastBus, UdpMulticastBus
 from can.interfaces.udp_multicast.utils import is_msgpack_installed
-from can.bus import CanProtocol
 
 DEFAULT_GROUP = "239.74.163.9"
 DEFAULT_PORT = 43114

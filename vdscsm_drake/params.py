@@ -16,7 +16,9 @@ reads the dataclass field types, which that import would turn into strings.
 
 import dataclasses
 import math
+import os
 import re
+import stat
 import types
 import typing
 from collections.abc import Sequence
@@ -30,6 +32,19 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from vdscsm_drake.errors import InputError, check_in_range
 
 MAX_SEGMENTS = 12
+# What a scenario (a file or an override) may be: a few kilobytes, a few levels deep.
+MAX_SCENARIO_BYTES = 256 * 1024
+MAX_NESTING = 16
+MAX_INTEGER_DIGITS = 18
+# Physical domains of loads and runs, here once for the parameters and the CLI: what the
+# arm could ever carry (10x the paper's heaviest load), and runs of at most an hour.
+MAX_END_MASS_KG = 10.0
+MAX_END_FORCE_N = 100.0
+MAX_END_TORQUE_N_M = 10.0
+MAX_GRAVITY_M_PER_S2 = 100.0
+MAX_DURATION_S = 3600.0
+MAX_UNIT_MASS_KG = 5.0
+SPOOL_RADIUS_RANGE_M = (0.001, 0.05)
 
 
 @dataclass
@@ -67,7 +82,7 @@ class UnitParams:
     # r - r_c: how far inside the corner-block radius the cable holes sit [m],
     # [0, radius_min_m). Assumed: 0 (conventions note; gives the paper's r^2 stiffness law).
     hole_inset_m: float = 0.0
-    # Mass of one unit with its joint, springs and fasteners [kg], (0, inf).
+    # Mass of one unit with its joint, springs and fasteners [kg], (0, 5].
     # Assumed: 120 g (aluminium disks, blocks and rods, steel threaded rod).
     mass_kg: float = 0.120
     # Centre of mass of a unit along its axis, from the joint centre before it, as a
@@ -90,7 +105,7 @@ class CableParams:
     group_offset_rad: float = math.radians(15.0)
     # E A of one cable [N], (0, inf). Assumed: 3.0e4 N (0.8 mm 7x19 stainless wire rope).
     axial_rigidity_N: float = 3.0e4
-    # Radius of the cable spool on the gearhead output [m], (0, inf). Assumed: 6 mm.
+    # Radius of the cable spool on the gearhead output [m], [0.001, 0.05]. Assumed: 6 mm.
     spool_radius_m: float = 0.006
 
 
@@ -178,7 +193,7 @@ class StationParams:
     drive_current_limit_A: float = 1.5
     # Gain of the radius loop: rod speed per rod-angle error [1/s], (0, inf). Assumed.
     radius_gain_per_s: float = 5.0
-    # Mass hung at the end by default [kg], [0, inf). Assumed: 0.2 kg (the paper's lightest).
+    # Mass hung at the end by default [kg], [0, 10]. Assumed: 0.2 kg (the paper's lightest).
     payload_kg: float = 0.2
 
 
@@ -186,7 +201,7 @@ class StationParams:
 class SimulationParams:
     """One simulated run (``vdscsm simulate``)."""
 
-    # Simulated time [s], (0, inf).
+    # Simulated time [s], (0, 3600].
     duration_s: float = 2.0
     # Segment bend targets [phi_1, psi_1, ..., phi_m, psi_m] [rad], each within the joint
     # limit; empty for the straight (horizontal) arm.
@@ -346,13 +361,13 @@ def load_params(
     layers: list[tuple[str, str]] = []
     if scenario_file is not None:
         path = Path(scenario_file)
-        try:
-            layers.append((str(path), path.read_text(encoding="utf-8")))
-        except OSError as error:
-            raise InputError(f"scenario file {path}: {error.strerror}") from error
-        except UnicodeDecodeError as error:
-            raise InputError(f"scenario file {path}: not UTF-8 text ({error.reason})") from error
-    layers.extend((f"override {text!r}", text) for text in overrides)
+        layers.append((str(path), _read_scenario(path)))
+    for text in overrides:
+        if len(text) > MAX_SCENARIO_BYTES:
+            raise InputError(
+                f"an override of {len(text)} characters: at most {MAX_SCENARIO_BYTES} are read"
+            )
+    layers.extend((f"override {_shown(text)}", text) for text in overrides)
     for source, text in layers:
         tree = _parse_yaml(text, source=source)
         if tree is None:
@@ -370,6 +385,32 @@ def load_params(
     return params
 
 
+def _read_scenario(path: Path) -> str:
+    """The text of a scenario file: a regular file (never a FIFO or a device, which could
+    block or never end) of at most ``MAX_SCENARIO_BYTES``, in UTF-8."""
+    try:
+        descriptor = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except OSError as error:
+        raise InputError(f"scenario file {path}: {error.strerror}") from error
+    if not stat.S_ISREG(os.fstat(descriptor).st_mode):
+        os.close(descriptor)
+        raise InputError(f"scenario file {path}: not a regular file")
+    with os.fdopen(descriptor, "rb") as file:
+        try:
+            data = file.read(MAX_SCENARIO_BYTES + 1)
+        except OSError as error:
+            raise InputError(f"scenario file {path}: {error.strerror}") from error
+    if len(data) > MAX_SCENARIO_BYTES:
+        raise InputError(
+            f"scenario file {path}: larger than {MAX_SCENARIO_BYTES // 1024} KiB (a scenario"
+            " is a few kilobytes)"
+        )
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise InputError(f"scenario file {path}: not UTF-8 text ({error.reason})") from error
+
+
 def override_from_assignment(assignment: str) -> str:
     """Turns the CLI's ``KEY=VALUE`` (e.g. ``unit.radius_m=0.05``) into YAML override text."""
     key, sep, value = assignment.partition("=")
@@ -382,17 +423,47 @@ def override_from_assignment(assignment: str) -> str:
 
 
 class _StrictLoader(yaml.SafeLoader):
-    """YAML 1.2 floats (``3e4``, which YAML 1.1 reads as a string) and no repeated keys."""
+    """YAML 1.2 floats (``3e4``, which YAML 1.1 reads as a string), no repeated keys, keys
+    that are strings, no anchors or aliases (an alias bomb expands without bound), at most
+    ``MAX_NESTING`` levels, and integers of at most ``MAX_INTEGER_DIGITS`` digits."""
+
+    def compose_node(self, parent, index):  # type: ignore[no-untyped-def]
+        if self.check_event(yaml.AliasEvent) or getattr(self.peek_event(), "anchor", None):
+            mark = self.peek_event().start_mark
+            raise InputError(f"line {mark.line + 1}: YAML anchors and aliases are not accepted")
+        self._depth = getattr(self, "_depth", 0) + 1
+        try:
+            if self._depth > MAX_NESTING:
+                mark = self.peek_event().start_mark
+                raise InputError(f"line {mark.line + 1}: nested deeper than {MAX_NESTING} levels")
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
 
     def construct_mapping(self, node, deep=False):  # type: ignore[no-untyped-def]
         seen = set()
         for key_node, _ in node.value:
+            mark = key_node.start_mark
+            if not isinstance(key_node, yaml.ScalarNode):
+                raise InputError(f"line {mark.line + 1}: a key must be a name, not a collection")
             key = self.construct_object(key_node, deep=deep)
             if key in seen:
-                mark = key_node.start_mark
                 raise InputError(f"line {mark.line + 1}: the key {key!r} is given twice")
             seen.add(key)
         return super().construct_mapping(node, deep=deep)
+
+    def construct_yaml_int(self, node):  # type: ignore[no-untyped-def]
+        digits = sum(c.isdigit() for c in node.value)
+        if digits > MAX_INTEGER_DIGITS:
+            mark = node.start_mark
+            raise InputError(
+                f"line {mark.line + 1}: an integer of {digits} digits (at most"
+                f" {MAX_INTEGER_DIGITS})"
+            )
+        return super().construct_yaml_int(node)
+
+
+_StrictLoader.add_constructor("tag:yaml.org,2002:int", _StrictLoader.construct_yaml_int)
 
 
 _StrictLoader.add_implicit_resolver(
@@ -457,7 +528,7 @@ def _check_structure(tree: object, schema: type, *, prefix: str, source: str) ->
     """Names the first unknown key or wrongly typed value before Drake's loader sees it."""
     where = prefix.rstrip(".") or "the top level"
     if not isinstance(tree, dict):
-        raise InputError(f"{source}: {where} must be a mapping, got {tree!r}")
+        raise InputError(f"{source}: {where} must be a mapping, got {_shown(tree)}")
     hints = typing.get_type_hints(schema)
     names = [f.name for f in dataclasses.fields(schema)]
     for key, value in tree.items():
@@ -469,18 +540,19 @@ def _check_structure(tree: object, schema: type, *, prefix: str, source: str) ->
         expected = hints[key]
         classes = _dataclass_options(expected)
         if classes:
-            _check_tagged(value, classes, path=path, source=source)
+            tree[key] = _check_tagged(value, classes, path=path, source=source)
         elif typing.get_origin(expected) is list and _dataclass_options(
             typing.get_args(expected)[0]
         ):
             if not isinstance(value, list):
-                raise InputError(f"{source}: {path} = {value!r} must be a list")
+                raise InputError(f"{source}: {path} = {_shown(value)} must be a list")
             (item,) = typing.get_args(expected)
             for index, entry in enumerate(value):
-                _check_tagged(entry, [item], path=f"{path}[{index}]", source=source)
+                value[index] = _check_tagged(entry, [item], path=f"{path}[{index}]", source=source)
         elif not _scalar_matches(value, expected):
             raise InputError(
-                f"{source}: {path} = {value!r} has the wrong type: expected {_type_name(expected)}"
+                f"{source}: {path} = {_shown(value)} has the wrong type:"
+                f" expected {_type_name(expected)}"
             )
 
 
@@ -495,16 +567,26 @@ def _dataclass_options(expected: object) -> list[type]:
     return []
 
 
-def _check_tagged(value: object, classes: list[type], *, path: str, source: str) -> None:
-    """Checks a mapping against the class its tag names (the first class when untagged)."""
+def _check_tagged(value: object, classes: list[type], *, path: str, source: str) -> object:
+    """Checks a mapping against the class its tag names (the first class when untagged);
+    returns it as Drake's loader takes it: tagged only where the field is a union."""
     schema = classes[0]
     if isinstance(value, _Tagged):
         named = [c for c in classes if c.__name__ == value.tag]
         if not named:
             tags = ", ".join(f"!{c.__name__}" for c in classes)
             raise InputError(f"{source}: {path} has the tag !{value.tag}: expected one of {tags}")
-        schema, value = named[0], value.mapping
+        schema = named[0]
+        _check_structure(value.mapping, schema, prefix=f"{path}.", source=source)
+        return value if len(classes) > 1 else value.mapping
     _check_structure(value, schema, prefix=f"{path}.", source=source)
+    return value
+
+
+def _shown(value: object) -> str:
+    """A value as a message shows it: its repr, cut to a line."""
+    text = repr(value)
+    return text if len(text) <= 60 else f"{text[:57]}..."
 
 
 def _scalar_matches(value: object, expected: object) -> bool:
@@ -539,10 +621,10 @@ def validate_params(params: Params) -> None:
     """
 
     def positive(name: str, value: float, unit: str = "") -> None:
-        check_in_range(name, value, low=0.0, unit=unit, low_open=True)
+        check_in_range(name, value, low=0.0, unit=unit, low_open=True, high_open=True)
 
     def non_negative(name: str, value: float, unit: str = "") -> None:
-        check_in_range(name, value, low=0.0, unit=unit)
+        check_in_range(name, value, low=0.0, unit=unit, high_open=True)
 
     chain, unit, cables = params.chain, params.unit, params.cables
     m = chain.num_segments
@@ -595,7 +677,9 @@ def validate_params(params: Params) -> None:
         high_open=True,
         hint="the holes must stay outside the axis at the smallest radius",
     )
-    positive("unit.mass_kg", unit.mass_kg, "kg")
+    check_in_range(
+        "unit.mass_kg", unit.mass_kg, low=0.0, high=MAX_UNIT_MASS_KG, unit="kg", low_open=True
+    )
     check_in_range("unit.com_fraction", unit.com_fraction, low=0.0, high=1.0)
 
     positive("cables.box_length_m", cables.box_length_m, "m")
@@ -624,7 +708,13 @@ def validate_params(params: Params) -> None:
             f" in less than 120 deg: use at most {fits} segments or a smaller group offset"
         )
     positive("cables.axial_rigidity_N", cables.axial_rigidity_N, "N")
-    positive("cables.spool_radius_m", cables.spool_radius_m, "m")
+    check_in_range(
+        "cables.spool_radius_m",
+        cables.spool_radius_m,
+        low=SPOOL_RADIUS_RANGE_M[0],
+        high=SPOOL_RADIUS_RANGE_M[1],
+        unit="m",
+    )
 
     non_negative("springs.axial_stiffness_N_per_m", params.springs.axial_stiffness_N_per_m, "N/m")
     non_negative("springs.preload_N", params.springs.preload_N, "N")
@@ -685,10 +775,19 @@ def validate_params(params: Params) -> None:
     )
     positive("station.drive_current_limit_A", station.drive_current_limit_A, "A")
     positive("station.radius_gain_per_s", station.radius_gain_per_s, "1/s")
-    non_negative("station.payload_kg", station.payload_kg, "kg")
+    check_in_range(
+        "station.payload_kg", station.payload_kg, low=0.0, high=MAX_END_MASS_KG, unit="kg"
+    )
 
     simulation = params.simulation
-    positive("simulation.duration_s", simulation.duration_s, "s")
+    check_in_range(
+        "simulation.duration_s",
+        simulation.duration_s,
+        low=0.0,
+        high=MAX_DURATION_S,
+        unit="s",
+        low_open=True,
+    )
 
     def bends(name: str, values: list[float]) -> None:
         check_segment_bends(name, values, num_segments=m, joint_limit_rad=chain.joint_limit_rad)
@@ -795,11 +894,18 @@ def validate_params(params: Params) -> None:
     for index, step in enumerate(params.lab.steps):
         where = f"lab.steps[{index}]"
         check_in_range(
-            f"{where}.duration_s", step.duration_s, low=0.0, high=3600.0, unit="s", low_open=True
+            f"{where}.duration_s",
+            step.duration_s,
+            low=0.0,
+            high=MAX_DURATION_S,
+            unit="s",
+            low_open=True,
         )
         one_or_none(f"{where}.radius_m", step.radius_m, **operating, hint="the operating range")
         bends(f"{where}.segment_targets_rad", step.segment_targets_rad)
-        one_or_none(f"{where}.payload_kg", step.payload_kg, low=0.0, high=10.0, unit="kg")
+        one_or_none(
+            f"{where}.payload_kg", step.payload_kg, low=0.0, high=MAX_END_MASS_KG, unit="kg"
+        )
 
 
 def lab_steps(params: Params) -> list[LabStep]:

@@ -15,7 +15,8 @@ from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.units import M_TO_MM
 
 # A value that is a number or a comma-separated list of numbers, possibly negative.
-_NUMBER_LIST = re.compile(r"^-[0-9.]+([eE][-+]?[0-9]+)?(,-?[0-9.]+([eE][-+]?[0-9]+)?)*$")
+_NUMBER = r"(?:[0-9.]+(?:[eE][-+]?[0-9]+)?|inf|infinity|nan)"
+_NUMBER_LIST = re.compile(rf"^-{_NUMBER}(?:,-?{_NUMBER})*$", re.IGNORECASE)
 
 
 class Parser(argparse.ArgumentParser):

@@ -7,8 +7,8 @@ import argparse
 from analysis.demonstrations import DEFAULT_CLEARANCE_M, DEFAULT_FRICTION, PAPER_CUP_RADIUS_M
 from vdscsm_drake.cli.common import emit, floats
 from vdscsm_drake.errors import check_in_range
-from vdscsm_drake.params import Params
-from vdscsm_drake.units import A_TO_MA, G_TO_KG, M_TO_MM
+from vdscsm_drake.params import MAX_END_MASS_KG, Params
+from vdscsm_drake.units import A_TO_MA, G_TO_KG, KG_TO_G, M_TO_MM
 
 
 def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
@@ -102,7 +102,9 @@ def run_grasp(args: argparse.Namespace, params: Params) -> int:
         default_m=PAPER_CUP_RADIUS_M,
         name="--cup-inner-diameter-mm",
     )
-    check_in_range("--cup-mass-g", args.cup_mass_g, low=0.0, unit="g")
+    check_in_range(
+        "--cup-mass-g", args.cup_mass_g, low=0.0, high=MAX_END_MASS_KG * KG_TO_G, unit="g"
+    )
     check_in_range("--friction", args.friction, low=0.0, low_open=True)
     grasp = grasp_by_expansion(
         params=params,

@@ -10,8 +10,8 @@ import numpy as np
 
 from vdscsm_drake.cli.common import emit, fixed, radius_m
 from vdscsm_drake.errors import check_in_range
-from vdscsm_drake.params import Params
-from vdscsm_drake.units import A_TO_MA, G_TO_KG, M_TO_MM
+from vdscsm_drake.params import MAX_DURATION_S, MAX_END_MASS_KG, Params
+from vdscsm_drake.units import A_TO_MA, G_TO_KG, KG_TO_G, M_TO_MM
 
 
 def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
@@ -57,7 +57,9 @@ def run_simulate(args: argparse.Namespace, params: Params) -> int:
     from systems.simulation import run_scenario
 
     if args.duration is not None:
-        check_in_range("--duration", args.duration, low=0.0, unit="s", low_open=True)
+        check_in_range(
+            "--duration", args.duration, low=0.0, high=MAX_DURATION_S, unit="s", low_open=True
+        )
     meshcat = Meshcat(MeshcatParams(host="localhost")) if args.meshcat else None
     if meshcat is not None:
         print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr, flush=True)
@@ -107,7 +109,7 @@ def run_loadtest(args: argparse.Namespace, params: Params) -> int:
 
     arm = Arm.from_params(params)
     radius = radius_m(args.radius_mm, arm=arm, default_m=params.unit.radius_m)
-    check_in_range("--mass-g", args.mass_g, low=0.0, unit="g")
+    check_in_range("--mass-g", args.mass_g, low=0.0, high=MAX_END_MASS_KG * KG_TO_G, unit="g")
     case = run_load_case(params=params, radius_m=radius, mass_kg=args.mass_g * G_TO_KG)
     state = case.state
     data = {

@@ -13,7 +13,15 @@ from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import straight_cable_lengths_m
 from vdscsm_drake.cli.common import angles_rad, emit, fixed, floats, mm, radius_m
 from vdscsm_drake.errors import check_in_range
-from vdscsm_drake.params import MAX_SEGMENTS, Params, validate_params
+from vdscsm_drake.params import (
+    MAX_END_FORCE_N,
+    MAX_END_MASS_KG,
+    MAX_END_TORQUE_N_M,
+    MAX_GRAVITY_M_PER_S2,
+    MAX_SEGMENTS,
+    Params,
+    validate_params,
+)
 from vdscsm_drake.statics import (
     STANDARD_GRAVITY_M_PER_S2,
     Loads,
@@ -24,7 +32,7 @@ from vdscsm_drake.statics import (
     unstretched_lengths_from_payout_m,
 )
 from vdscsm_drake.stiffness import planar_bend, stiffness_report
-from vdscsm_drake.units import G_TO_KG, M_TO_MM
+from vdscsm_drake.units import G_TO_KG, KG_TO_G, M_TO_MM
 
 
 def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
@@ -81,12 +89,14 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
 
 
 def _loads(args: argparse.Namespace, *, default_gravity: np.ndarray) -> Loads:
-    check_in_range("--load-g", args.load_g, low=0.0, unit="g")
+    check_in_range("--load-g", args.load_g, low=0.0, high=MAX_END_MASS_KG * KG_TO_G, unit="g")
     gravity = (
         default_gravity
         if args.gravity_m_per_s2 is None
         else floats(args.gravity_m_per_s2, name="--gravity-m-per-s2", count=3)
     )
+    limit = MAX_GRAVITY_M_PER_S2
+    check_in_range("--gravity-m-per-s2", gravity, low=-limit, high=limit, unit="m/s^2")
     hanging = Loads.with_hanging_mass(mass_kg=args.load_g * G_TO_KG, gravity_m_per_s2=gravity)
     extra = np.zeros(3) if args.force_N is None else floats(args.force_N, name="--force-N", count=3)
     torque = (
@@ -94,6 +104,9 @@ def _loads(args: argparse.Namespace, *, default_gravity: np.ndarray) -> Loads:
         if args.torque_N_m is None
         else floats(args.torque_N_m, name="--torque-N-m", count=3)
     )
+    check_in_range("--force-N", extra, low=-MAX_END_FORCE_N, high=MAX_END_FORCE_N, unit="N")
+    limit = MAX_END_TORQUE_N_M
+    check_in_range("--torque-N-m", torque, low=-limit, high=limit, unit="N m")
     return Loads(
         gravity_m_per_s2=gravity, end_force_N=hanging.end_force_N + extra, end_torque_N_m=torque
     )
