@@ -1,6 +1,7 @@
 """Scenario files and the command line never crash or hang on hostile input: one line,
 exit 2, within bounded time and memory (issue 16's adversarial findings, and a fuzz)."""
 
+import contextlib
 import os
 import string
 
@@ -138,19 +139,15 @@ def test_fuzz_every_field_through_set(field, value) -> None:
     """Any value for any field: parameters, or one InputError; nothing else."""
     from vdscsm_drake.params import override_from_assignment
 
-    try:
+    with contextlib.suppress(InputError):
         load_params(overrides=[override_from_assignment(f"{field}={value}")])
-    except InputError:
-        pass
 
 
 @FUZZ
 @given(text=st.text(alphabet=string.printable, max_size=200))
 def test_fuzz_scenario_text(text) -> None:
-    try:
+    with contextlib.suppress(InputError):
         load_params(overrides=[text])
-    except InputError:
-        pass
 
 
 NUMBERS = st.one_of(
