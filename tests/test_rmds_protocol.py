@@ -12,6 +12,7 @@ from systems.rmds_protocol import (
     Function,
     decode,
     encode,
+    encode_fields,
     make_frame,
 )
 from vdscsm_drake.errors import InputError
@@ -143,3 +144,13 @@ def test_random_garbage_never_raises_anything_but_frame_error(rng) -> None:
         data = bytes(rng.integers(0, 256, int(rng.integers(0, 10))).astype(np.uint8))
         with contextlib.suppress(FrameError):
             decode(can_id, data)
+
+
+def test_padding_is_written_0x55_and_not_checked_on_decode() -> None:
+    """The decision of the module docstring: encode pads with 0x55 byte-exact, decode
+    reads the fields and ignores the padding bytes."""
+    address = Address(group=0, number=1)
+    can_id, data = encode_fields(address, Function.ERROR, error=1)
+    assert data == bytes([0x01]) + b"\x55" * 7
+    frame = decode(can_id, bytes([0x01]) + b"\x00" * 7)
+    assert frame.function is Function.ERROR and frame.value("error") == 1
