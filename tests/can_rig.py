@@ -121,14 +121,25 @@ def run_cycles(
 ) -> None:
     """Control cycles at ``period_s`` for ``duration_s``, to ``payout_targets_m`` (default:
     the start-up pose)."""
-    targets = interface.initial_payouts_m if payout_targets_m is None else payout_targets_m
     end = time.monotonic() + duration_s
     while time.monotonic() < end:
-        interface.cycle(
-            time_s=0.0,
-            payout_targets_m=targets,
-            screw_motor_speed_rad_per_s=0.0,
-            period_s=period_s,
-            lateness_s=0.0,
-        )
-        time.sleep(period_s)
+        one_cycle(interface, period_s=period_s, payout_targets_m=payout_targets_m)
+
+
+def one_cycle(
+    interface: HardwareInterface,
+    *,
+    period_s: float = 0.01,
+    payout_targets_m: np.ndarray | None = None,
+    screw_motor_speed_rad_per_s: float = 0.0,
+) -> None:
+    """One control cycle on time, then a wait of ``period_s``."""
+    targets = interface.initial_payouts_m if payout_targets_m is None else payout_targets_m
+    interface.cycle(
+        time_s=0.0,
+        payout_targets_m=targets,
+        screw_motor_speed_rad_per_s=screw_motor_speed_rad_per_s,
+        period_s=period_s,
+        lateness_s=0.0,
+    )
+    time.sleep(period_s)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from systems.rmds_protocol import Address, Function, encode_fields
-from tests.can_rig import rig_params, run_cycles, simulated_only
+from tests.can_rig import one_cycle, rig_params, run_cycles, simulated_only
 from vdscsm_drake.errors import HardwareError
 
 HOST_FUNCTIONS = {Function.CURRENT_VELOCITY_POSITION, Function.RESET}
@@ -285,14 +285,7 @@ def test_a_90_mm_step_is_ramped_at_the_cable_speed_limit(rig) -> None:
         step = interface.initial_payouts_m.copy()
         step[0] += 0.09
         for _ in range(10):
-            interface.cycle(
-                time_s=0.0,
-                payout_targets_m=step,
-                screw_motor_speed_rad_per_s=0.0,
-                period_s=CONTROL_S,
-                lateness_s=0.0,
-            )
-            time.sleep(CONTROL_S)
+            one_cycle(interface, period_s=CONTROL_S, payout_targets_m=step)
         assert interface.fault is None
         positions = np.array(_commanded_positions(rig, 0), dtype=float)
         qc_per_m = interface._qc_per_rad[0] / rig.params.cables.spool_radius_m
@@ -307,14 +300,7 @@ def test_a_huge_screw_speed_is_capped_at_the_rated_speed(rig) -> None:
         interface.arm()
         rig.observed()
         for _ in range(5):
-            interface.cycle(
-                time_s=0.0,
-                payout_targets_m=interface.initial_payouts_m,
-                screw_motor_speed_rad_per_s=1e9,
-                period_s=CONTROL_S,
-                lateness_s=0.0,
-            )
-            time.sleep(CONTROL_S)
+            one_cycle(interface, period_s=CONTROL_S, screw_motor_speed_rad_per_s=1e9)
         screw = len(rig.addresses) - 1
         positions = np.array(_commanded_positions(rig, screw), dtype=float)
         motor = rig.params.screw.motor
