@@ -169,6 +169,8 @@ class HardwareInterface:
         self._move_threshold_qc *= self._qc_per_rad
         self._checked: list[Feedback | None] = [None] * (cables + 1)
         self._targets_qc: np.ndarray | None = None
+        # When (the host's clock) each driver's target last moved away from where it reports.
+        self._away_since_s: list[float | None] = [None] * (cables + 1)
         self.home_qc: np.ndarray | None = None
         self.armed = False
         self.fault: Fault | None = None
@@ -185,12 +187,14 @@ class HardwareInterface:
     def connect(self) -> None:
         """Start-up, online check and the start-up pose; HardwareError if a driver does
         not answer."""
-        hardware = self.params.hardware
         self._started, self._stopped = True, False
-        self.host.start(
-            feedback_period_ms=hardware.feedback_period_ms, wait_s=hardware.startup_wait_s
-        )
-        offline = self.host.check_online(timeout_s=_ONLINE_TIMEOUT_S)
+        try:
+            offline = self._start_up()
+        except Exception as error:  # a bus that fails during the start-up: stop, say why
+            self._stop()
+            raise HardwareError(
+                f"the start-up failed on the bus: {type(error).__name__}: {error}"
+            ) from error
         if offline:
             self._stop()
             raise HardwareError(
@@ -198,9 +202,6 @@ class HardwareInterface:
                 f" {_ONLINE_TIMEOUT_S * 1000:.0f} ms: check their power, the wiring and"
                 " termination, and hardware.drivers"
             )
-        end = self._clock() + _FIRST_FEEDBACK_TIMEOUT_S
-        while any(f is None for f in self.host.feedback) and self._clock() < end:
-            self.host.poll(timeout_s=0.005)
         silent = [k for k, f in enumerate(self.host.feedback) if f is None]
         if silent:
             self._stop()
@@ -210,6 +211,19 @@ class HardwareInterface:
             )
         self.home_qc = np.array([f.position_qc for f in self.host.feedback], dtype=float)
         self._checked = list(self.host.feedback)
+
+    def _start_up(self) -> list[int]:
+        """The manual's sequence, the online check and the wait for every driver's first
+        feedback; returns the drivers that did not echo the online check."""
+        hardware = self.params.hardware
+        self.host.start(
+            feedback_period_ms=hardware.feedback_period_ms, wait_s=hardware.startup_wait_s
+        )
+        offline = self.host.check_online(timeout_s=_ONLINE_TIMEOUT_S)
+        end = self._clock() + _FIRST_FEEDBACK_TIMEOUT_S
+        while not offline and any(f is None for f in self.host.feedback) and self._clock() < end:
+            self.host.poll(timeout_s=0.005)
+        return offline
 
     def arm(self) -> None:
         """Allows motion from the next control cycle on."""
@@ -445,9 +459,20 @@ class HardwareInterface:
         if found is not None or self._targets_qc is None:
             return found
         frames = self.params.hardware.stale_feedback_frames
+        window_s = frames * self.params.hardware.feedback_period_ms / 1000.0
+        now = self._clock()
         for index, feedback in enumerate(self.host.feedback):
+            if feedback is None:
+                continue
             away = abs(self._targets_qc[index] - feedback.position_qc)
-            if self.host.repeats[index] >= frames and away > self._move_threshold_qc[index]:
+            if away <= self._move_threshold_qc[index]:
+                self._away_since_s[index] = None
+                continue
+            if self._away_since_s[index] is None:
+                self._away_since_s[index] = now
+            # Unchanged for the whole window, and commanded away for all of it.
+            since = max(self.host.unchanged_since_s[index], self._away_since_s[index])
+            if self.host.repeats[index] >= frames and now - since >= window_s:
                 return index, (
                     f"{self.host.repeats[index] + 1} identical feedback frames in a row while"
                     f" commanded {away:.0f} qc away: stale or replayed feedback"

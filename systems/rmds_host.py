@@ -11,10 +11,13 @@ the rest of the software numbers them) and knows nothing about the arm:
   an open-ended command);
 - ``poll``: drains the received frames into a feedback cache (the latest 0xB frame of
   every driver with the host's monotonic time it arrived, and how many frames in a row
-  were byte-identical, ``repeats``), and turns CAN error frames, 0xD error frames,
-  corrupt frames from one of its drivers and command frames to one of its drivers that
-  this host did not send (another host on the bus) into ``faults``. Its own frames, where
-  an interface echoes them, are told apart by their bytes for ``_ECHO_WINDOW_S``. Frames
+  were byte-identical since when, ``repeats`` and ``unchanged_since_s``), and turns CAN
+  error frames, 0xD error frames, corrupt frames from one of its drivers and command
+  frames to one of its drivers that this host did not send (another host on the bus)
+  into ``faults``. Its own frames, where
+  an interface echoes them, are told apart by their bytes: a frame equal to one of the
+  last ``_ECHO_MEMORY_PER_DRIVER`` this host sent to that driver is its echo (and a copy
+  of a recent command, should another node replay one, commands nothing new). Frames
   that are not RMDS frames of its drivers (other devices, garbage) are counted in
   ``foreign_frames`` and otherwise ignored;
 - ``stop``: every driver held where it last reported (velocity cap 0), then reset; then,
@@ -50,9 +53,8 @@ from vdscsm_drake.errors import InputError
 
 # A frame the bus refused is sent once more after this wait [s] (a full transmit queue).
 _RETRY_WAIT_S = 0.001
-# A received frame equal to one this host sent within this time (by the frames' bus
-# timestamps) is its own echo [s]; the host remembers this many frames per driver.
-_ECHO_WINDOW_S = 0.1
+# The host remembers this many of the frames it sent to each driver, to recognise their
+# echoes (no timestamps: interfaces stamp frames on clocks of their own).
 _ECHO_MEMORY_PER_DRIVER = 16
 # The stop watches this many feedback periods for drivers that still report, and resets
 # those again, at most this many more times.
@@ -108,18 +110,20 @@ class RmdsHost:
         self._clock, self._sleep = clock, sleep
         self._last_sent = [-1.0] * len(self.addresses)
         self.feedback: list[Feedback | None] = [None] * len(self.addresses)
-        # Consecutive byte-identical feedback frames of each driver (0: the latest differs).
+        # Consecutive byte-identical feedback frames of each driver (0: the latest differs),
+        # and when (the host's clock) the first of them arrived.
         self.repeats = [0] * len(self.addresses)
+        self.unchanged_since_s = [0.0] * len(self.addresses)
         self._last_data: list[bytes | None] = [None] * len(self.addresses)
         self.faults: list[Fault] = []
         self.foreign_frames = 0
         self._echoed: set[int] = set()
-        self._sent: collections.deque[tuple[float, int, bytes]] = collections.deque()
+        self._sent = [collections.deque(maxlen=_ECHO_MEMORY_PER_DRIVER) for _ in addresses]
         # The drivers' feedback period [s], set by ``start``; 0: unknown (the stop then
         # does not watch for drivers that still report).
         self.feedback_period_s = 0.0
-        # Bus time of the last reset frame sent to each driver (frames' timestamps), and
-        # the drivers whose feedback was sent half a feedback period or more after it.
+        # When (the host's clock) the last reset frame went to each driver, and the drivers
+        # whose feedback arrived half a feedback period or more after it.
         self._reset_at: list[float | None] = [None] * len(self.addresses)
         self._reporting_after_reset: set[int] = set()
 
@@ -255,10 +259,13 @@ class RmdsHost:
         function = frame.function
         if function is Function.FEEDBACK:
             self.feedback[index] = Feedback(**dict(frame.fields), received_s=now)
-            self.repeats[index] = self.repeats[index] + 1 if data == self._last_data[index] else 0
+            if data == self._last_data[index]:
+                self.repeats[index] += 1
+            else:
+                self.repeats[index], self.unchanged_since_s[index] = 0, now
             self._last_data[index] = data
             reset_at = self._reset_at[index]
-            if reset_at is not None and message.timestamp > reset_at + self.feedback_period_s / 2:
+            if reset_at is not None and now > reset_at + self.feedback_period_s / 2:
                 self._reporting_after_reset.add(index)
         elif function is Function.ERROR:
             code = frame.value("error")
@@ -268,9 +275,7 @@ class RmdsHost:
             )
         elif function is Function.ONLINE_CHECK:
             self._echoed.add(index)
-        elif function not in _DRIVER_FUNCTIONS and not self._own_echo(
-            can_id, data, message.timestamp
-        ):
+        elif function not in _DRIVER_FUNCTIONS and not self._own_echo(index, data):
             self.faults.append(
                 Fault(
                     time_s=now,
@@ -282,16 +287,13 @@ class RmdsHost:
         else:  # misc feedback: not used
             self.foreign_frames += 1
 
-    def _own_echo(self, can_id: int, data: bytes, bus_time_s: float) -> bool:
-        """Whether (ID, data) is a frame this host sent within ``_ECHO_WINDOW_S`` of the
-        received frame's bus timestamp (and forgets it: an echo comes once)."""
-        sent = self._sent
-        while sent and sent[0][0] < bus_time_s - _ECHO_WINDOW_S:
-            sent.popleft()
-        for entry in sent:
-            if entry[1] == can_id and entry[2] == data:
-                sent.remove(entry)
-                return True
+    def _own_echo(self, index: int, data: bytes) -> bool:
+        """Whether ``data`` is one of the frames this host sent to driver ``index`` lately
+        (and forgets it: an echo comes once)."""
+        sent = self._sent[index]
+        if data in sent:
+            sent.remove(data)
+            return True
         return False
 
     def _send_all(self, function: Function, **fields: int) -> None:
@@ -312,12 +314,10 @@ class RmdsHost:
         )
         # Remembered before it is sent: a signal raised right after the send must not
         # leave its echo unknown (an unsent frame remembered does no harm).
-        self._sent.append((message.timestamp, can_id, data))
-        if len(self._sent) > _ECHO_MEMORY_PER_DRIVER * len(self.addresses):
-            self._sent.popleft()
+        self._sent[index].append(data)
         self.bus.send(message)
         self._last_sent[index] = self._clock()
         if function is Function.RESET:
-            self._reset_at[index] = message.timestamp
+            self._reset_at[index] = self._last_sent[index]
         if self._on_frame is not None:
             self._on_frame(message)

@@ -342,3 +342,17 @@ def test_address_takes_integers_only() -> None:
             Address(group=bad, number=1)
         with pytest.raises(TypeError, match="number"):
             Address(group=0, number=bad)
+
+
+def test_starting_to_move_after_a_long_rest_is_not_stale_feedback(rig) -> None:
+    """At rest the feedback repeats byte for byte; the first cycles of a motion still see
+    those frames, which is no fault (a regression: it once latched about 1 run in 6)."""
+    with rig.interface() as interface:
+        interface.arm()
+        for offset_m in (0.003, 0.0, 0.003, 0.0, 0.003):
+            run_cycles(interface, duration_s=0.25)  # rest: the frames repeat
+            assert max(interface.host.repeats) >= 10
+            run_cycles(
+                interface, duration_s=0.15, payout_targets_m=interface.initial_payouts_m + offset_m
+            )
+            assert interface.fault is None, interface.fault

@@ -54,6 +54,7 @@ def handled_signals() -> Iterator[None]:
         return
     global _raised
     _raised = False
+    _pending.clear()
     previous = {signum: signal.signal(signum, _raise_or_record) for signum in STOP_SIGNALS}
     try:
         yield
