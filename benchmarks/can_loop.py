@@ -23,6 +23,7 @@ python-can ``virtual`` bus with the simulated drivers (the CAN issue).
 
 from __future__ import annotations
 
+import logging
 import tempfile
 import time
 import uuid
@@ -181,6 +182,8 @@ def run(*, quick: bool) -> list[dict]:
         logged = host_cycle_time(cycles=200 if quick else 5000, log_dir=Path(folder))
     loop_cycle, loop = sustained_loop(duration_s=0.2 if quick else 10.0, threaded=True)
     _, control = sustained_loop(duration_s=0.2 if quick else 10.0, threaded=False)
+    # The injected faults are expected: keep their log lines out of the benchmark's output.
+    logging.getLogger("systems.hardware").setLevel(logging.ERROR)
     latency = fault_latency(repeats=1 if quick else 10)
     met_loop = (
         None

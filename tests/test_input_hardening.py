@@ -4,6 +4,7 @@ exit 2, within bounded time and memory (issue 16's adversarial findings, and a f
 import contextlib
 import os
 import string
+import tracemalloc
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -139,15 +140,79 @@ def test_fuzz_every_field_through_set(field, value) -> None:
     """Any value for any field: parameters, or one InputError; nothing else."""
     from vdscsm_drake.params import override_from_assignment
 
-    with contextlib.suppress(InputError):
+    with _memory_bounded(), contextlib.suppress(InputError):
         load_params(overrides=[override_from_assignment(f"{field}={value}")])
 
 
 @FUZZ
 @given(text=st.text(alphabet=string.printable, max_size=200))
 def test_fuzz_scenario_text(text) -> None:
-    with contextlib.suppress(InputError):
+    with _memory_bounded(), contextlib.suppress(InputError):
         load_params(overrides=[text])
+
+
+@contextlib.contextmanager
+def _memory_bounded(limit_bytes: int = 20 * 1024 * 1024):
+    """Python allocations inside the block peak below ``limit_bytes``."""
+    tracemalloc.start()
+    try:
+        yield
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < limit_bytes, f"peak {peak / 1e6:.1f} MB"
+
+
+YAML_PIECES = st.sampled_from(
+    [
+        "chain:",
+        "unit:",
+        " ",
+        "\n",
+        "  ",
+        "- ",
+        "[",
+        "]",
+        "{",
+        "}",
+        ",",
+        ":",
+        "&a",
+        "*a",
+        "!UnitParams",
+        "!CanDriver",
+        "1e308",
+        "-1",
+        "0x1F",
+        ".inf",
+        "'x'",
+        '"y"',
+        "? ",
+        "|",
+        ">",
+        "#",
+        "num_segments: 3",
+        "radius_m: 0.05",
+        "<<: *a",
+        "%YAML 1.2\n---\n",
+        "\t",
+    ]
+)
+
+
+@FUZZ
+@given(pieces=st.lists(YAML_PIECES, max_size=40), tail=st.binary(max_size=40))
+def test_fuzz_scenario_files_through_the_cli(capsys, tmp_path_factory, pieces, tail) -> None:
+    """A scenario file of YAML-looking pieces and raw bytes: the params command prints
+    the parameters or one error line (exit 2), within the memory bound."""
+    path = tmp_path_factory.mktemp("fuzz") / "scenario.yaml"
+    path.write_bytes("".join(pieces).encode() + tail)
+    with _memory_bounded():
+        code = main(["params", "--scenario", str(path)])
+    err = capsys.readouterr().err
+    assert code in (0, 2)
+    if code == 2:
+        assert err.count("\n") == 1, err
 
 
 NUMBERS = st.one_of(

@@ -123,20 +123,33 @@ def _stopped_every_driver(frames) -> None:
     ("signals", "code"),
     [
         ((signal.SIGINT,), 130),
-        ((signal.SIGINT, signal.SIGINT), 130),
+        ((signal.SIGINT, 0.002, signal.SIGINT), 130),
+        ((signal.SIGINT, 0.006, signal.SIGINT), 130),
+        ((signal.SIGINT, 0.03, signal.SIGINT), 130),
         ((signal.SIGTERM,), 143),
         ((signal.SIGHUP,), 129),
         ((signal.SIGQUIT,), 131),
     ],
-    ids=["SIGINT", "double SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT"],
+    ids=[
+        "SIGINT",
+        "second SIGINT after 2 ms",
+        "second SIGINT after 6 ms",
+        "second SIGINT after 30 ms",
+        "SIGTERM",
+        "SIGHUP",
+        "SIGQUIT",
+    ],
 )
 def test_a_stop_signal_holds_and_resets_every_driver(lab, signals, code) -> None:
+    """A second Ctrl-C a few ms after the first lands inside the stop (the issue saw one
+    of 13 runs cut short at 6 ms)."""
     host, observer = lab
     sent = time.monotonic()
-    for index, signum in enumerate(signals):
-        if index:
-            time.sleep(0.006)  # the second Ctrl-C lands inside the stop
-        host.send_signal(signum)
+    for step in signals:
+        if isinstance(step, float):
+            time.sleep(step)
+        else:
+            host.send_signal(step)
     _, err = host.communicate(timeout=30)
     assert host.returncode == code, err
     assert "Traceback" not in err

@@ -515,8 +515,8 @@ def _parse_yaml(text: str, *, source: str) -> object:
         mark = error.problem_mark
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
         raise InputError(f"{source}: not valid YAML: {where}{error.problem}") from error
-    except yaml.YAMLError as error:
-        raise InputError(f"{source}: not valid YAML: {error}") from error
+    except yaml.YAMLError as error:  # one line: the reader's messages span several
+        raise InputError(f"{source}: not valid YAML: {' '.join(str(error).split())}") from error
 
 
 def dump_params(params: Params) -> str:
