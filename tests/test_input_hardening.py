@@ -22,7 +22,8 @@ FUZZ = settings(
 @pytest.mark.parametrize(
     ("text", "words"),
     [
-        ("{[1, 2]: 3}", "a key must be a name"),
+        ("{[1, 2]: 3}", "a key must be a plain name"),
+        ("? !UnitParams", "a key must be a plain name"),
         ("a: &x [1, 2]\nb: [*x, *x]", "anchors and aliases are not accepted"),
         ("chain: " + "[" * 500 + "]" * 500, "nested deeper than"),
         ("chain: {num_segments: " + "1" * 400 + "}", "an integer of 400 digits"),

@@ -444,8 +444,11 @@ class _StrictLoader(yaml.SafeLoader):
         seen = set()
         for key_node, _ in node.value:
             mark = key_node.start_mark
-            if not isinstance(key_node, yaml.ScalarNode):
-                raise InputError(f"line {mark.line + 1}: a key must be a name, not a collection")
+            if not isinstance(key_node, yaml.ScalarNode) or key_node.tag.startswith("!"):
+                raise InputError(
+                    f"line {mark.line + 1}: a key must be a plain name, not a collection or a"
+                    " tagged value"
+                )
             key = self.construct_object(key_node, deep=deep)
             if key in seen:
                 raise InputError(f"line {mark.line + 1}: the key {key!r} is given twice")
