@@ -7,6 +7,8 @@ blocks. Inside ``shielded()`` (the hardware's stop) a signal is only recorded: P
 signal handlers in the main thread, whichever thread the kernel delivered the signal to,
 so the handler itself is the one place that sees every signal. A signal recorded inside
 the shield is raised when the shield ends, unless an exception is already on its way out.
+Only the first stop signal is raised at all: later ones are recorded, so that a second
+Ctrl-C cannot cut the way out (the ``finally`` blocks before the shield) short.
 
 SIGKILL and a power loss cannot be caught: ``systems.supervisor`` covers those.
 """
