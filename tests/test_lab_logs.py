@@ -111,31 +111,58 @@ def test_outputs_never_replace_devices_or_links(tmp_path) -> None:
         write_text_atomic(tmp_path, "x")
 
 
-def test_kill_9_at_any_point_leaves_parseable_logs_that_name_their_run(tmp_path) -> None:
-    """Killed during the imports, the start-up and the run (seeded random points)."""
-    delays = sorted(random.Random(16).uniform(0.5, 5.0) for _ in range(5))
-    for index, delay in enumerate(delays):
-        folder = tmp_path / f"run{index}"
-        process = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "vdscsm_drake",
-                "lab",
-                "--dry-run",
-                "--log",
-                str(folder),
-                *FAST,
-                "--set",
-                "lab={steps: [{duration_s: 30}]}",
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-        time.sleep(delay)
-        process.send_signal(signal.SIGKILL)
-        process.wait(timeout=30)
-        if (folder / "run.json").exists():
-            _names_its_run(folder, _run_id_of(folder))
-        else:  # killed before the folder was made: nothing half-written
-            assert not (folder / "frames.asc").exists()
+def _frame_lines(folder) -> int:
+    try:
+        return sum(" Rx " in line or " Tx " in line for line in (folder / "frames.asc").open())
+    except OSError:
+        return 0
+
+
+# When to kill: a delay from the start [s], or the first moment a condition holds.
+KILL_POINTS = {
+    "during the imports": lambda folder, elapsed: elapsed >= 0.3,
+    "as the folder is made": lambda folder, elapsed: (folder / "run.json").exists(),
+    "at the first frame of the start-up": lambda folder, elapsed: _frame_lines(folder) >= 1,
+    "inside the start-up": lambda folder, elapsed: _frame_lines(folder) >= 15,
+    "early in the run": lambda folder, elapsed: _frame_lines(folder) >= 300,
+}
+
+
+@pytest.mark.parametrize("point", list(KILL_POINTS))
+def test_kill_9_at_any_point_leaves_parseable_logs_that_name_their_run(point, tmp_path) -> None:
+    """kill -9 during the imports, as the folder is made, at the start-up's first frame,
+    inside the start-up and in the run, plus a seeded random time in the run."""
+    folder = tmp_path / "run"
+    process = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "vdscsm_drake",
+            "lab",
+            "--dry-run",
+            "--log",
+            str(folder),
+            *FAST,
+            "--set",
+            "lab={steps: [{duration_s: 30}]}",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    started = time.monotonic()
+    extra = random.Random(point).uniform(0.0, 0.5) if point == "early in the run" else 0.0
+    while not KILL_POINTS[point](folder, time.monotonic() - started):
+        assert process.poll() is None and time.monotonic() - started < 60.0
+        time.sleep(0.002)
+    time.sleep(extra)
+    process.send_signal(signal.SIGKILL)
+    process.wait(timeout=30)
+    if (folder / "run.json").exists():
+        _names_its_run(folder, _run_id_of(folder))
+    else:  # killed before the folder was made: nothing half-written
+        assert not (folder / "frames.asc").exists()
+    if point in ("at the first frame of the start-up", "inside the start-up"):
+        # Frames are on disk before the first control cycle wrote its state row.
+        with (folder / "state.csv").open() as file:
+            assert list(csv.DictReader(file)) == []
+        assert _frame_lines(folder) >= 1
