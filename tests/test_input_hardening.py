@@ -222,6 +222,7 @@ NUMBERS = st.one_of(
 )
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # an overflow warning is output too
 @FUZZ
 @given(
     command=st.sampled_from(

@@ -255,7 +255,17 @@ def run_cables(args: argparse.Namespace, params: Params) -> int:
 
 def run_ik(args: argparse.Namespace, params: Params) -> int:
     arm = Arm.from_params(params)
-    target = floats(args.target_mm, name="--target-mm", count=3) / M_TO_MM
+    target_mm = floats(args.target_mm, name="--target-mm", count=3)
+    far_mm = 100.0 * arm.arm_length_m * M_TO_MM  # beyond reach already at 1x: exit 1
+    check_in_range(
+        "--target-mm",
+        target_mm,
+        low=-far_mm,
+        high=far_mm,
+        unit="mm",
+        hint="100 times the arm's length",
+    )
+    target = target_mm / M_TO_MM
     q0 = None if args.q0_deg is None else angles_rad(args.q0_deg, arm=arm, name="--q0-deg")
     check_in_range("--tolerance-mm", args.tolerance_mm, low=0.0, unit="mm", low_open=True)
     radius = radius_m(args.radius_mm, arm=arm, default_m=params.unit.radius_m)
