@@ -47,8 +47,10 @@ period of a driver's last feedback (70 ms with the defaults).
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import logging
+import signal
 import time
 import uuid
 from collections.abc import Callable
@@ -60,15 +62,15 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from systems.lab_logs import FrameLog, LogFolder, StateLog
-from systems.rmds_host import Fault, Feedback, RmdsHost
+from systems.rmds_host import POSITION_NOISE_QC, Fault, Feedback, RmdsHost
 from systems.rmds_protocol import Address
 from systems.rmds_simulator import SimulatedRmds
 from systems.supervisor import Supervisor
+from vdscsm_drake import interrupts
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import spool_payouts_m
 from vdscsm_drake.drive import CableDriveModel, quadrature_counts_per_rad
 from vdscsm_drake.errors import HardwareError, check_in_range
-from vdscsm_drake.interrupts import shielded
 from vdscsm_drake.params import CanDriver, Params, driver_addresses
 from vdscsm_drake.screw import ScrewMechanism
 from vdscsm_drake.units import A_TO_MA, M_TO_MM, RAD_PER_S_TO_RPM
@@ -86,9 +88,11 @@ INT16_MAX = 32767
 # plus this many counts (encoder noise).
 _SPEED_MARGIN = 1.5
 _PLAUSIBLE_MARGIN_QC = 64
-# A driver counts as commanded to move when its target is this far from where it reports
-# [m of cable; for the screw, the same counts].
+# A driver counts as commanded to move when its target is this far from where it reports,
+# and a driver moves at most this much farther than it was commanded between two
+# feedback frames (its loop's overshoot) [m of cable; for the screw, the same counts].
 _MOVE_THRESHOLD_M = 0.0002
+_PLAUSIBLE_MARGIN_M = 0.0005
 
 
 @dataclass(frozen=True)
@@ -168,10 +172,14 @@ class HardwareInterface:
         self._move_threshold_qc = np.full(cables + 1, _MOVE_THRESHOLD_M / self._spool_m)
         self._move_threshold_qc *= self._qc_per_rad
         self._checked: list[Feedback | None] = [None] * (cables + 1)
+        # The target sent to each driver when its checked feedback was taken [qc].
+        self._checked_targets: list[float | None] = [None] * (cables + 1)
+        self._plausible_margin_qc = _PLAUSIBLE_MARGIN_M / self._spool_m * self._qc_per_rad
         self._targets_qc: np.ndarray | None = None
         # When (the host's clock) each driver's target last moved away from where it reports.
         self._away_since_s: list[float | None] = [None] * (cables + 1)
         self.home_qc: np.ndarray | None = None
+        self._armed_deferral: contextlib.ExitStack | None = None
         self.armed = False
         self.fault: Fault | None = None
         self._faults_seen = 0
@@ -188,6 +196,7 @@ class HardwareInterface:
         """Start-up, online check and the start-up pose; HardwareError if a driver does
         not answer."""
         self._started, self._stopped = True, False
+        _OPEN.add(self)
         try:
             offline = self._start_up()
         except Exception as error:  # a bus that fails during the start-up: stop, say why
@@ -234,33 +243,47 @@ class HardwareInterface:
         measured = self.measure()
         self._rod_target = measured.rod_angle_rad
         self._reference_m = measured.payouts_m.copy()
+        # From here to the end of the stop, stop signals only become a fault (see close).
+        self._armed_deferral = contextlib.ExitStack()
+        self._armed_deferral.enter_context(interrupts.deferred())
         self.armed = True
 
     def close(self) -> None:
         """Holds and resets the drivers (when started), then closes the logs, the bus and
-        the supervisor. The stop is shielded from stop signals (one that arrives is raised
-        afterwards); a failure to close something after the stop is logged (an error of
-        this module's logger) and the rest is still closed."""
-        if self._closed:
-            return
-        self._closed = True
-        self.armed = False
-        with shielded():
-            if self._started and not self._stopped:
-                self._stop()
-            closers = [
-                self._frame_log and self._frame_log.close,
-                self._state_log and self._state_log.close,
-                self.host.bus.shutdown,
-                self.simulator and self.simulator.close,
-                self._supervisor
-                and (self._supervisor.release if self._stopped or not self._started else None),
-            ]
-            for closer in filter(None, closers):
-                try:
-                    closer()
-                except Exception as error:  # everything else is still closed
-                    _logger.error("closing the hardware: %s: %s", type(error).__name__, error)
+        the supervisor. Stop signals are deferred throughout (``vdscsm_drake.interrupts``):
+        one that arrives is delivered again afterwards. A failure to close something after
+        the stop is logged (an error of this module's logger) and the rest is still closed.
+        An interface left open is closed when the interpreter exits."""
+        try:
+            with interrupts.deferred():
+                if self._closed:
+                    return
+                self._closed = True
+                self.armed = False
+                if self._started and not self._stopped:
+                    self._stop()
+                released = self._stopped or not self._started
+                closers = [
+                    self._frame_log and self._frame_log.close,
+                    self._state_log and self._state_log.close,
+                    self.host.bus.shutdown,
+                    self.simulator and self.simulator.close,
+                    self._supervisor and (self._supervisor.release if released else None),
+                ]
+                for closer in filter(None, closers):
+                    try:
+                        closer()
+                    except Exception as error:  # everything else is still closed
+                        _logger.error("closing the hardware: %s: %s", type(error).__name__, error)
+                _OPEN.discard(self)
+        finally:
+            self._end_armed_deferral()
+
+    def _end_armed_deferral(self) -> None:
+        """Ends the deferral that ``arm`` began (delivering a stop signal it recorded)."""
+        deferral, self._armed_deferral = self._armed_deferral, None
+        if deferral is not None:
+            deferral.close()
 
     def __enter__(self) -> HardwareInterface:
         return self
@@ -313,6 +336,9 @@ class HardwareInterface:
         except Exception as error:
             bus_error = f"bus: receiving failed: {type(error).__name__}: {error}"
         measured = self.measure()
+        signum = interrupts.pending()
+        if self.fault is None and self.armed and signum is not None:
+            self._latch(None, f"stop signal {signal.Signals(signum).name}")
         if self.fault is None:
             found = self._check(measured, lateness_s=lateness_s)
             if found is None and bus_error is not None:
@@ -322,7 +348,9 @@ class HardwareInterface:
             if found is not None:
                 self._latch(*found)
         if self.armed:
-            self._advance_targets(payout_targets_m, screw_motor_speed_rad_per_s, period_s)
+            # The ramp and the screw's cap scale with the period: never more than two.
+            period = min(max(period_s, 0.0), 2.0 * self.params.station.control_period_s)
+            self._advance_targets(payout_targets_m, screw_motor_speed_rad_per_s, period)
             try:
                 self.host.command(
                     positions_qc=self._targets_qc.astype(int).tolist(),
@@ -425,6 +453,13 @@ class HardwareInterface:
                     f" reference and the measured pay-out, beyond hardware.following_error_m ="
                     f" {hardware.following_error_m * M_TO_MM:g} mm"
                 )
+            rod_error = abs(self._rod_target - measured.rod_angle_rad)
+            if rod_error > hardware.screw_following_error_rad:
+                return self._cables, (
+                    f"following error {rod_error:.2f} rad between the rod target and the"
+                    " measured rod angle, beyond hardware.screw_following_error_rad ="
+                    f" {hardware.screw_following_error_rad:g} rad"
+                )
         if lateness_s > hardware.deadline_s:
             return None, (
                 f"the control cycle ran {lateness_s * 1000:.1f} ms late"
@@ -435,10 +470,13 @@ class HardwareInterface:
         return None
 
     def _check_motion(self) -> tuple[int, str] | None:
-        """Each driver's motion since the last cycle against its speed cap, and feedback
-        that repeats byte for byte while the driver is commanded to move."""
+        """Each driver's motion since its previous feedback: no faster than its speed cap
+        allows, and, while armed, no farther than its commanded motion (towards its
+        target) plus ``_PLAUSIBLE_MARGIN_M``; and a position frozen while the driver is
+        commanded to move (stale or replayed feedback)."""
         period = self.params.hardware.feedback_period_ms / 1000.0
         found = None
+        targets = self._targets_qc
         for index, feedback in enumerate(self.host.feedback):
             before = self._checked[index]
             if feedback is None or before is None or feedback is before:
@@ -446,36 +484,47 @@ class HardwareInterface:
             moved = abs(feedback.position_qc - before.position_qc)
             span = feedback.received_s - before.received_s + 2.0 * period
             allowed = _SPEED_MARGIN * self._speed_caps_qc_per_s[index] * span
+            why = "more than its speed cap allows"
+            sent_before = self._checked_targets[index]
+            if targets is not None and sent_before is not None:
+                commanded = abs(targets[index] - sent_before) + abs(
+                    sent_before - before.position_qc
+                )
+                if commanded + self._plausible_margin_qc[index] < allowed:
+                    allowed = commanded + self._plausible_margin_qc[index]
+                    why = "farther than it was commanded"
             if found is None and moved > allowed + _PLAUSIBLE_MARGIN_QC:
                 found = (
                     index,
                     (
-                        f"position jumped {moved} qc between feedback frames, more than its speed"
-                        f" cap allows ({allowed + _PLAUSIBLE_MARGIN_QC:.0f} qc): an encoder jump or"
-                        " a driver that restarted"
+                        f"position jumped {moved} qc between feedback frames, {why}"
+                        f" ({allowed + _PLAUSIBLE_MARGIN_QC:.0f} qc): an encoder jump or a driver"
+                        " that restarted"
                     ),
                 )
             self._checked[index] = feedback
-        if found is not None or self._targets_qc is None:
+            self._checked_targets[index] = None if targets is None else targets[index]
+        if found is not None or targets is None:
             return found
         frames = self.params.hardware.stale_feedback_frames
-        window_s = frames * self.params.hardware.feedback_period_ms / 1000.0
+        window_s = frames * period
         now = self._clock()
         for index, feedback in enumerate(self.host.feedback):
             if feedback is None:
                 continue
-            away = abs(self._targets_qc[index] - feedback.position_qc)
+            away = abs(targets[index] - feedback.position_qc)
             if away <= self._move_threshold_qc[index]:
                 self._away_since_s[index] = None
                 continue
             if self._away_since_s[index] is None:
                 self._away_since_s[index] = now
-            # Unchanged for the whole window, and commanded away for all of it.
+            # Frozen for the whole window, and commanded away for all of it.
             since = max(self.host.unchanged_since_s[index], self._away_since_s[index])
             if self.host.repeats[index] >= frames and now - since >= window_s:
                 return index, (
-                    f"{self.host.repeats[index] + 1} identical feedback frames in a row while"
-                    f" commanded {away:.0f} qc away: stale or replayed feedback"
+                    f"position frozen within {POSITION_NOISE_QC} qc for"
+                    f" {self.host.repeats[index] + 1} feedback frames while commanded"
+                    f" {away:.0f} qc away: stale or replayed feedback, or a blocked motor"
                 )
         return None
 
@@ -484,16 +533,16 @@ class HardwareInterface:
         self.fault = Fault(time_s=self._clock(), driver=driver, reason=f"{where}{reason}")
         _logger.warning("fault latched: %s", self.fault.reason)
         self.armed = False
-        with shielded():
+        with interrupts.deferred():
             self._stop()
+        self._end_armed_deferral()
 
     def _stop(self) -> None:
         """Holds and resets the drivers; a stop that sent every frame is not repeated."""
         failures = len(self.host.faults)
-        self.host.stop(current_limits_mA=self._current_limits_mA)
-        self._stopped = len(self.host.faults) == failures
+        self._stopped = self.host.stop(current_limits_mA=self._current_limits_mA)
         for fault in self.host.faults[failures:]:
-            _logger.error("stopping the drivers: %s", fault.reason)
+            _logger.error("while stopping the drivers: %s", fault.reason)
         if self._frame_log is not None:
             with contextlib.suppress(OSError):  # a full disk must not skip the rest
                 self._frame_log.flush()
@@ -542,6 +591,16 @@ class HardwareInterface:
             f"{measured.radius_m:.6f}",
         ]
         self._state_log.write(row)
+
+
+# Every interface that started and is not closed yet: closed at interpreter exit.
+_OPEN: set[HardwareInterface] = set()
+
+
+@atexit.register
+def _close_open_interfaces() -> None:
+    for interface in list(_OPEN):
+        interface.close()
 
 
 def hold_current_limits_mA(params: Params) -> list[int]:

@@ -60,10 +60,13 @@ _ECHO_MEMORY_PER_DRIVER = 16
 # those again, at most this many more times.
 _CONFIRM_PERIODS = 3
 _RESET_ROUNDS = 2
+# Positions within this many counts of each other are the same (encoder noise) [qc].
+POSITION_NOISE_QC = 2
 # What the drivers send; any other function on a driver's ID is a command to it.
 _DRIVER_FUNCTIONS = frozenset(
     {Function.FEEDBACK, Function.MISC_FEEDBACK, Function.ERROR, Function.ONLINE_CHECK}
 )
+_HOST_FUNCTIONS = {int(f): f for f in Function if f not in _DRIVER_FUNCTIONS}
 
 
 @dataclass(frozen=True)
@@ -106,15 +109,22 @@ class RmdsHost:
         self.bus = bus
         self.addresses = list(addresses)
         self._index = {(a.group, a.number): k for k, a in enumerate(self.addresses)}
+        self._groups = {a.group for a in self.addresses}
         self._on_frame = on_frame
         self._clock, self._sleep = clock, sleep
         self._last_sent = [-1.0] * len(self.addresses)
         self.feedback: list[Feedback | None] = [None] * len(self.addresses)
-        # Consecutive byte-identical feedback frames of each driver (0: the latest differs),
-        # and when (the host's clock) the first of them arrived.
+        # Feedback frames of each driver in a row whose position stayed within
+        # ``POSITION_NOISE_QC`` of the first of them, and when (the host's clock) that first
+        # one arrived: a frozen position.
         self.repeats = [0] * len(self.addresses)
         self.unchanged_since_s = [0.0] * len(self.addresses)
-        self._last_data: list[bytes | None] = [None] * len(self.addresses)
+        self._anchor_qc: list[int | None] = [None] * len(self.addresses)
+        # Whether the interface hands this host its own frames back (learnt from them).
+        self.interface_echoes = False
+        self._send_failures = 0
+        # After a stop: every driver is expected silent, and one that reports is reset.
+        self._stopped = False
         self.faults: list[Fault] = []
         self.foreign_frames = 0
         self._echoed: set[int] = set()
@@ -122,15 +132,16 @@ class RmdsHost:
         # The drivers' feedback period [s], set by ``start``; 0: unknown (the stop then
         # does not watch for drivers that still report).
         self.feedback_period_s = 0.0
-        # When (the host's clock) the last reset frame went to each driver, and the drivers
-        # whose feedback arrived half a feedback period or more after it.
+        # When (the host's clock) the last reset frame went to each driver, and how many
+        # feedback frames of it arrived half a feedback period or more after that.
         self._reset_at: list[float | None] = [None] * len(self.addresses)
-        self._reporting_after_reset: set[int] = set()
+        self._after_reset = [0] * len(self.addresses)
 
     def start(self, *, feedback_period_ms: int, wait_s: float) -> None:
         """Reset, wait, select current-velocity-position mode, wait, configure the feedback
         period (the 0xC frame off), driver by driver as the manual orders it."""
         self.feedback_period_s = feedback_period_ms / 1000.0
+        self._stopped = False
         self._send_all(Function.RESET)
         self._sleep(wait_s)
         self._send_all(Function.MODE_SELECT, mode=int(Mode.CURRENT_VELOCITY_POSITION))
@@ -170,12 +181,14 @@ class RmdsHost:
                 position_qc=int(positions_qc[index]),
             )
 
-    def stop(self, *, current_limits_mA: Sequence[int]) -> None:
+    def stop(self, *, current_limits_mA: Sequence[int]) -> bool:
         """Holds every driver that has reported where it last was (velocity cap 0), then
         resets every driver, and resets again a driver that still reports after that (see
         the module docstring). Every frame is tried (once more after a refusal), whatever
         the bus raises, so one failing send never skips the others; a frame the bus
-        refuses twice is a fault."""
+        refuses twice is a fault. Returns whether every frame went out and every driver
+        fell silent (frames received meanwhile, an error frame say, do not count)."""
+        failures = self._send_failures
         for index, feedback in enumerate(self.feedback):
             if feedback is not None:
                 self._send_or_record(
@@ -185,19 +198,21 @@ class RmdsHost:
                     velocity_limit_rpm=0,
                     position_qc=feedback.position_qc,
                 )
+        self._stopped = False  # the rounds below reset again, not poll
         resetting = list(range(len(self.addresses)))
         for _ in range(1 + _RESET_ROUNDS):
-            for index in resetting:
-                self._send_or_record(index, Function.RESET)
+            self._reset(resetting)
             if self.feedback_period_s <= 0.0:
-                return
-            self._reporting_after_reset.clear()
+                break
             end = self._clock() + _CONFIRM_PERIODS * self.feedback_period_s
             while self._clock() < end:
                 self._poll_quietly(timeout_s=min(0.005, max(end - self._clock(), 0.0)))
-            resetting = sorted(self._reporting_after_reset)
+            resetting = self._still_reporting()
             if not resetting:
-                return
+                break
+        self._stopped = True
+        if not resetting or self.feedback_period_s <= 0.0:
+            return self._send_failures == failures
         names = ", ".join(str(self.addresses[k]) for k in resetting)
         self.faults.append(
             Fault(
@@ -206,6 +221,17 @@ class RmdsHost:
                 reason=f"still reporting after {1 + _RESET_ROUNDS} resets: {names}",
             )
         )
+        return False
+
+    def _reset(self, indices: Sequence[int]) -> None:
+        for index in indices:
+            self._after_reset[index] = 0
+            self._send_or_record(index, Function.RESET)
+
+    def _still_reporting(self) -> list[int]:
+        """The drivers that sent two feedback frames or more after their reset (one may
+        have been on its way when the reset went out)."""
+        return [k for k, count in enumerate(self._after_reset) if count >= 2]
 
     def _poll_quietly(self, *, timeout_s: float) -> None:
         """``poll``, with a failing bus recorded as a fault instead of raised."""
@@ -222,6 +248,7 @@ class RmdsHost:
                 return
             except Exception as error:  # any exception: the other frames are still sent
                 if attempt == 1:
+                    self._send_failures += 1
                     reason = f"bus: {function.name} not sent: {type(error).__name__}: {error}"
                     self.faults.append(Fault(time_s=self._clock(), driver=index, reason=reason))
                 else:
@@ -236,6 +263,8 @@ class RmdsHost:
             count += 1
             self._receive(message)
             message = self.bus.recv(timeout=0.0)
+        if self._stopped:  # a driver that reappears after the stop is reset again
+            self._reset(self._still_reporting())
         return count
 
     def _receive(self, message: can.Message) -> None:
@@ -246,9 +275,17 @@ class RmdsHost:
             self.faults.append(Fault(time_s=now, driver=None, reason="CAN error frame"))
             return
         can_id = message.arbitration_id
-        index = self._index.get(((can_id >> 8) & 0x7, (can_id >> 4) & 0xF))
+        group, number = (can_id >> 8) & 0x7, (can_id >> 4) & 0xF
+        index = self._index.get((group, number))
         if message.is_extended_id or message.is_remote_frame or index is None:
-            self.foreign_frames += 1
+            broadcast = number == 0 and group in self._groups and not message.is_extended_id
+            function = _HOST_FUNCTIONS.get(can_id & 0xF) if broadcast else None
+            if function is not None:
+                # A command to every driver of one of our groups: this host never sends one.
+                first = next(k for k, a in enumerate(self.addresses) if a.group == group)
+                self._another_host(now, first, function)
+            else:
+                self.foreign_frames += 1
             return
         data = bytes(message.data)
         try:
@@ -258,15 +295,17 @@ class RmdsHost:
             return
         function = frame.function
         if function is Function.FEEDBACK:
-            self.feedback[index] = Feedback(**dict(frame.fields), received_s=now)
-            if data == self._last_data[index]:
+            feedback = Feedback(**dict(frame.fields), received_s=now)
+            self.feedback[index] = feedback
+            anchor = self._anchor_qc[index]
+            if anchor is not None and abs(feedback.position_qc - anchor) <= POSITION_NOISE_QC:
                 self.repeats[index] += 1
             else:
+                self._anchor_qc[index] = feedback.position_qc
                 self.repeats[index], self.unchanged_since_s[index] = 0, now
-            self._last_data[index] = data
             reset_at = self._reset_at[index]
             if reset_at is not None and now > reset_at + self.feedback_period_s / 2:
-                self._reporting_after_reset.add(index)
+                self._after_reset[index] += 1
         elif function is Function.ERROR:
             code = frame.value("error")
             name = ERROR_NAMES.get(code, "unknown error")
@@ -274,18 +313,26 @@ class RmdsHost:
                 Fault(time_s=now, driver=index, reason=f"driver error 0x{code:02X} ({name})")
             )
         elif function is Function.ONLINE_CHECK:
-            self._echoed.add(index)
-        elif function not in _DRIVER_FUNCTIONS and not self._own_echo(index, data):
-            self.faults.append(
-                Fault(
-                    time_s=now,
-                    driver=index,
-                    reason=f"another host on the bus: a {function.name} frame to this driver"
-                    " that this host did not send",
-                )
-            )
-        else:  # misc feedback: not used
+            # The driver's echo has the bytes of this host's own frame: on an interface
+            # that hands this host its frames back, the first copy is its own.
+            if not (self.interface_echoes and self._own_echo(index, data)):
+                self._echoed.add(index)
+        elif function in _DRIVER_FUNCTIONS:  # misc feedback: not used
             self.foreign_frames += 1
+        elif self._own_echo(index, data):
+            self.interface_echoes = True
+        else:
+            self._another_host(now, index, function)
+
+    def _another_host(self, now: float, index: int, function: Function) -> None:
+        self.faults.append(
+            Fault(
+                time_s=now,
+                driver=index,
+                reason=f"another host on the bus: a {function.name} frame to this driver"
+                " that this host did not send",
+            )
+        )
 
     def _own_echo(self, index: int, data: bytes) -> bool:
         """Whether ``data`` is one of the frames this host sent to driver ``index`` lately

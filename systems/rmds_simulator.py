@@ -21,8 +21,9 @@ The tests' peer and the ``--dry-run`` back end: it listens on its own bus (a pyt
 - frames to one driver less than 1 ms apart are counted in ``interval_violations``.
 
 Fault injection per driver (``faults[k]``, a ``FeedbackFaults``): stop, drop (the next n
-frames), delay or corrupt its feedback, or offset its position. It runs in a thread of
-its own (``start`` ... ``close``, or ``with``); ``process`` steps it by hand instead.
+frames), delay or corrupt its feedback, offset its position, or report a current. It
+runs in a thread of its own (``start`` ... ``close``, or ``with``); ``process`` steps it
+by hand instead.
 """
 
 from __future__ import annotations
@@ -69,6 +70,7 @@ class FeedbackFaults:
     delay_s: float = 0.0  # send each feedback frame this late
     corrupt: bool = False  # send feedback frames with 6 data bytes instead of 8
     position_offset_qc: int = 0  # add this to the reported position (an encoder glitch)
+    current_mA: int | None = None  # report this current instead of the motor's
 
 
 @dataclass
@@ -367,7 +369,9 @@ class SimulatedRmds:
         can_id, data = encode_fields(
             driver.address,
             Function.FEEDBACK,
-            current_mA=min(max(round(float(self._current[index]) * A_TO_MA), -32768), 32767),
+            current_mA=min(max(round(float(self._current[index]) * A_TO_MA), -32768), 32767)
+            if faults.current_mA is None
+            else faults.current_mA,
             velocity_rpm=min(max(round(float(rpm)), -32768), 32767),
             position_qc=self.position_qc(index) + faults.position_offset_qc,
         )

@@ -3,6 +3,8 @@ the command refused) within its documented bound, nothing but hold and reset is 
 it, and every driver gets both."""
 
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import can
 import numpy as np
@@ -86,7 +88,14 @@ def _stop_frames_fail_once(rig, interface):
     rig.simulator.raise_error(1)
 
 
-REFUSED: list[tuple[int, bytes]] = []
+REFUSED: list[tuple[int, bytes]] = []  # cleared by the test before every injection
+
+
+def _another_host_broadcast(rig, interface):
+    fields = {"current_limit_mA": 500, "velocity_limit_rpm": 100, "position_qc": 122}
+    group = Address(group=rig.addresses[0].group, number=0)
+    can_id, data = encode_fields(group, Function.CURRENT_VELOCITY_POSITION, **fields)
+    rig.observer.send(can.Message(arbitration_id=can_id, is_extended_id=False, data=data))
 
 
 def _another_host(rig, interface):
@@ -97,29 +106,40 @@ def _another_host(rig, interface):
 
 
 class _Replayer:
-    """Driver 2 falls silent; another node replays its last feedback frame at its rate."""
+    """Driver ``index`` falls silent; another node replays its last feedback frame at its
+    rate, with the current toggling by ``jitter_mA`` (a replay beyond the noise floor)."""
 
-    def __init__(self) -> None:
-        self.frame = None
+    def __init__(self, index: int, jitter_mA: int = 0) -> None:
+        self.index, self.jitter_mA = index, jitter_mA
+        self.sent = 0
 
     def __call__(self, rig, interface):
-        rig.simulator.faults[2].stopped = True
-        address = rig.addresses[2]
-        last = interface.host.feedback[2]
-        self.frame = encode_fields(
-            address,
-            Function.FEEDBACK,
-            current_mA=last.current_mA,
-            velocity_rpm=last.velocity_rpm,
-            position_qc=last.position_qc,
-        )
-        self.rig = rig
+        rig.simulator.faults[self.index].stopped = True
+        self.rig, self.last = rig, interface.host.feedback[self.index]
 
-    def tick(self):
-        if self.frame is not None:
-            can_id, data = self.frame
-            message = can.Message(arbitration_id=can_id, is_extended_id=False, data=data)
-            self.rig.observer.send(message)
+    def tick(self, rig, interface):
+        self.sent += 1
+        can_id, data = encode_fields(
+            self.rig.addresses[self.index],
+            Function.FEEDBACK,
+            current_mA=self.last.current_mA + self.jitter_mA * (self.sent % 2),
+            velocity_rpm=self.last.velocity_rpm,
+            position_qc=self.last.position_qc,
+        )
+        self.rig.observer.send(can.Message(arbitration_id=can_id, is_extended_id=False, data=data))
+
+
+class _Drift:
+    """Driver ``index``'s encoder drifts by ``step_qc`` a cycle (below the jump check)."""
+
+    def __init__(self, index: int, step_qc: int) -> None:
+        self.index, self.step_qc = index, step_qc
+
+    def __call__(self, rig, interface):
+        self.faults = rig.simulator.faults[self.index]
+
+    def tick(self, rig, interface):
+        self.faults.position_offset_qc += self.step_qc
 
 
 def _away(rig, interface):
@@ -135,133 +155,184 @@ def _far(offset_m):
     return targets
 
 
-# name: (injection, bound [s], words of the latched reason, targets after the injection,
-# extra hardware settings)
+def _nothing(rig, interface):
+    return None
+
+
+@dataclass
+class Case:
+    """One row of the fault table: the injection, the bound, words of the latched reason,
+    and what the cycles after the injection command."""
+
+    inject: Callable
+    bound_s: float | None
+    reason: str
+    targets: Callable | None = None  # pay-out targets after the injection
+    screw_speed_rad_per_s: float = 0.0
+    settings: str = ""  # more hardware settings
+    tick: Callable | None = None  # called every cycle after the injection
+    # A slow fault's bound: the cycles until it crosses its limit, plus the feedback's
+    # lag and the latching cycle (then ``bound_s`` is not used).
+    bound_cycles: int | None = None
+
+    @classmethod
+    def ticking(cls, injector, bound_s: float | None, reason: str, **kwargs) -> "Case":
+        return cls(injector, bound_s, reason, tick=injector.tick, **kwargs)
+
+
 FAULTS = {
-    "feedback stopped": (_feedback("stopped", True), WATCHDOG_BOUND_S, "no feedback"),
-    "feedback dropped": (_feedback("drop_next", 30), WATCHDOG_BOUND_S, "no feedback"),
-    "feedback delayed": (_feedback("delay_s", 0.3), WATCHDOG_BOUND_S, "no feedback"),
-    "corrupt feedback": (_feedback("corrupt", True), FRAME_BOUND_S, "corrupt frame"),
-    "stall error": (_stall, FRAME_BOUND_S, "0x01 (stall protection)"),
-    "CAN error frame": (_error_frame, FRAME_BOUND_S, "CAN error frame"),
-    "driver restarted, encoder at 0 (14.8 mm)": (
-        _offset(0, -99_988),
-        FRAME_BOUND_S,
-        "position jumped 99988 qc",
+    "feedback stopped": Case(_feedback("stopped", True), WATCHDOG_BOUND_S, "no feedback"),
+    "feedback dropped": Case(_feedback("drop_next", 30), WATCHDOG_BOUND_S, "no feedback"),
+    "feedback delayed": Case(_feedback("delay_s", 0.3), WATCHDOG_BOUND_S, "no feedback"),
+    "corrupt feedback": Case(_feedback("corrupt", True), FRAME_BOUND_S, "corrupt frame"),
+    "stall error": Case(_stall, FRAME_BOUND_S, "0x01 (stall protection)"),
+    "CAN error frame": Case(_error_frame, FRAME_BOUND_S, "CAN error frame"),
+    "driver restarted, encoder at 0 (14.8 mm)": Case(
+        _offset(0, -99_988), FRAME_BOUND_S, "position jumped 99988 qc"
     ),
-    "encoder offset 50000 qc (7.4 mm)": (_offset(4, 50_000), FRAME_BOUND_S, "position jumped"),
-    "screw encoder jump": (_offset(6, -(10**8)), FRAME_BOUND_S, "position jumped"),
-    "following error": (
-        _offset(5, 10_000),  # 1.5 mm: a slip below the jump test, above a 1 mm limit
-        FRAME_BOUND_S,
-        "beyond hardware.following_error_m = 1 mm",
+    "encoder offset 50000 qc (7.4 mm)": Case(_offset(4, 50_000), FRAME_BOUND_S, "jumped"),
+    "encoder glitch of 4.1 mm at rest": Case(
+        _offset(3, 27_600), FRAME_BOUND_S, "farther than it was commanded"
+    ),
+    "screw encoder jump": Case(_offset(6, -(10**8)), FRAME_BOUND_S, "position jumped"),
+    "following error (a slow slip)": Case.ticking(
+        _Drift(5, 1000),  # 0.148 mm a cycle: beyond 1 mm at the 7th
         None,
-        "following_error_m: 0.001",
+        "beyond hardware.following_error_m = 1 mm",
+        settings="following_error_m: 0.001",
+        bound_cycles=7 + 2,
     ),
-    "send raises OSError": (
+    "screw following error (a slow slip)": Case.ticking(
+        _Drift(6, 2000),  # 4 rad = 161 680 qc: beyond at the 81st
+        None,
+        "beyond hardware.screw_following_error_rad = 4 rad",
+        settings="screw_following_error_rad: 4.0",
+        bound_cycles=81 + 2,
+    ),
+    "pay-out beyond the window (a slow slip)": Case.ticking(
+        _Drift(2, -800),  # 0.119 mm a cycle: beyond the 2 + 2 mm at the 34th
+        None,
+        "beyond hardware.payout_limit_m = 2 mm",
+        settings="payout_limit_m: 0.002, following_error_m: 0.02",
+        bound_cycles=34 + 2,
+    ),
+    "current beyond hardware.current_fault_A": Case(
+        _feedback("current_mA", 2500), FRAME_BOUND_S, "beyond hardware.current_fault_A = 2 A"
+    ),
+    "send raises OSError": Case(
         _failing("send", OSError(105, "No buffer space available")),
         FRAME_BOUND_S,
         "bus: sending failed: OSError",
     ),
-    "send raises CanError": (
+    "send raises CanError": Case(
         _failing("send", can.CanOperationError("Transmit buffer full")),
         FRAME_BOUND_S,
         "bus: sending failed: CanOperationError",
     ),
-    "recv raises OSError": (
+    "recv raises OSError": Case(
         _failing("recv", OSError(100, "Network is down")),
         FRAME_BOUND_S,
         "bus: receiving failed: OSError",
     ),
-    "every stop frame refused once (ValueError)": (
-        _stop_frames_fail_once,
-        FRAME_BOUND_S,
-        "0x01 (stall protection)",
+    "every stop frame refused once (ValueError)": Case(
+        _stop_frames_fail_once, FRAME_BOUND_S, "0x01 (stall protection)"
     ),
-    "another host commands a driver": (_another_host, FRAME_BOUND_S, "another host on the bus"),
-    "pay-out target +500 mm": (
-        lambda rig, interface: None,
-        FRAME_BOUND_S,
-        "commanded pay-out +500 mm",
-        _far(0.5),
+    "another host commands a driver": Case(_another_host, FRAME_BOUND_S, "another host on the bus"),
+    "another host commands a whole group (broadcast)": Case(
+        _another_host_broadcast, FRAME_BOUND_S, "another host on the bus"
     ),
-    "pay-out target 1e308 m": (
-        lambda rig, interface: None,
+    "stale feedback replayed by another node": Case.ticking(
+        _Replayer(2), STALE_BOUND_S, "position frozen within 2 qc", targets=_away
+    ),
+    "replayed feedback with a jittering current": Case.ticking(
+        _Replayer(2, jitter_mA=1), STALE_BOUND_S, "stale or replayed", targets=_away
+    ),
+    "replayed screw feedback": Case.ticking(
+        _Replayer(6, jitter_mA=1),
+        STALE_BOUND_S + 0.05,  # the screw's target moves away within 5 cycles
+        "stale or replayed",
+        screw_speed_rad_per_s=500.0,
+    ),
+    "pay-out target +500 mm": Case(
+        _nothing, FRAME_BOUND_S, "commanded pay-out +500 mm", targets=_far(0.5)
+    ),
+    "pay-out target 1e308 m": Case(
+        _nothing,
         FRAME_BOUND_S,
         "beyond hardware.payout_limit_m = 100 mm: refused",
-        _far(1e308),
+        targets=_far(1e308),
     ),
-    "pay-out target NaN": (
-        lambda rig, interface: None,
-        FRAME_BOUND_S,
-        "not a finite number",
-        _far(np.nan),
+    "pay-out target NaN": Case(
+        _nothing, FRAME_BOUND_S, "not a finite number", targets=_far(np.nan)
     ),
 }
 
 
-def _frames_after(rig, wall_s: float):
-    return [(t, f) for t, f in rig.observed() if f.function in HOST_FUNCTIONS]
-
-
-def _check_stop(rig, host_frames, latched_wall):
-    first_hold = next(
-        i
-        for i, (_, f) in enumerate(host_frames)
-        if f.function is Function.CURRENT_VELOCITY_POSITION and f.value("velocity_limit_rpm") == 0
+def _is_hold(frame) -> bool:
+    return (
+        frame.function is Function.CURRENT_VELOCITY_POSITION
+        and frame.value("velocity_limit_rpm") == 0
     )
+
+
+def _check_stop(rig, latched_wall: float) -> None:
+    """From the first hold on: one hold for every driver, then at least one reset for
+    every driver, and no motion command; after the latch only resets (a driver whose
+    frames still arrive is reset again)."""
+    host_frames = [(t, f) for t, f in rig.observed() if f.function in HOST_FUNCTIONS]
+    first_hold = next(i for i, (_, f) in enumerate(host_frames) if _is_hold(f))
     stop = [f for _, f in host_frames[first_hold:]]
     holds = [f for f in stop if f.function is Function.CURRENT_VELOCITY_POSITION]
     resets = [f for f in stop if f.function is Function.RESET]
-    assert all(f.value("velocity_limit_rpm") == 0 for f in holds)  # no motion after it
-    assert {f.address for f in holds} == set(rig.addresses)
+    assert all(_is_hold(f) for f in holds)  # no motion after it
+    assert sorted(map(str, (f.address for f in holds))) == sorted(map(str, rig.addresses))
     assert {f.address for f in resets} == set(rig.addresses)
     last_hold = max(i for i, f in enumerate(stop) if f.function is not Function.RESET)
     first_reset = min(i for i, f in enumerate(stop) if f.function is Function.RESET)
     assert last_hold < first_reset  # hold, then reset
-    assert all(t <= latched_wall for t, _ in host_frames)  # nothing after the latch
+    late = [f for t, f in host_frames if t > latched_wall]
+    assert all(f.function is Function.RESET for f in late)
 
 
 @simulated_only
-@pytest.mark.parametrize("kind", [*FAULTS, "stale feedback replayed by another node"])
+@pytest.mark.parametrize("kind", list(FAULTS))
 def test_every_fault_latches_in_its_bound_and_stops_every_driver(kind, rig) -> None:
-    replayer = None
-    if kind == "stale feedback replayed by another node":
-        replayer = _Replayer()
-        inject, bound_s, reason, targets, extra = (
-            replayer,
-            STALE_BOUND_S,
-            "identical feedback frames in a row",
-            _away,
-            None,
-        )
-    else:
-        inject, bound_s, reason, targets, extra = (*FAULTS[kind], None, None)[:5]
-    settings = f"feedback_timeout_s: {WATCHDOG_S}" + (f", {extra}" if extra else "")
+    case = FAULTS[kind]
+    settings = f"feedback_timeout_s: {WATCHDOG_S}" + (f", {case.settings}" if case.settings else "")
     interface = rig.interface(rig_params(f"hardware: {{{settings}}}"))
     try:
         interface.arm()
         run_cycles(interface, duration_s=0.1)
         assert interface.fault is None
         rig.observed()
+        REFUSED.clear()
         injected = time.monotonic()
-        inject(rig, interface)
-        commanded = None if targets is None else targets(rig, interface)
-        while interface.fault is None and time.monotonic() < injected + 1.0:
-            if replayer is not None:
-                replayer.tick()
-            run_cycles(interface, duration_s=0.001, payout_targets_m=commanded)
+        case.inject(rig, interface)
+        commanded = None if case.targets is None else case.targets(rig, interface)
+        cycles = 0
+        while interface.fault is None and time.monotonic() < injected + 2.0:
+            cycles += 1
+            if case.tick is not None:
+                case.tick(rig, interface)
+            one_cycle(
+                interface,
+                payout_targets_m=commanded,
+                screw_motor_speed_rad_per_s=case.screw_speed_rad_per_s,
+            )
         latched_wall = time.time()
         assert interface.fault is not None, "no fault latched"
-        assert reason in interface.fault.reason
-        assert interface.fault.time_s - injected <= bound_s + SLACK_S
+        assert case.reason in interface.fault.reason
+        if case.bound_cycles is None:
+            assert interface.fault.time_s - injected <= case.bound_s + SLACK_S
+        else:
+            assert cycles <= case.bound_cycles
         assert not interface.armed
         time.sleep(0.02)  # the drivers' thread handles the stop's frames
         commands_at_stop = list(rig.simulator.motion_commands)
         run_cycles(interface, duration_s=0.2, payout_targets_m=commanded)
-        _check_stop(rig, _frames_after(rig, latched_wall), latched_wall)
+        _check_stop(rig, latched_wall)
         assert rig.simulator.motion_commands == commands_at_stop
-        if inject is _stop_frames_fail_once:
+        if case.inject is _stop_frames_fail_once:
             assert len(REFUSED) >= 2 * len(rig.addresses)  # every hold and reset, once
         with pytest.raises(HardwareError, match="fault is latched"):
             interface.arm()

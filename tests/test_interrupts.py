@@ -1,12 +1,19 @@
-"""``vdscsm_drake.interrupts``: every stop signal is one exception with its exit code, a
-shield records instead of raising, and only the first signal is ever raised."""
+"""``vdscsm_drake.interrupts``: every stop signal is one exception with its exit code, and
+a deferral records signals (whoever handles them otherwise) and delivers the first one
+again when it ends."""
 
 import os
 import signal
 
 import pytest
 
-from vdscsm_drake.interrupts import Interrupted, handled_signals, shielded
+from vdscsm_drake import interrupts
+from vdscsm_drake.interrupts import Interrupted, deferred, handled_signals
+
+
+def _let_handlers_run() -> None:
+    for _ in range(1000):
+        pass
 
 
 @pytest.mark.parametrize(
@@ -14,38 +21,36 @@ from vdscsm_drake.interrupts import Interrupted, handled_signals, shielded
     [(signal.SIGINT, 130), (signal.SIGTERM, 143), (signal.SIGHUP, 129), (signal.SIGQUIT, 131)],
 )
 def test_each_stop_signal_raises_interrupted_with_its_exit_code(signum, code) -> None:
+    before = signal.getsignal(signum)
     with pytest.raises(Interrupted) as raised, handled_signals():
         os.kill(os.getpid(), signum)
-        for _ in range(1000):
-            pass
+        _let_handlers_run()
     assert raised.value.exit_code == code
-    assert signal.getsignal(signum) is not None  # the previous handler is back
+    assert signal.getsignal(signum) is before  # the previous handler is back
 
 
-def test_a_signal_inside_the_shield_is_raised_after_it() -> None:
-    reached_end_of_shield = False
-    with pytest.raises(Interrupted), handled_signals(), shielded():
+def test_a_deferred_signal_is_recorded_then_delivered_again() -> None:
+    reached_the_end = False
+    with pytest.raises(Interrupted) as raised, handled_signals(), deferred():
+        os.kill(os.getpid(), signal.SIGTERM)
         os.kill(os.getpid(), signal.SIGINT)
-        for _ in range(1000):
-            pass
-        reached_end_of_shield = True
-    assert reached_end_of_shield
+        _let_handlers_run()
+        assert interrupts.pending() == signal.SIGTERM
+        reached_the_end = True
+    assert reached_the_end and raised.value.signum == signal.SIGTERM
+    assert interrupts.received == [signal.SIGTERM, signal.SIGINT]
 
 
-def test_only_the_first_signal_is_raised() -> None:
-    """The second Ctrl-C, while the first is on its way out, changes nothing."""
-    cleaned_up = False
-    with handled_signals():
-        try:
-            os.kill(os.getpid(), signal.SIGINT)
-            for _ in range(1000):
-                pass
-        except Interrupted as first:
-            assert first.signum == signal.SIGINT
-            os.kill(os.getpid(), signal.SIGTERM)  # during the clean-up
-            for _ in range(1000):
-                pass
-            with shielded():
-                pass  # nothing pending is raised: the first already was
-            cleaned_up = True
-    assert cleaned_up
+def test_deferral_works_without_the_cli_handlers_too() -> None:
+    """In a script or a notebook (Python's own SIGINT handler) the block is not cut short
+    either, and KeyboardInterrupt comes after it."""
+    reached_the_end = False
+    with pytest.raises(KeyboardInterrupt), deferred():
+        os.kill(os.getpid(), signal.SIGINT)
+        _let_handlers_run()
+        with deferred():  # nested: the outermost one delivers
+            _let_handlers_run()
+        reached_the_end = True
+    assert reached_the_end
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert interrupts.pending() is None

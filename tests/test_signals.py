@@ -154,6 +154,8 @@ def test_a_stop_signal_holds_and_resets_every_driver(lab, signals, code) -> None
     assert host.returncode == code, err
     assert "Traceback" not in err
     assert "interrupted" in err.strip().splitlines()[-1]
+    if signals[1:2] == (0.03,):  # 30 ms: certainly inside the run's stop, and counted
+        assert "1 more stop signals while stopping" in err, err
     time.sleep(0.1)
     frames = observer.since(sent)
     _stopped_every_driver(frames)

@@ -1,16 +1,21 @@
-"""Stop signals as one exception, and a shield that no signal can cut short.
+"""Stop signals: one exception for all of them, and a deferral while motors may move.
 
-``handled_signals`` turns SIGINT (Ctrl-C), SIGTERM, SIGHUP (the terminal closed) and
-SIGQUIT (Ctrl-\\) into ``Interrupted``, a ``KeyboardInterrupt`` that carries the shell's
-exit code (128 + the signal number), so that every one of them runs the same ``finally``
-blocks. Inside ``shielded()`` (the hardware's stop) a signal is only recorded: Python runs
-signal handlers in the main thread, whichever thread the kernel delivered the signal to,
-so the handler itself is the one place that sees every signal. A signal recorded inside
-the shield is raised when the shield ends, unless an exception is already on its way out.
-Only the first stop signal is raised at all: later ones are recorded, so that a second
-Ctrl-C cannot cut the way out (the ``finally`` blocks before the shield) short.
+- ``handled_signals`` (the CLI) turns SIGINT (Ctrl-C), SIGTERM, SIGHUP (the terminal
+  closed) and SIGQUIT (Ctrl-\\) into ``Interrupted``, a ``KeyboardInterrupt`` that carries
+  the shell's exit code (128 + the signal number), so that every one of them runs the same
+  ``finally`` blocks.
+- ``deferred`` (the hardware, from arming to the end of its stop, and around every stop)
+  records those signals instead, whatever handler was installed before (the CLI's, or
+  Python's default in a script or a notebook). Python runs signal handlers in the main
+  thread, whichever thread the kernel delivered the signal to, so the handler is the one
+  place that sees every signal: no signal can land between a motion command and the
+  stop. The hardware turns a recorded signal into a latched fault at its next control
+  cycle. When the outermost deferral ends, the handlers from before it are back and the
+  first recorded signal is delivered again (``signal.raise_signal``): ``Interrupted``
+  under the CLI, ``KeyboardInterrupt`` or the signal's default action elsewhere.
 
-SIGKILL and a power loss cannot be caught: ``systems.supervisor`` covers those.
+Deferral works in the main thread only; elsewhere it changes nothing. SIGKILL and a power
+loss cannot be caught: ``systems.supervisor`` covers those.
 """
 
 from __future__ import annotations
@@ -33,31 +38,17 @@ class Interrupted(KeyboardInterrupt):
         self.exit_code = 128 + signum
 
 
-_shield_depth = 0
-_pending: list[int] = []
-_raised = False  # a stop signal has been raised already: later ones change nothing
-
-
-def _raise_or_record(signum: int, frame: object) -> None:
-    global _raised
-    if _shield_depth or _raised:
-        _pending.append(signum)
-        return
-    _raised = True
+def _raise(signum: int, frame: object) -> None:
     raise Interrupted(signum)
 
 
 @contextmanager
 def handled_signals() -> Iterator[None]:
-    """Inside the block every stop signal raises ``Interrupted`` (main thread only;
-    elsewhere the block changes nothing)."""
+    """Inside the block every stop signal raises ``Interrupted`` (main thread only)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    global _raised
-    _raised = False
-    _pending.clear()
-    previous = {signum: signal.signal(signum, _raise_or_record) for signum in STOP_SIGNALS}
+    previous = {signum: signal.signal(signum, _raise) for signum in STOP_SIGNALS}
     try:
         yield
     finally:
@@ -65,24 +56,40 @@ def handled_signals() -> Iterator[None]:
             signal.signal(signum, handler)
 
 
+_depth = 0
+_before: dict[int, object] = {}
+# The stop signals recorded in the current (or the last) deferral, in order.
+received: list[int] = []
+
+
+def _record(signum: int, frame: object) -> None:
+    received.append(signum)
+
+
+def pending() -> int | None:
+    """The first stop signal recorded in the current deferral, or None."""
+    return received[0] if _depth and received else None
+
+
 @contextmanager
-def shielded() -> Iterator[None]:
-    """Inside the block stop signals are recorded, not raised; the first one recorded is
-    raised as ``Interrupted`` when the outermost shield ends without an exception, unless
-    a stop signal was raised before (the program is already on its way out)."""
-    global _shield_depth, _raised
-    _shield_depth += 1
-    failed = False
+def deferred() -> Iterator[None]:
+    """Stop signals are recorded inside the block (see the module docstring); nested
+    blocks share the outermost one's record."""
+    global _depth
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    if _depth == 0:
+        received.clear()
+        _before.update({signum: signal.signal(signum, _record) for signum in STOP_SIGNALS})
+    _depth += 1
     try:
         yield
-    except BaseException:
-        failed = True
-        raise
     finally:
-        _shield_depth -= 1
-        if _shield_depth == 0 and _pending:
-            signum = _pending[0]
-            _pending.clear()
-            if not (failed or _raised):
-                _raised = True
-                raise Interrupted(signum)
+        _depth -= 1
+        if _depth == 0:
+            for signum, handler in _before.items():
+                signal.signal(signum, handler)
+            _before.clear()
+            if received:
+                signal.raise_signal(received[0])

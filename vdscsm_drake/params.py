@@ -35,7 +35,7 @@ MAX_SEGMENTS = 12
 # What a scenario (a file or an override) may be: a few kilobytes, a few levels deep.
 MAX_SCENARIO_BYTES = 256 * 1024
 MAX_NESTING = 16
-MAX_INTEGER_DIGITS = 18
+MAX_INTEGER_DIGITS = 20
 # Physical domains of loads and runs, here once for the parameters and the CLI: what the
 # arm could ever carry (10x the paper's heaviest load), and runs of at most an hour.
 MAX_END_MASS_KG = 10.0
@@ -282,9 +282,12 @@ class HardwareParams:
     # [m], (0, 0.05]; beyond it is a fault (a motor that cannot follow, a slipped
     # encoder). Assumed: 5 mm.
     following_error_m: float = 0.005
-    # Byte-identical feedback frames in a row from a driver commanded away from where it
-    # reports, that are a fault (stale or replayed feedback) [-], [3, 100]. Assumed: 10,
-    # 100 ms at the default feedback period.
+    # Largest difference between the screw's rod target and its measured rod angle [rad],
+    # (0, 100]; beyond it is a fault. Assumed: 4 pi, two rod turns (2 mm of h).
+    screw_following_error_rad: float = 4.0 * math.pi
+    # Feedback frames in a row with the position frozen (within 2 qc) from a driver
+    # commanded away from where it reports, that are a fault (stale or replayed feedback,
+    # a blocked motor) [-], [3, 100]. Assumed: 10, 100 ms at the default feedback period.
     stale_feedback_frames: int = 10
     # Start the supervisor process (``systems.supervisor``) that stops the drivers if the
     # host dies without stopping them (SIGKILL, a crash). Only on a !CanDriver bus other
@@ -456,7 +459,7 @@ class _StrictLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
     def construct_yaml_int(self, node):  # type: ignore[no-untyped-def]
-        digits = sum(c.isdigit() for c in node.value)
+        digits = len(node.value.lstrip("+-").replace("_", ""))  # in any base, 0x.. too
         if digits > MAX_INTEGER_DIGITS:
             mark = node.start_mark
             raise InputError(
@@ -888,6 +891,14 @@ def validate_params(params: Params) -> None:
         low=0.0,
         high=0.05,
         unit="m",
+        low_open=True,
+    )
+    check_in_range(
+        "hardware.screw_following_error_rad",
+        hardware.screw_following_error_rad,
+        low=0.0,
+        high=100.0,
+        unit="rad",
         low_open=True,
     )
     check_in_range(

@@ -14,6 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from vdscsm_drake import interrupts
 from vdscsm_drake.cli.common import emit
 from vdscsm_drake.errors import HardwareError
 from vdscsm_drake.interrupts import Interrupted
@@ -94,11 +95,13 @@ def run_lab_command(args: argparse.Namespace, params: Params) -> int:
         return 1
     except KeyboardInterrupt as interrupt:
         if interface is not None:
-            _say("interrupted: holding and resetting the drivers")
+            more = len(interrupts.received) - 1
+            again = f" ({more} more stop signals while stopping)" if more > 0 else ""
+            _say(f"interrupted: the drivers are held and reset{again}")
         return interrupt.exit_code if isinstance(interrupt, Interrupted) else 130
     finally:
         if interface is not None:
-            interface.close()  # shielded from further signals while it stops the drivers
+            interface.close()  # stops the drivers (if not yet), deferring stop signals
         if log is not None:
             log.close()
 
