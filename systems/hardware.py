@@ -247,6 +247,8 @@ class HardwareInterface:
         self._armed_deferral = contextlib.ExitStack()
         self._armed_deferral.enter_context(interrupts.deferred())
         self.armed = True
+        if self._supervisor is not None:
+            self._supervisor.armed()
 
     def close(self) -> None:
         """Holds and resets the drivers (when started), then closes the logs, the bus and
@@ -359,6 +361,8 @@ class HardwareInterface:
                 )
             except Exception as error:
                 self._latch(None, f"bus: sending failed: {type(error).__name__}: {error}")
+        if self.armed and self._supervisor is not None:
+            self._supervisor.heartbeat()
         self._log(time_s, measured, self._reference_m)
         return measured
 
@@ -535,6 +539,8 @@ class HardwareInterface:
         self.armed = False
         with interrupts.deferred():
             self._stop()
+            if self._supervisor is not None and self._stopped:
+                self._supervisor.disarmed()
         self._end_armed_deferral()
 
     def _stop(self) -> None:

@@ -17,7 +17,9 @@ import csv
 import datetime
 import fcntl
 import json
+import logging
 import os
+import re
 import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -26,11 +28,12 @@ from pathlib import Path
 import can
 
 from systems.rmds_protocol import ERROR_NAMES, Address, FrameError, Function, decode
-from vdscsm_drake.atomic import write_text_atomic
+from vdscsm_drake.atomic import atomic_path, write_text_atomic
 from vdscsm_drake.errors import InputError
 
 # The files of one run, in the order it writes them; ``run.json`` names the run.
 RUN_FILES = ("run.json", "frames.asc", "state.csv", "station.csv", "summary.json")
+_RUN_ID = re.compile(r"[0-9a-f]{12}")
 
 
 class LogFolder:
@@ -70,12 +73,19 @@ class LogFolder:
         write_text_atomic(path / "run.json", json.dumps(run, indent=2) + "\n")
 
     def _move_aside_earlier_run(self) -> None:
-        earlier = [name for name in RUN_FILES if (self.path / name).exists()]
+        """Moves an earlier run's files (``run.json`` last, so that what stays behind after
+        a crash here still has it) and deletes the temporary files of a write that a
+        crash cut short."""
+        for stale in self.path.glob(".*.tmp"):
+            stale.unlink(missing_ok=True)
+        earlier = [name for name in RUN_FILES[1:] + RUN_FILES[:1] if (self.path / name).exists()]
         if not earlier:
             return
         try:
             old_id = str(json.loads((self.path / "run.json").read_text())["run_id"])
         except (OSError, ValueError, KeyError, TypeError):
+            old_id = "unnamed"
+        if not _RUN_ID.fullmatch(old_id):  # a run.json written by hand names no folder
             old_id = "unnamed"
         folder = self.path / f"superseded-{old_id}"
         suffix = 1
@@ -107,10 +117,13 @@ class FrameLog:
         if path.suffix.lower() != ".asc":
             raise InputError(f"frame log {path}: only .asc is written (it can be flushed)")
         self.path = path
-        self._writer = can.ASCWriter(str(path))
-        if run_id:
-            self._writer.file.write(f"// vdscsm run_id {run_id}\n")
-        self.flush()
+        # The file appears complete with its header and run id, or not at all.
+        with atomic_path(path) as temporary:
+            file = temporary.open("w", encoding="utf-8")
+            self._writer = can.ASCWriter(file)
+            if run_id:
+                file.write(f"// vdscsm run_id {run_id}\n")
+            file.flush()
 
     def __call__(self, message: can.Message) -> None:
         self._writer.on_message_received(message)
@@ -180,12 +193,17 @@ def replay(path: Path) -> Replay:
     """Decodes every frame of a CAN log (any format python-can reads)."""
     if path.is_dir():
         raise InputError(f"CAN log {path}: is a folder; give a log file in it (frames.asc)")
+    if path.exists() and not path.is_file():
+        raise InputError(f"CAN log {path}: not a regular file")
     if not path.is_file():
         raise FileNotFoundError(2, "No such file", str(path))
     drivers: dict[tuple[int, int], DriverReplay] = {}
     rows: list[FeedbackRow] = []
     error_frames = undecodable = 0
     start = last = None
+    readers = logging.getLogger("can")
+    level = readers.level
+    readers.setLevel(logging.CRITICAL)  # python-can's readers log every line they skip
     try:
         messages = list(can.LogReader(str(path)))
     except Exception as error:  # a reader of any format may raise anything on garbage
@@ -193,6 +211,8 @@ def replay(path: Path) -> Replay:
             f"CAN log {path}: python-can cannot read it as a {path.suffix or 'suffix-less'}"
             f" log ({error})"
         ) from error
+    finally:
+        readers.setLevel(level)
     if not messages:
         raise InputError(f"CAN log {path}: no CAN frames in it")
     for message in messages:

@@ -223,6 +223,15 @@ class RmdsHost:
         )
         return False
 
+    def watch_after_stop(self) -> None:
+        """Treats every driver as stopped by someone else's stop just now: from here on
+        ``poll`` resets again a driver that reports (the supervisor after the host's
+        clean stop)."""
+        now = self._clock()
+        self._reset_at = [now] * len(self.addresses)
+        self._after_reset = [0] * len(self.addresses)
+        self._stopped = True
+
     def _reset(self, indices: Sequence[int]) -> None:
         for index in indices:
             self._after_reset[index] = 0

@@ -28,6 +28,7 @@ FUZZ = settings(
         ("chain: " + "[" * 500 + "]" * 500, "nested deeper than"),
         ("chain: {num_segments: " + "1" * 400 + "}", "an integer of 400 digits"),
         ("chain: {num_segments: " + "9" * 5000 + "}", "an integer of 5000 digits"),
+        ("chain: {num_segments: 0x" + "f" * 4000 + "}", "an integer of 4002 digits"),
         ("unit: {mass_kg: 1" + "0" * 400 + ".0}", "unit.mass_kg = inf kg is out of range"),
         ("unit: !ChainParams {}", "expected one of !UnitParams"),
     ],

@@ -166,3 +166,22 @@ def test_kill_9_at_any_point_leaves_parseable_logs_that_name_their_run(point, tm
         with (folder / "state.csv").open() as file:
             assert list(csv.DictReader(file)) == []
         assert _frame_lines(folder) >= 1
+
+
+def test_an_earlier_run_with_a_strange_run_id_or_a_torn_write_is_moved_safely(tmp_path) -> None:
+    (tmp_path / "run.json").write_text('{"run_id": "../../elsewhere"}')
+    (tmp_path / "state.csv").write_text("run_id\n")
+    (tmp_path / ".station.csv.abc.tmp").write_text("half")  # a write kill -9 cut short
+    with LogFolder(tmp_path) as folder:
+        assert folder.superseded == tmp_path / "superseded-unnamed"
+    assert sorted(p.name for p in folder.superseded.iterdir()) == ["run.json", "state.csv"]
+    assert not list(tmp_path.glob(".*.tmp"))
+    assert not (tmp_path.parent / "elsewhere").exists()
+
+
+def test_replay_errors_are_one_line_naming_the_file(capsys, tmp_path) -> None:
+    garbage = tmp_path / "k.trc"
+    garbage.write_text("garbage line\n1) 0.1 Rx 0x12 8 00 00\n" * 20)
+    for path, words in ((garbage, "cannot read it as a .trc log"), ("/dev/zero", "not a regular")):
+        code, _, err = run(capsys, "replay", str(path))
+        assert code == 2 and err.count("\n") == 1 and words in err and str(path) in err, err

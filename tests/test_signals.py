@@ -178,3 +178,19 @@ def test_sigkill_is_covered_by_the_supervisor(lab) -> None:
     assert "vdscsm supervisor: the host" in err and "held and reset 7 drivers" in err
     time.sleep(0.1)
     _stopped_every_driver(observer.since(sent))
+
+
+def test_sigstop_is_covered_by_the_supervisor(lab) -> None:
+    """A frozen host (SIGSTOP, like Ctrl-Z or a deadlock) sends no heartbeat: the
+    supervisor stops the drivers while the host is still there."""
+    host, observer = lab
+    sent = time.monotonic()
+    os.kill(host.pid, signal.SIGSTOP)
+    try:
+        time.sleep(1.5)
+        _stopped_every_driver(observer.since(sent))
+    finally:
+        os.kill(host.pid, signal.SIGKILL)
+        os.kill(host.pid, signal.SIGCONT)
+        _, err = host.communicate(timeout=30)
+    assert "sent no heartbeat" in err
