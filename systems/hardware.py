@@ -2,8 +2,7 @@
 
 ``HardwareInterface`` turns the station's SI commands into RMDS frames and the drivers'
 feedback back into SI, and keeps the arm safe, on the host, because the drivers have no
-command watchdog. The fault table (fault, detection, bound, reaction) is in
-``docs/safety.md``; in short:
+command watchdog. In short:
 
 - start-up (``connect``): the manual's sequence, the online check of every driver, and
   the first feedback of every driver, taken as the start-up pose (the encoders are
@@ -15,25 +14,27 @@ command watchdog. The fault table (fault, detection, bound, reaction) is in
   at most at ``hardware.cable_speed_limit_m_per_s`` (a step is ramped); the screw's
   target follows the commanded screw speed, capped at the screw motor's rated speed,
   inside the rod angles of the operating radius range;
-- every cycle checks, in this order: faults the host saw (CAN error frames, 0xD error
-  frames, corrupt frames from a driver, command frames to a driver that this host did
-  not send), the age of every driver's latest feedback (``hardware.feedback_timeout_s``),
-  the plausibility of every driver's motion since the last cycle (no faster than its
-  speed cap allows: an encoder that jumped, a driver that rebooted), repeated identical
-  feedback from a driver commanded to move (``hardware.stale_feedback_frames``), the
-  measured currents (``hardware.current_fault_A``), pay-outs (the window
-  ``hardware.payout_limit_m`` plus 2 mm) and rod angle (the range plus one rod turn), the
-  following error between each cable's reference and its pay-out
-  (``hardware.following_error_m``), the cycle's lateness behind real time
-  (``hardware.deadline_s``), the supervisor process, and the commands themselves (a
-  pay-out target outside the window or not finite, a screw speed that is not finite).
-  Any exception of the bus, of whatever type, is a fault too. The first one latches the
-  fault: the interface disarms, holds every driver where it is and resets them all, and
-  sends no motion command again;
-- ``close`` (every exit path: the ``with`` block, the CLI's ``finally`` and its handling
-  of SIGINT, SIGTERM, SIGHUP and SIGQUIT) holds and resets the drivers, shielded from
-  further signals (``vdscsm_drake.interrupts``), and closes the bus and the logs. For
-  SIGKILL and crashes, ``systems.supervisor`` does the stop from a second process.
+- every cycle checks, in this order: a stop signal (deferred from ``arm`` to the end of
+  the stop, ``vdscsm_drake.interrupts``), faults the host saw (CAN error frames, 0xD
+  error frames, corrupt frames from a driver, command frames to a driver or its group
+  that this host did not send), the age of every driver's latest feedback
+  (``hardware.feedback_timeout_s``), the plausibility of every driver's motion since its
+  previous feedback (no farther than commanded, no faster than its speed cap: an encoder
+  that jumped, a driver that rebooted), a position frozen while the driver is commanded
+  to move (``hardware.stale_feedback_frames``), the measured currents
+  (``hardware.current_fault_A``), pay-outs (the window ``hardware.payout_limit_m`` plus
+  2 mm) and rod angle (the range plus one rod turn), the following errors of the cables
+  and the screw (``hardware.following_error_m``, ``hardware.screw_following_error_rad``),
+  the cycle's lateness behind real time (``hardware.deadline_s``), the supervisor
+  process, and the commands themselves (a pay-out target outside the window or not
+  finite, a screw speed that is not finite). Any exception of the bus, of whatever type,
+  is a fault too. The first one latches the fault: the interface disarms, holds every
+  driver where it is and resets them all, and sends no motion command again;
+- ``close`` (every exit path: the ``with`` block, the CLI's ``finally``, interpreter
+  exit for an interface left open) holds and resets the drivers with stop signals
+  deferred, and closes the bus and the logs. For SIGKILL, crashes and a frozen host,
+  ``systems.supervisor`` does the stop from a second process. The fault table is in
+  ``docs/safety.md``.
 
 A fault is latched at the first control cycle that sees it: within one control period of
 an error frame, and within ``feedback_timeout_s`` plus a feedback period plus a control
