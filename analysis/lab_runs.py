@@ -64,8 +64,9 @@ class LabRun:
 
 
 def run_lab(params: Params, *, interface: HardwareInterface, report: Report) -> LabRun:
-    """Arms ``interface`` and runs the steps; stops at a fault (the interface has then held
-    and reset the drivers). Closing the interface is the caller's."""
+    """Arms ``interface``, runs the steps and disarms it (holds and resets the drivers);
+    stops at a fault (the interface has then held and reset the drivers). Closing the
+    interface is the caller's."""
     arm = Arm.from_params(params)
     steps = lab_steps(params)
     simulation = StationSimulation(params, hardware=interface)
@@ -101,6 +102,8 @@ def run_lab(params: Params, *, interface: HardwareInterface, report: Report) -> 
         )
         if not completed:
             break
+    # Stop the drivers before anything slow: an armed host must keep cycling.
+    interface.disarm()
     return LabRun(
         steps=results,
         log=simulation.log(),

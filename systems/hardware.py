@@ -51,7 +51,6 @@ from __future__ import annotations
 import atexit
 import contextlib
 import logging
-import signal
 import time
 import uuid
 from collections.abc import Callable
@@ -94,6 +93,7 @@ _PLAUSIBLE_MARGIN_QC = 64
 # feedback frames (its loop's overshoot) [m of cable; for the screw, the same counts].
 _MOVE_THRESHOLD_M = 0.0002
 _PLAUSIBLE_MARGIN_M = 0.0005
+_ROD_TARGET_SPEED_FRACTION = 0.8
 
 
 @dataclass(frozen=True)
@@ -169,7 +169,12 @@ class HardwareInterface:
         self._speed_caps_qc_per_s = (
             np.array(self._speed_limits_rpm) / RAD_PER_S_TO_RPM / gears * self._qc_per_rad
         )
-        self._rod_speed_cap_rad_per_s = params.screw.motor.rated_speed_rad_per_s / gears[-1]
+        # The rod target moves at most at this fraction of the speed cap sent to the
+        # driver, so that the motor can keep up with it (at the cap it would fall behind
+        # without bound and trip the following error on a long radius change).
+        self._rod_speed_cap_rad_per_s = (
+            _ROD_TARGET_SPEED_FRACTION * params.screw.motor.rated_speed_rad_per_s / gears[-1]
+        )
         self._move_threshold_qc = np.full(cables + 1, _MOVE_THRESHOLD_M / self._spool_m)
         self._move_threshold_qc *= self._qc_per_rad
         self._checked: list[Feedback | None] = [None] * (cables + 1)
@@ -180,7 +185,6 @@ class HardwareInterface:
         # When (the host's clock) each driver's target last moved away from where it reports.
         self._away_since_s: list[float | None] = [None] * (cables + 1)
         self.home_qc: np.ndarray | None = None
-        self._armed_deferral: contextlib.ExitStack | None = None
         self.armed = False
         self.fault: Fault | None = None
         self._faults_seen = 0
@@ -198,6 +202,7 @@ class HardwareInterface:
         not answer."""
         self._started, self._stopped = True, False
         _OPEN.add(self)
+        interrupts.install()  # SIGTERM in a script then runs its finally and with exits
         try:
             offline = self._start_up()
         except Exception as error:  # a bus that fails during the start-up: stop, say why
@@ -241,52 +246,53 @@ class HardwareInterface:
             raise HardwareError(f"cannot arm: a fault is latched ({self.fault.reason})")
         if self.home_qc is None:
             raise HardwareError("cannot arm before connect()")
+        if self._closed or self._stopped:
+            raise HardwareError("cannot arm: the drivers were stopped; open the hardware again")
+        if self.armed:
+            return
         measured = self.measure()
         self._rod_target = measured.rod_angle_rad
         self._reference_m = measured.payouts_m.copy()
-        # From here to the end of the stop, stop signals only become a fault (see close).
-        self._armed_deferral = contextlib.ExitStack()
-        self._armed_deferral.enter_context(interrupts.deferred())
         self.armed = True
         if self._supervisor is not None:
             self._supervisor.armed()
 
-    def close(self) -> None:
-        """Holds and resets the drivers (when started), then closes the logs, the bus and
-        the supervisor. Stop signals are deferred throughout (``vdscsm_drake.interrupts``):
-        one that arrives is delivered again afterwards. A failure to close something after
-        the stop is logged (an error of this module's logger) and the rest is still closed.
-        An interface left open is closed when the interpreter exits."""
-        try:
-            with interrupts.deferred():
-                if self._closed:
-                    return
-                self._closed = True
-                self.armed = False
-                if self._started and not self._stopped:
-                    self._stop()
-                released = self._stopped or not self._started
-                closers = [
-                    self._frame_log and self._frame_log.close,
-                    self._state_log and self._state_log.close,
-                    self.host.bus.shutdown,
-                    self.simulator and self.simulator.close,
-                    self._supervisor and (self._supervisor.release if released else None),
-                ]
-                for closer in filter(None, closers):
-                    try:
-                        closer()
-                    except Exception as error:  # everything else is still closed
-                        _logger.error("closing the hardware: %s: %s", type(error).__name__, error)
-                _OPEN.discard(self)
-        finally:
-            self._end_armed_deferral()
+    def disarm(self) -> None:
+        """Holds and resets the drivers at the end of a run; the interface stays open (its
+        measurements and logs), and arming again needs a new start-up. Nothing happens
+        when it is not armed."""
+        if not self.armed:
+            return
+        self.armed = False
+        self._stop_and_tell_supervisor()
 
-    def _end_armed_deferral(self) -> None:
-        """Ends the deferral that ``arm`` began (delivering a stop signal it recorded)."""
-        deferral, self._armed_deferral = self._armed_deferral, None
-        if deferral is not None:
-            deferral.close()
+    def close(self) -> None:
+        """Holds and resets the drivers (when started and not yet stopped), then closes the
+        logs, the bus and the supervisor, all with stop signals deferred
+        (``vdscsm_drake.interrupts``: one that arrives is raised afterwards). A failure to
+        close something after the stop is logged (an error of this module's logger) and
+        the rest is still closed. An interface left open is closed at interpreter exit."""
+        with interrupts.deferred():
+            if self._closed:
+                return
+            self._closed = True
+            self.armed = False
+            if self._started and not self._stopped:
+                self._stop()
+            released = self._stopped or not self._started
+            closers = [
+                self._frame_log and self._frame_log.close,
+                self._state_log and self._state_log.close,
+                self.host.bus.shutdown,
+                self.simulator and self.simulator.close,
+                self._supervisor and (self._supervisor.release if released else None),
+            ]
+            for closer in filter(None, closers):
+                try:
+                    closer()
+                except Exception as error:  # everything else is still closed
+                    _logger.error("closing the hardware: %s: %s", type(error).__name__, error)
+            _OPEN.discard(self)
 
     def __enter__(self) -> HardwareInterface:
         return self
@@ -339,9 +345,6 @@ class HardwareInterface:
         except Exception as error:
             bus_error = f"bus: receiving failed: {type(error).__name__}: {error}"
         measured = self.measure()
-        signum = interrupts.pending()
-        if self.fault is None and self.armed and signum is not None:
-            self._latch(None, f"stop signal {signal.Signals(signum).name}")
         if self.fault is None:
             found = self._check(measured, lateness_s=lateness_s)
             if found is None and bus_error is not None:
@@ -538,11 +541,13 @@ class HardwareInterface:
         self.fault = Fault(time_s=self._clock(), driver=driver, reason=f"{where}{reason}")
         _logger.warning("fault latched: %s", self.fault.reason)
         self.armed = False
+        self._stop_and_tell_supervisor()
+
+    def _stop_and_tell_supervisor(self) -> None:
         with interrupts.deferred():
             self._stop()
             if self._supervisor is not None and self._stopped:
                 self._supervisor.disarmed()
-        self._end_armed_deferral()
 
     def _stop(self) -> None:
         """Holds and resets the drivers; a stop that sent every frame is not repeated."""
@@ -607,7 +612,10 @@ _OPEN: set[HardwareInterface] = set()
 @atexit.register
 def _close_open_interfaces() -> None:
     for interface in list(_OPEN):
-        interface.close()
+        try:
+            interface.close()
+        except BaseException as error:  # the others are closed all the same
+            _logger.error("closing the hardware at exit: %s", error)
 
 
 def hold_current_limits_mA(params: Params) -> list[int]:

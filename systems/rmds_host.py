@@ -15,8 +15,8 @@ the rest of the software numbers them) and knows nothing about the arm:
   error frames, 0xD error frames, corrupt frames from one of its drivers and command
   frames to one of its drivers that this host did not send (another host on the bus)
   into ``faults``. Its own frames, where
-  an interface echoes them, are told apart by their bytes: a frame equal to one of the
-  last ``_ECHO_MEMORY_PER_DRIVER`` this host sent to that driver is its echo (and a copy
+  an interface echoes them, are told apart by their function and bytes: a frame equal to
+  one of the last ``_ECHO_MEMORY_PER_DRIVER`` this host sent to that driver is its echo (and a copy
   of a recent command, should another node replay one, commands nothing new). Frames
   that are not RMDS frames of its drivers (other devices, garbage) are counted in
   ``foreign_frames`` and otherwise ignored;
@@ -60,6 +60,8 @@ _ECHO_MEMORY_PER_DRIVER = 16
 # those again, at most this many more times.
 _CONFIRM_PERIODS = 3
 _RESET_ROUNDS = 2
+# ``poll`` handles at most this many frames (a 1 Mbit/s bus carries about 80 in 10 ms).
+MAX_FRAMES_PER_POLL = 500
 # Positions within this many counts of each other are the same (encoder noise) [qc].
 POSITION_NOISE_QC = 2
 # What the drivers send; any other function on a driver's ID is a command to it.
@@ -223,15 +225,6 @@ class RmdsHost:
         )
         return False
 
-    def watch_after_stop(self) -> None:
-        """Treats every driver as stopped by someone else's stop just now: from here on
-        ``poll`` resets again a driver that reports (the supervisor after the host's
-        clean stop)."""
-        now = self._clock()
-        self._reset_at = [now] * len(self.addresses)
-        self._after_reset = [0] * len(self.addresses)
-        self._stopped = True
-
     def _reset(self, indices: Sequence[int]) -> None:
         for index in indices:
             self._after_reset[index] = 0
@@ -264,14 +257,15 @@ class RmdsHost:
                     self._sleep(_RETRY_WAIT_S)
 
     def poll(self, *, timeout_s: float = 0.0) -> int:
-        """Handles every frame received so far (waiting up to ``timeout_s`` for the first);
-        returns how many."""
+        """Handles the frames received so far, at most ``MAX_FRAMES_PER_POLL`` (waiting up
+        to ``timeout_s`` for the first); returns how many."""
         count = 0
         message = self.bus.recv(timeout=timeout_s)
         while message is not None:
             count += 1
             self._receive(message)
-            message = self.bus.recv(timeout=0.0)
+            # A flooded bus must not hold the control cycle: the rest waits for the next.
+            message = self.bus.recv(timeout=0.0) if count < MAX_FRAMES_PER_POLL else None
         if self._stopped:  # a driver that reappears after the stop is reset again
             self._reset(self._still_reporting())
         return count
@@ -324,11 +318,11 @@ class RmdsHost:
         elif function is Function.ONLINE_CHECK:
             # The driver's echo has the bytes of this host's own frame: on an interface
             # that hands this host its frames back, the first copy is its own.
-            if not (self.interface_echoes and self._own_echo(index, data)):
+            if not (self.interface_echoes and self._own_echo(index, function, data)):
                 self._echoed.add(index)
         elif function in _DRIVER_FUNCTIONS:  # misc feedback: not used
             self.foreign_frames += 1
-        elif self._own_echo(index, data):
+        elif self._own_echo(index, function, data):
             self.interface_echoes = True
         else:
             self._another_host(now, index, function)
@@ -343,12 +337,12 @@ class RmdsHost:
             )
         )
 
-    def _own_echo(self, index: int, data: bytes) -> bool:
-        """Whether ``data`` is one of the frames this host sent to driver ``index`` lately
-        (and forgets it: an echo comes once)."""
+    def _own_echo(self, index: int, function: Function, data: bytes) -> bool:
+        """Whether (function, data) is one of the frames this host sent to driver
+        ``index`` lately (and forgets it: an echo comes once)."""
         sent = self._sent[index]
-        if data in sent:
-            sent.remove(data)
+        if (function, data) in sent:
+            sent.remove((function, data))
             return True
         return False
 
@@ -370,7 +364,7 @@ class RmdsHost:
         )
         # Remembered before it is sent: a signal raised right after the send must not
         # leave its echo unknown (an unsent frame remembered does no harm).
-        self._sent[index].append(data)
+        self._sent[index].append((function, data))
         self.bus.send(message)
         self._last_sent[index] = self._clock()
         if function is Function.RESET:

@@ -16,8 +16,11 @@ writes one byte at a time:
   reported held where it last was, speed cap 0, then every driver reset, and reset
   again while it still reports) and waits for the host to end;
 - the pipe closes without ``R`` (the host died), or the host's process is gone: the same
-  stop, and the supervisor exits. After ``R`` it exits without a frame when the pipe
-  closes, and until then resets again a driver that reappears.
+  stop, and the supervisor exits. After ``R`` it exits without a frame (the host closes
+  the pipe right after it).
+
+An armed host must therefore cycle: ``HardwareInterface.arm`` is followed by control
+cycles, and a run ends with ``disarm`` or ``close`` before any long computation.
 
 It runs in a session of its own and ignores SIGINT, SIGTERM, SIGHUP and SIGQUIT, so that
 Ctrl-C in the terminal, or a service manager stopping every process of the host's group,
@@ -146,6 +149,7 @@ class Supervisor:
             self._process.wait(timeout=5.0)
         except (OSError, subprocess.TimeoutExpired):
             self.kill()
+        self._process.stdout.close()
 
     def _write(self, message: bytes) -> None:
         """Never blocks the control cycle: a full pipe or a dead supervisor drops the byte
@@ -160,6 +164,9 @@ class Supervisor:
         self._released = True
         self._process.kill()
         self._process.wait()
+        for pipe in (self._process.stdin, self._process.stdout):
+            with contextlib.suppress(OSError):
+                pipe.close()
 
 
 def main() -> int:
@@ -207,7 +214,6 @@ def main() -> int:
                         armed = False
                     elif byte == ord("R"):
                         armed, released = False, True
-                        host.watch_after_stop()
             if os.getppid() != config.host_pid:
                 break
             silent_s = time.monotonic() - beat

@@ -2,9 +2,10 @@
 
 A CAN bus between processes that needs no kernel module (``vcan`` is not available
 everywhere): every bus on the same multicast group (the channel, e.g. ``239.74.163.9``)
-and port sees every frame the others send, and its own. The sockets send and join the
-group on the loopback interface only, with a time-to-live of 0, so no frame leaves the
-machine. It is registered as a python-can interface by this package's entry points:
+and port sees every frame the others send (not its own, as on a CAN controller). The
+sockets send and join the group on the loopback interface only, with a time-to-live of 0,
+so no frame leaves the machine. It is registered as a python-can interface by this
+package's entry points:
 
     can.Bus(interface="udp_loopback", channel="239.74.163.9")
 
@@ -15,9 +16,11 @@ signal tests). Needs ``msgpack``, as ``udp_multicast`` does.
 
 from __future__ import annotations
 
+import copy
 import ipaddress
 import socket
 import struct
+import uuid
 from typing import Any
 
 import can
@@ -76,7 +79,12 @@ class _LoopbackGroup(GeneralPurposeUdpMulticastBus):
 
 
 class UdpLoopbackBus(UdpMulticastBus):
-    """A classic-CAN bus on an IPv4 multicast ``channel`` and ``port``, on loopback only."""
+    """A classic-CAN bus on an IPv4 multicast ``channel`` and ``port``, on loopback only.
+
+    Like a CAN controller (and socketcan by default), a bus does not receive the frames it
+    sent itself: each carries the sending bus's token in its channel field, and a bus
+    drops the frames with its own.
+    """
 
     def __init__(
         self, channel: str = DEFAULT_GROUP, port: int = DEFAULT_PORT, **kwargs: Any
@@ -95,3 +103,18 @@ class UdpLoopbackBus(UdpMulticastBus):
         can.BusABC.__init__(self, channel, **kwargs)
         self._multicast = _LoopbackGroup(channel, port, 0)
         self._can_protocol = CanProtocol.CAN_20
+        self._token = f"udp_loopback-{uuid.uuid4().hex}"
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        tagged = copy.copy(msg)
+        tagged.channel = self._token
+        super().send(tagged, timeout)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        message, filtered = super()._recv_internal(timeout)
+        if message is None:
+            return None, filtered
+        if message.channel == self._token:
+            return None, False  # our own frame: BusABC.recv goes on waiting
+        message.channel = self.channel_info
+        return message, filtered

@@ -43,14 +43,26 @@ def test_a_deferred_signal_is_recorded_then_delivered_again() -> None:
 
 def test_deferral_works_without_the_cli_handlers_too() -> None:
     """In a script or a notebook (Python's own SIGINT handler) the block is not cut short
-    either, and KeyboardInterrupt comes after it."""
+    either, and the signal comes as a KeyboardInterrupt after it."""
     reached_the_end = False
     with pytest.raises(KeyboardInterrupt), deferred():
         os.kill(os.getpid(), signal.SIGINT)
         _let_handlers_run()
-        with deferred():  # nested: the outermost one delivers
+        with deferred():  # nested: the outermost one raises
             _let_handlers_run()
         reached_the_end = True
     assert reached_the_end
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     assert interrupts.pending() is None
+
+
+def test_a_signal_the_caller_ignores_stays_ignored() -> None:
+    """Under nohup SIGHUP is ignored: the hardware does not take it over."""
+    previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        with deferred():
+            assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+            os.kill(os.getpid(), signal.SIGHUP)
+            _let_handlers_run()
+        assert interrupts.received == []
+    finally:
+        signal.signal(signal.SIGHUP, previous)

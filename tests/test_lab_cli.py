@@ -150,7 +150,7 @@ def test_interrupted_run_holds_resets_and_leaves_readable_logs(stop, tmp_path) -
     process.send_signal(stop)
     _, err = process.communicate(timeout=30)
     assert process.returncode == (130 if stop == signal.SIGINT else 143), err
-    assert "interrupted: the drivers are held and reset" in err
+    assert "interrupted: holding and resetting the drivers" in err
     assert "Traceback" not in err
     decoded = replay(tmp_path / "frames.asc")
     assert all(d.holds == 1 and d.resets == 2 for d in decoded.drivers.values())

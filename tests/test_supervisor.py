@@ -5,6 +5,7 @@ import os
 import random
 import signal
 import time
+import uuid
 
 import can
 import pytest
@@ -105,20 +106,33 @@ def test_a_dead_supervisor_is_a_fault(bus_rig) -> None:
 
 
 def test_online_check_on_an_echoing_interface_needs_the_drivers_own_echo() -> None:
-    """udp_loopback hands the host its own frames back: with no driver on the channel,
-    every driver is still offline."""
-    channel = f"239.76.{random.randint(0, 255)}.{random.randint(1, 254)}"
+    """An interface that hands the host its own frames back (here python-can's virtual
+    bus with receive_own_messages): with no driver on the channel, every driver is still
+    offline, and the host's own commands are not another host's."""
     params = load_params()
-    host = RmdsHost(
-        bus=can.Bus(interface="udp_loopback", channel=channel), addresses=rmds_addresses(params)
-    )
+    bus = can.Bus(interface="virtual", channel=uuid.uuid4().hex, receive_own_messages=True)
+    host = RmdsHost(bus=bus, addresses=rmds_addresses(params))
     try:
         host.start(feedback_period_ms=10, wait_s=0.01)
         assert host.check_online(timeout_s=0.1) == list(range(7))
         assert host.interface_echoes
-        assert not host.faults  # its own commands are not another host's
+        assert not host.faults
     finally:
-        host.bus.shutdown()
+        bus.shutdown()
+
+
+def test_udp_loopback_carries_frames_between_buses_but_not_back_to_the_sender() -> None:
+    channel = f"239.77.{random.randint(0, 255)}.{random.randint(1, 254)}"
+    first = can.Bus(interface="udp_loopback", channel=channel)
+    second = can.Bus(interface="udp_loopback", channel=channel)
+    try:
+        first.send(can.Message(arbitration_id=0x12, is_extended_id=False, data=b"\x01" * 8))
+        received = second.recv(timeout=2.0)
+        assert received.arbitration_id == 0x12 and bytes(received.data) == b"\x01" * 8
+        assert first.recv(timeout=0.2) is None
+    finally:
+        first.shutdown()
+        second.shutdown()
 
 
 def test_udp_loopback_refuses_a_channel_that_is_not_a_multicast_group() -> None:

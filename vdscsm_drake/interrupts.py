@@ -1,21 +1,19 @@
-"""Stop signals: one exception for all of them, and a deferral while motors may move.
+"""Stop signals: one exception for all of them, and stops that no signal can cut short.
 
-- ``handled_signals`` (the CLI) turns SIGINT (Ctrl-C), SIGTERM, SIGHUP (the terminal
-  closed) and SIGQUIT (Ctrl-\\) into ``Interrupted``, a ``KeyboardInterrupt`` that carries
-  the shell's exit code (128 + the signal number), so that every one of them runs the same
-  ``finally`` blocks.
-- ``deferred`` (the hardware, from arming to the end of its stop, and around every stop)
-  records those signals instead, whatever handler was installed before (the CLI's, or
-  Python's default in a script or a notebook). Python runs signal handlers in the main
-  thread, whichever thread the kernel delivered the signal to, so the handler is the one
-  place that sees every signal: no signal can land between a motion command and the
-  stop. The hardware turns a recorded signal into a latched fault at its next control
-  cycle. When the outermost deferral ends, the handlers from before it are back and the
-  first recorded signal is delivered again (``signal.raise_signal``): ``Interrupted``
-  under the CLI, ``KeyboardInterrupt`` or the signal's default action elsewhere.
+SIGINT (Ctrl-C), SIGTERM, SIGHUP (the terminal closed) and SIGQUIT (Ctrl-\\) raise
+``Interrupted``, a ``KeyboardInterrupt`` that carries the shell's exit code (128 + the
+signal number), so that every one of them runs the same ``finally`` blocks: the CLI
+installs the handler for its whole run (``handled_signals``), the hardware when it starts
+(``install``; a signal whose handler is not Python's default, one ignored under ``nohup``
+or a handler of the caller's own, is left alone).
 
-Deferral works in the main thread only; elsewhere it changes nothing. SIGKILL and a power
-loss cannot be caught: ``systems.supervisor`` covers those.
+Inside ``deferred()`` (every stop of the drivers) the same handler only records the
+signal: Python runs signal handlers in the main thread, whichever thread the kernel
+delivered the signal to, so the handler is the one place that sees every signal, and the
+handlers never change while a stop runs. When the outermost deferral ends, the first
+recorded signal is raised as ``Interrupted``, unless an exception is already on its way
+out. Deferral works in the main thread only; elsewhere it changes nothing. SIGKILL and a
+power loss cannot be caught: ``systems.supervisor`` covers those.
 """
 
 from __future__ import annotations
@@ -38,17 +36,29 @@ class Interrupted(KeyboardInterrupt):
         self.exit_code = 128 + signum
 
 
-def _raise(signum: int, frame: object) -> None:
+_depth = 0
+# The stop signals recorded in the current (or the last) deferral, in order.
+received: list[int] = []
+
+
+def _handle(signum: int, frame: object) -> None:
+    if _depth:
+        received.append(signum)
+        return
     raise Interrupted(signum)
+
+
+def _main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
 
 
 @contextmanager
 def handled_signals() -> Iterator[None]:
     """Inside the block every stop signal raises ``Interrupted`` (main thread only)."""
-    if threading.current_thread() is not threading.main_thread():
+    if not _main_thread():
         yield
         return
-    previous = {signum: signal.signal(signum, _raise) for signum in STOP_SIGNALS}
+    previous = {signum: signal.signal(signum, _handle) for signum in STOP_SIGNALS}
     try:
         yield
     finally:
@@ -56,14 +66,15 @@ def handled_signals() -> Iterator[None]:
             signal.signal(signum, handler)
 
 
-_depth = 0
-_before: dict[int, object] = {}
-# The stop signals recorded in the current (or the last) deferral, in order.
-received: list[int] = []
-
-
-def _record(signum: int, frame: object) -> None:
-    received.append(signum)
+def install() -> None:
+    """The handler for every stop signal that still has Python's default one (main thread
+    only): the hardware calls it when it starts, so that SIGTERM, SIGHUP and SIGQUIT too
+    run a script's ``finally`` blocks and ``with`` exits instead of killing it."""
+    if not _main_thread():
+        return
+    for signum in STOP_SIGNALS:
+        if signal.getsignal(signum) in (signal.SIG_DFL, signal.default_int_handler):
+            signal.signal(signum, _handle)
 
 
 def pending() -> int | None:
@@ -73,23 +84,23 @@ def pending() -> int | None:
 
 @contextmanager
 def deferred() -> Iterator[None]:
-    """Stop signals are recorded inside the block (see the module docstring); nested
-    blocks share the outermost one's record."""
+    """Stop signals are recorded inside the block, then the first is raised (see the
+    module docstring); nested blocks share the outermost one's record."""
     global _depth
-    if threading.current_thread() is not threading.main_thread():
+    if not _main_thread():
         yield
         return
     if _depth == 0:
+        install()
         received.clear()
-        _before.update({signum: signal.signal(signum, _record) for signum in STOP_SIGNALS})
     _depth += 1
+    failed = False
     try:
         yield
+    except BaseException:
+        failed = True
+        raise
     finally:
         _depth -= 1
-        if _depth == 0:
-            for signum, handler in _before.items():
-                signal.signal(signum, handler)
-            _before.clear()
-            if received:
-                signal.raise_signal(received[0])
+        if _depth == 0 and received and not failed:
+            raise Interrupted(received[0])

@@ -95,13 +95,13 @@ def run_lab_command(args: argparse.Namespace, params: Params) -> int:
         return 1
     except KeyboardInterrupt as interrupt:
         if interface is not None:
-            more = len(interrupts.received) - 1
-            again = f" ({more} more stop signals while stopping)" if more > 0 else ""
-            _say(f"interrupted: the drivers are held and reset{again}")
+            _say("interrupted: holding and resetting the drivers")
         return interrupt.exit_code if isinstance(interrupt, Interrupted) else 130
     finally:
         if interface is not None:
             interface.close()  # stops the drivers (if not yet), deferring stop signals
+            if interrupts.received:
+                _say(f"{len(interrupts.received)} more stop signals while stopping: ignored")
         if log is not None:
             log.close()
 
