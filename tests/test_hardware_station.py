@@ -154,13 +154,18 @@ def test_a_bus_that_fails_to_send_is_a_fault_not_a_crash(rig, monkeypatch) -> No
 
 
 def _stop_frames(rig) -> tuple[int, int]:
+    """(holds, drivers reset) from the stop's first hold on (a driver whose frames came
+    late may be reset more than once)."""
     frames = [f for _, f in rig.observed() if f.function in HOST_FUNCTIONS]
-    holds = sum(
-        f.function is Function.CURRENT_VELOCITY_POSITION and f.value("velocity_limit_rpm") == 0
-        for f in frames[-2 * len(rig.addresses) :]
+    first = next(
+        i
+        for i, f in enumerate(frames)
+        if f.function is Function.CURRENT_VELOCITY_POSITION and f.value("velocity_limit_rpm") == 0
     )
-    resets = sum(f.function is Function.RESET for f in frames[-2 * len(rig.addresses) :])
-    return holds, resets
+    stop = frames[first:]
+    holds = sum(f.function is Function.CURRENT_VELOCITY_POSITION for f in stop)
+    reset = {f.address for f in stop if f.function is Function.RESET}
+    return holds, len(reset)
 
 
 def test_close_holds_and_resets_after_a_normal_run_and_closes_the_bus(rig) -> None:

@@ -50,7 +50,9 @@ def test_dry_run_writes_logs_that_replay_into_the_same_positions(capsys, tmp_pat
     assert len(rows) == pytest.approx(100, abs=5)  # one per 10 ms cycle
     names = [f"cable{k + 1}" for k in range(6)] + ["screw"]
     for name, driver in zip(names, decoded.drivers.values(), strict=True):
-        assert driver.resets == 2 and driver.holds == 1  # start-up; stop at the end
+        # The start-up's reset, the stop's, and at most two more for a driver whose frames
+        # arrived late (the re-reset rule of docs/safety.md); one hold.
+        assert 2 <= driver.resets <= 4 and driver.holds == 1
         assert driver.motion_commands == pytest.approx(100, abs=5)
         # The last feedback logged in the state is among the last in the frame log (the
         # stop drains the feedback that arrives until the resets take effect).
@@ -58,7 +60,7 @@ def test_dry_run_writes_logs_that_replay_into_the_same_positions(capsys, tmp_pat
         positions = [r.position_qc for r in decoded.feedback if r.address == driver.address]
         assert last_state in positions[-8:]
     code, out, _ = run(capsys, "replay", str(tmp_path / "frames.asc"), "--json")
-    assert code == 0 and out["drivers"]["0:7"]["resets"] == 2
+    assert code == 0 and 2 <= out["drivers"]["0:7"]["resets"] <= 4
 
 
 def test_without_arming_the_prototype_is_started_checked_and_left_still(capsys, tmp_path) -> None:
@@ -80,7 +82,7 @@ def test_without_arming_the_prototype_is_started_checked_and_left_still(capsys, 
     assert "7 drivers online" in err and "disarmed: rerun with --arm" in err
     decoded = replay(tmp_path / "frames.asc")
     assert all(d.motion_commands == 0 for d in decoded.drivers.values())
-    assert all(d.resets == 2 for d in decoded.drivers.values())
+    assert all(2 <= d.resets <= 4 for d in decoded.drivers.values())
     assert simulator.motion_commands == [0] * 7
 
 
@@ -94,7 +96,7 @@ def test_an_overload_latches_a_fault_and_exits_1(capsys, tmp_path) -> None:
     assert not step["completed"] and step["time_s"] < 3.0
     assert step["dry_run_equilibrium"]["converged"]
     decoded = replay(tmp_path / "frames.asc")
-    assert all(d.holds == 1 and d.resets == 2 for d in decoded.drivers.values())
+    assert all(d.holds == 1 and 2 <= d.resets <= 4 for d in decoded.drivers.values())
 
 
 def test_bus_that_does_not_open_is_one_line_and_exit_1(capsys) -> None:
@@ -153,7 +155,7 @@ def test_interrupted_run_holds_resets_and_leaves_readable_logs(stop, tmp_path) -
     assert "interrupted: holding and resetting the drivers" in err
     assert "Traceback" not in err
     decoded = replay(tmp_path / "frames.asc")
-    assert all(d.holds == 1 and d.resets == 2 for d in decoded.drivers.values())
+    assert all(d.holds == 1 and 2 <= d.resets <= 4 for d in decoded.drivers.values())
     with state.open() as file:
         rows = list(csv.DictReader(file))
     assert len(rows) >= rows_before - 1
