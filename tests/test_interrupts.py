@@ -35,7 +35,7 @@ def test_a_deferred_signal_is_recorded_then_delivered_again() -> None:
         os.kill(os.getpid(), signal.SIGTERM)
         os.kill(os.getpid(), signal.SIGINT)
         _let_handlers_run()
-        assert interrupts.pending() == signal.SIGTERM
+        assert interrupts.received[0] == signal.SIGTERM  # recorded, not raised
         reached_the_end = True
     assert reached_the_end and raised.value.signum == signal.SIGTERM
     assert interrupts.received == [signal.SIGTERM, signal.SIGINT]
@@ -52,7 +52,7 @@ def test_deferral_works_without_the_cli_handlers_too() -> None:
             _let_handlers_run()
         reached_the_end = True
     assert reached_the_end
-    assert interrupts.pending() is None
+    assert interrupts.received == [signal.SIGINT]
 
 
 def test_a_signal_the_caller_ignores_stays_ignored() -> None:

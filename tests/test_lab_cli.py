@@ -28,6 +28,22 @@ STEPS = [
 ]
 
 
+def long_dry_run(folder) -> list[str]:
+    """The command line of a 30 s dry run into ``folder``, to be interrupted."""
+    return [
+        sys.executable,
+        "-m",
+        "vdscsm_drake",
+        "lab",
+        "--dry-run",
+        "--log",
+        str(folder),
+        *FAST,
+        "--set",
+        "lab={steps: [{duration_s: 30}]}",
+    ]
+
+
 def test_dry_run_writes_logs_that_replay_into_the_same_positions(capsys, tmp_path) -> None:
     code, data, err = run(
         capsys, "lab", "--dry-run", "--log", str(tmp_path), "--json", *FAST, *STEPS
@@ -125,18 +141,7 @@ def test_interrupted_run_holds_resets_and_leaves_readable_logs(stop, tmp_path) -
     """Ctrl-C or SIGTERM in the middle of a run: exit 130, every driver held and reset, and
     both logs readable up to the end."""
     process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "vdscsm_drake",
-            "lab",
-            "--dry-run",
-            "--log",
-            str(tmp_path),
-            *FAST,
-            "--set",
-            "lab={steps: [{duration_s: 30}]}",
-        ],
+        long_dry_run(tmp_path),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

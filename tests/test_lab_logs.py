@@ -16,7 +16,7 @@ import pytest
 
 from systems.lab_logs import LogFolder, replay
 from tests.test_cli import run
-from tests.test_lab_cli import FAST
+from tests.test_lab_cli import FAST, long_dry_run
 from vdscsm_drake.atomic import write_text_atomic
 from vdscsm_drake.errors import InputError
 
@@ -134,18 +134,7 @@ def test_kill_9_at_any_point_leaves_parseable_logs_that_name_their_run(point, tm
     inside the start-up and in the run, plus a seeded random time in the run."""
     folder = tmp_path / "run"
     process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "vdscsm_drake",
-            "lab",
-            "--dry-run",
-            "--log",
-            str(folder),
-            *FAST,
-            "--set",
-            "lab={steps: [{duration_s: 30}]}",
-        ],
+        long_dry_run(folder),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )

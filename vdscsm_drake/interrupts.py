@@ -77,11 +77,6 @@ def install() -> None:
             signal.signal(signum, _handle)
 
 
-def pending() -> int | None:
-    """The first stop signal recorded in the current deferral, or None."""
-    return received[0] if _depth and received else None
-
-
 @contextmanager
 def deferred() -> Iterator[None]:
     """Stop signals are recorded inside the block, then the first is raised (see the
