@@ -9,17 +9,17 @@ the rest of the software numbers them) and knows nothing about the arm:
 - ``command``: one current-velocity-position frame per driver (a current cap, a speed
   cap and an absolute target in every frame, so a lost frame never leaves a driver with
   an open-ended command);
-- ``poll``: drains the received frames into a feedback cache (the latest 0xB frame of
-  every driver with the host's monotonic time it arrived, and how many frames in a row
-  were byte-identical since when, ``repeats`` and ``unchanged_since_s``), and turns CAN
-  error frames, 0xD error frames, corrupt frames from one of its drivers and command
-  frames to one of its drivers that this host did not send (another host on the bus)
-  into ``faults``. Its own frames, where
-  an interface echoes them, are told apart by their function and bytes: a frame equal to
-  one of the last ``_ECHO_MEMORY_PER_DRIVER`` this host sent to that driver is its echo (and a copy
-  of a recent command, should another node replay one, commands nothing new). Frames
-  that are not RMDS frames of its drivers (other devices, garbage) are counted in
-  ``foreign_frames`` and otherwise ignored;
+- ``poll``: drains the received frames (at most ``MAX_FRAMES_PER_POLL`` a call) into a
+  feedback cache: the latest 0xB frame of every driver with the host's monotonic time it
+  arrived, and how long its position has stayed within ``POSITION_NOISE_QC``
+  (``repeats``, ``unchanged_since_s``). CAN error frames, 0xD error frames, corrupt
+  frames from one of its drivers, and command frames to one of its drivers or their group
+  that this host did not send (another host on the bus) become ``faults``. Where an
+  interface echoes this host's own frames, they are told apart by function and bytes: one
+  of the last ``_ECHO_MEMORY_PER_DRIVER`` frames it sent that driver (a copy of a recent
+  command, should another node replay one, commands nothing new). Frames that are not
+  RMDS frames of its drivers (other devices, garbage) are counted in ``foreign_frames``
+  and otherwise ignored;
 - ``stop``: every driver held where it last reported (velocity cap 0), then reset; then,
   for ``_CONFIRM_PERIODS`` feedback periods, a driver that still sends feedback after its
   reset (one that reappeared in a mode) is reset again, up to ``_RESET_ROUNDS`` times.
