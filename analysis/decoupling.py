@@ -26,7 +26,7 @@ from vdscsm_drake.arm import Arm
 from vdscsm_drake.kinematics import hole_frames_by_eq2
 from vdscsm_drake.params import Params
 from vdscsm_drake.stiffness import planar_bend
-from vdscsm_drake.units import M_TO_MM
+from vdscsm_drake.unit_conversions import M_TO_MM
 
 
 def cable_paths(

@@ -30,10 +30,10 @@ from analysis.output import StudyOutput, save_png, write_csv
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.params import Params
-from vdscsm_drake.screw import ScrewMechanism
+from vdscsm_drake.screw_mechanism import ScrewMechanism
 from vdscsm_drake.statics import STANDARD_GRAVITY_M_PER_S2, Loads
 from vdscsm_drake.stiffness_design import stiffest_within_radius
-from vdscsm_drake.units import G_TO_KG, M_TO_MM
+from vdscsm_drake.unit_conversions import G_TO_KG, M_TO_MM
 
 # The demonstration's path and rings (arm frame, m): end targets from PATH_START to
 # PATH_END; each ring is passed where the end's X reaches the ring's X.

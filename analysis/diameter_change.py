@@ -21,8 +21,8 @@ from analysis.output import StudyOutput, save_png, write_csv
 from systems.simulation import Log, StationSimulation
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.params import Params
-from vdscsm_drake.screw import ScrewMechanism
-from vdscsm_drake.units import A_TO_MA, KG_TO_G, M_TO_MM
+from vdscsm_drake.screw_mechanism import ScrewMechanism
+from vdscsm_drake.unit_conversions import A_TO_MA, KG_TO_G, M_TO_MM
 
 START_RADIUS_M, END_RADIUS_M, MASS_KG = 0.030, 0.060, 0.2
 # Simulated time after the change at the screw motor's rated speed, to settle [s].

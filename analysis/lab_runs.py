@@ -37,7 +37,7 @@ from vdscsm_drake.statics import (
     forward_statics,
     unstretched_lengths_from_payout_m,
 )
-from vdscsm_drake.units import KG_TO_G, M_TO_MM
+from vdscsm_drake.unit_conversions import KG_TO_G, M_TO_MM
 
 Report = Callable[[str], None]
 # The run checks for a latched fault this often [s].

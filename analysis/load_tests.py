@@ -36,7 +36,7 @@ from vdscsm_drake.statics import (
     unstretched_lengths_from_payout_m,
 )
 from vdscsm_drake.stiffness import directional_stiffness_eq20, directional_stiffness_held
-from vdscsm_drake.units import A_TO_MA, KG_TO_G, M_TO_MM
+from vdscsm_drake.unit_conversions import A_TO_MA, KG_TO_G, M_TO_MM
 
 # The paper's cases (Section V.B): (radius [m], hung mass [kg]).
 LOAD_TEST_CASES = ((0.032, 0.2), (0.046, 0.5), (0.058, 1.0))

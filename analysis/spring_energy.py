@@ -34,7 +34,7 @@ from analysis.output import StudyOutput, save_png, write_csv
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.joint import span_lengths
 from vdscsm_drake.params import Params
-from vdscsm_drake.units import M_TO_MM
+from vdscsm_drake.unit_conversions import M_TO_MM
 
 # Steps of the central differences [m] and [rad].
 _RADIUS_STEP_M = 1e-6
@@ -68,7 +68,7 @@ def spring_energies_J(
 
 
 @dataclass(frozen=True)
-class SpringForces:
+class SpringGeneralizedForces:
     """eq. (21) along one sweep; [:, 0] axial, [:, 1] bending, [:, 2] beam bending."""
 
     theta_rad: np.ndarray  # (S,)
@@ -79,7 +79,7 @@ class SpringForces:
 
 def spring_generalized_forces(
     *, arm: Arm, theta_rad: np.ndarray, radius_m: np.ndarray
-) -> SpringForces:
+) -> SpringGeneralizedForces:
     """eq. (21) at every (theta, r) of the broadcast inputs."""
     theta, radius = np.broadcast_arrays(np.asarray(theta_rad, float), np.asarray(radius_m, float))
 
@@ -89,7 +89,7 @@ def spring_generalized_forces(
     dr, dt = _RADIUS_STEP_M, _ANGLE_STEP_RAD
     by_radius = (energies(theta, radius + dr) - energies(theta, radius - dr)) / (2 * dr)
     by_angle = (energies(theta + dt, radius) - energies(theta - dt, radius)) / (2 * dt)
-    return SpringForces(theta, radius, by_radius, by_angle)
+    return SpringGeneralizedForces(theta, radius, by_radius, by_angle)
 
 
 def write_fig11(*, params: Params, out_dir: Path) -> StudyOutput:

@@ -31,7 +31,7 @@ from vdscsm_drake.kinematics import forward_kinematics
 from vdscsm_drake.params import Params
 from vdscsm_drake.statics import Loads
 from vdscsm_drake.stiffness import directional_stiffness_eq20, planar_bend, stiffness_report
-from vdscsm_drake.units import M_TO_MM
+from vdscsm_drake.unit_conversions import M_TO_MM
 
 STUDY_SEGMENTS = 3
 THETA_NEAR_ZERO_RAD = 1e-3

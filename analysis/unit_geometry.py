@@ -10,9 +10,9 @@ from matplotlib.figure import Figure
 
 from analysis.output import StudyOutput, save_png, write_csv
 from vdscsm_drake.params import Params
-from vdscsm_drake.screw import ScrewMechanism
-from vdscsm_drake.unit import radius_from_h
-from vdscsm_drake.units import M_TO_MM
+from vdscsm_drake.screw_mechanism import ScrewMechanism
+from vdscsm_drake.unit_conversions import M_TO_MM
+from vdscsm_drake.variable_diameter_unit import radius_from_h
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ from pydrake.systems.framework import BasicVector, Context, DiscreteValues, Leaf
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import equal_bend_matrix, spool_payouts_m
 from vdscsm_drake.params import Params
-from vdscsm_drake.screw import ScrewMechanism
+from vdscsm_drake.screw_mechanism import ScrewMechanism
 
 
 class ArmController(LeafSystem):

@@ -26,8 +26,8 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from vdscsm_drake.arm import Arm
+from vdscsm_drake.cable_drive_model import CableDriveModel
 from vdscsm_drake.cables import equal_bend_matrix, joint_angles_from_payouts
-from vdscsm_drake.drive import CableDriveModel
 from vdscsm_drake.kinematics import forward_kinematics
 from vdscsm_drake.params import Params
 

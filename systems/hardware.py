@@ -68,12 +68,12 @@ from systems.rmds_simulator import SimulatedRmds
 from systems.supervisor import Supervisor
 from vdscsm_drake import interrupts
 from vdscsm_drake.arm import Arm
+from vdscsm_drake.cable_drive_model import CableDriveModel, quadrature_counts_per_rad
 from vdscsm_drake.cables import spool_payouts_m
-from vdscsm_drake.drive import CableDriveModel, quadrature_counts_per_rad
 from vdscsm_drake.errors import HardwareError, check_in_range
 from vdscsm_drake.params import CanDriver, Params, driver_addresses
-from vdscsm_drake.screw import ScrewMechanism
-from vdscsm_drake.units import A_TO_MA, M_TO_MM, RAD_PER_S_TO_RPM
+from vdscsm_drake.screw_mechanism import ScrewMechanism
+from vdscsm_drake.unit_conversions import A_TO_MA, M_TO_MM, RAD_PER_S_TO_RPM
 
 _logger = logging.getLogger(__name__)
 # A measured pay-out this far beyond the window is a fault [m]; the rod, one turn [rad].

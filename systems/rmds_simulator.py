@@ -11,7 +11,7 @@ The tests' peer and the ``--dry-run`` back end: it listens on its own bus (a pyt
   driver of the group;
 - in current-velocity-position mode (the one the host uses) every 0x9 frame sets the
   current cap, the speed cap and the target, and the motor runs the driver's position
-  loop (``vdscsm_drake.drive.CableDriveModel``, stepped every ``tick_s``) against the
+  loop (``vdscsm_drake.cable_drive_model.CableDriveModel``, stepped every ``tick_s``) against the
   cable tension set by ``set_load_tensions``. Commands of other modes are counted in
   ``ignored_frames``. A motor that has no command, or has been reset or has faulted, is
   unpowered and is held still (its gearhead's friction, in this model);
@@ -48,9 +48,9 @@ from systems.rmds_protocol import (
     decode,
     encode_fields,
 )
-from vdscsm_drake.drive import CableDriveModel, quadrature_counts_per_rad
+from vdscsm_drake.cable_drive_model import CableDriveModel, quadrature_counts_per_rad
 from vdscsm_drake.errors import InputError
-from vdscsm_drake.units import A_TO_MA, RAD_PER_S_TO_RPM
+from vdscsm_drake.unit_conversions import A_TO_MA, RAD_PER_S_TO_RPM
 
 ERROR_PERIOD_S = 0.1
 # A motor counts as not turning below this fraction of its speed cap, and as at its

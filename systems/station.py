@@ -52,17 +52,17 @@ from pydrake.systems.framework import (
 from pydrake.systems.primitives import Adder, MatrixGain, Multiplexer
 
 from systems.cable_actuation import CableActuation
+from systems.cable_drives import CableDrives
 from systems.controller import ArmController
-from systems.drives import CableDrives
 from systems.encoder_estimates import EncoderEstimates
 from systems.hardware import ArmHardware, HardwareInterface, open_hardware
-from systems.screw import VariableDiameterScrew
 from systems.spring_forces import SpringForces
-from vdscsm_drake.drive import CableDriveModel
+from systems.variable_diameter_screw import VariableDiameterScrew
+from vdscsm_drake.cable_drive_model import CableDriveModel
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.params import Params
 from vdscsm_drake.plant import ArmPlant, add_arm_plant, stable_time_step_s
-from vdscsm_drake.screw import ScrewMechanism
+from vdscsm_drake.screw_mechanism import ScrewMechanism
 
 INPUT_PORTS = ("segment_targets", "radius_target")
 OUTPUT_PORTS = (

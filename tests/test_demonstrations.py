@@ -5,7 +5,7 @@ import pytest
 
 from analysis.demonstrations import RING_X_M, Z_AXIS, grasp_by_expansion, plan_apertures
 from vdscsm_drake.arm import Arm
-from vdscsm_drake.screw import ScrewMechanism
+from vdscsm_drake.screw_mechanism import ScrewMechanism
 from vdscsm_drake.statics import STANDARD_GRAVITY_M_PER_S2
 from vdscsm_drake.stiffness_design import directional_stiffness_eq20_along
 

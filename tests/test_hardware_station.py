@@ -14,8 +14,8 @@ from systems.simulation import StationSimulation
 from systems.station import INPUT_PORTS, OUTPUT_PORTS, build_station
 from tests.can_rig import rig_params, run_cycles, simulated_only
 from vdscsm_drake.arm import Arm
+from vdscsm_drake.cable_drive_model import CableDriveModel
 from vdscsm_drake.cables import equal_bend_matrix, spool_payouts_m
-from vdscsm_drake.drive import CableDriveModel
 from vdscsm_drake.errors import HardwareError, InputError
 from vdscsm_drake.kinematics import forward_kinematics
 

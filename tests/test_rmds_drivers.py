@@ -15,7 +15,7 @@ from systems.rmds_protocol import (
     make_frame,
 )
 from tests.can_rig import REAL_BUS, STARTUP_WAIT_S, simulated_only
-from vdscsm_drake.drive import CableDriveModel
+from vdscsm_drake.cable_drive_model import CableDriveModel
 
 HOST_SENT = {Function.CURRENT_VELOCITY_POSITION, Function.RESET}
 

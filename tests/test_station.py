@@ -10,15 +10,15 @@ from pydrake.systems.analysis import Simulator
 
 from analysis.load_tests import STIFFNESS_MASS_KG, STIFFNESS_RADII_M, run_load_case
 from systems.cable_actuation import CableActuation
-from systems.screw import VariableDiameterScrew
 from systems.simulation import StationSimulation, run_scenario
 from systems.spring_forces import SpringForces
 from systems.station import build_station
+from systems.variable_diameter_screw import VariableDiameterScrew
 from tests.conftest import random_angles
+from vdscsm_drake.cable_drive_model import CableDriveModel
 from vdscsm_drake.cables import cable_kinematics, straight_cable_lengths_m
-from vdscsm_drake.drive import CableDriveModel
 from vdscsm_drake.params import load_params
-from vdscsm_drake.screw import ScrewMechanism
+from vdscsm_drake.screw_mechanism import ScrewMechanism
 
 
 @pytest.fixture(scope="module")

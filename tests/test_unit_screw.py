@@ -8,8 +8,13 @@ import pytest
 from analysis.unit_geometry import unit_stages
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.params import Params
-from vdscsm_drake.screw import ScrewMechanism
-from vdscsm_drake.unit import VariableDiameterUnit, dradius_dh, h_from_radius, radius_from_h
+from vdscsm_drake.screw_mechanism import ScrewMechanism
+from vdscsm_drake.variable_diameter_unit import (
+    VariableDiameterUnit,
+    dradius_dh,
+    h_from_radius,
+    radius_from_h,
+)
 
 L, B = 0.050, 0.010  # the paper's rod length and disk radius
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vdscsm_drake.drive import cable_tension_limit_N
+from vdscsm_drake.cable_drive_model import cable_tension_limit_N
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.joint import (
     ORTHOGONAL_ANGLE_MAP,
@@ -17,7 +17,7 @@ from vdscsm_drake.joint import (
 )
 from vdscsm_drake.kinematics import DHTable, dh_table
 from vdscsm_drake.params import Params
-from vdscsm_drake.unit import VariableDiameterUnit
+from vdscsm_drake.variable_diameter_unit import VariableDiameterUnit
 
 
 @dataclass(frozen=True)

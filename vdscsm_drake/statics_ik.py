@@ -42,7 +42,7 @@ from vdscsm_drake.statics import (
     tension_upper_bound_N,
     unstretched_lengths_from_payout_m,
 )
-from vdscsm_drake.units import M_TO_MM
+from vdscsm_drake.unit_conversions import M_TO_MM
 
 # What a solution must meet, by the model.
 POSITION_TOLERANCE_M = 1e-4

@@ -40,7 +40,7 @@ from vdscsm_drake.stiffness import (
     end_compliance,
     joint_stiffness_eq20,
 )
-from vdscsm_drake.units import M_TO_MM
+from vdscsm_drake.unit_conversions import M_TO_MM
 
 _RADIUS_STEP_M = 1e-7  # central differences in r
 _ANGLE_STEP_RAD = 1e-7  # central differences of the stiffness in q

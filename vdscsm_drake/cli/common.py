@@ -12,7 +12,7 @@ import numpy as np
 
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.errors import InputError, check_in_range
-from vdscsm_drake.units import M_TO_MM
+from vdscsm_drake.unit_conversions import M_TO_MM
 
 # A value that is a number or a comma-separated list of numbers, possibly negative.
 _NUMBER = r"(?:[0-9.]+(?:[eE][-+]?[0-9]+)?|inf|infinity|nan)"

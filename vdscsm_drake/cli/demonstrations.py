@@ -8,7 +8,7 @@ from analysis.demonstrations import DEFAULT_CLEARANCE_M, DEFAULT_FRICTION, PAPER
 from vdscsm_drake.cli.common import emit, floats
 from vdscsm_drake.errors import check_in_range
 from vdscsm_drake.params import MAX_END_MASS_KG, Params
-from vdscsm_drake.units import A_TO_MA, G_TO_KG, KG_TO_G, M_TO_MM
+from vdscsm_drake.unit_conversions import A_TO_MA, G_TO_KG, KG_TO_G, M_TO_MM
 
 
 def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:

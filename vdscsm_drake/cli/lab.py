@@ -19,7 +19,7 @@ from vdscsm_drake.cli.common import emit
 from vdscsm_drake.errors import HardwareError
 from vdscsm_drake.interrupts import Interrupted
 from vdscsm_drake.params import Params, SimulatedDrivers, lab_steps
-from vdscsm_drake.units import A_TO_MA, KG_TO_G, M_TO_MM
+from vdscsm_drake.unit_conversions import A_TO_MA, KG_TO_G, M_TO_MM
 
 
 def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:

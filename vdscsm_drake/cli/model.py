@@ -16,8 +16,8 @@ from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.ik import STATUS_BEYOND_REACH, whitney_ik
 from vdscsm_drake.kinematics import forward_kinematics
 from vdscsm_drake.params import Params, dump_params
-from vdscsm_drake.screw import ScrewMechanism
-from vdscsm_drake.units import M_TO_MM
+from vdscsm_drake.screw_mechanism import ScrewMechanism
+from vdscsm_drake.unit_conversions import M_TO_MM
 
 
 def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
@@ -380,7 +380,7 @@ def _statics_ik(
     """``ik --method statics``: the least-tension held pose, verified by the model."""
     from vdscsm_drake.statics import Loads
     from vdscsm_drake.statics_ik import statics_ik
-    from vdscsm_drake.units import G_TO_KG
+    from vdscsm_drake.unit_conversions import G_TO_KG
 
     check_in_range("--load-g", args.load_g, low=0.0, unit="g")
     loads = Loads.with_hanging_mass(mass_kg=args.load_g * G_TO_KG)
@@ -404,7 +404,7 @@ def _stiffest_ik(
     """``ik --method statics --stiffest-along D``: the stiffest held pose, r free."""
     from vdscsm_drake.statics import Loads
     from vdscsm_drake.stiffness_design import stiffest_within_radius
-    from vdscsm_drake.units import G_TO_KG
+    from vdscsm_drake.unit_conversions import G_TO_KG
 
     check_in_range("--load-g", args.load_g, low=0.0, unit="g")
     direction = floats(args.stiffest_along, name="--stiffest-along", count=3)

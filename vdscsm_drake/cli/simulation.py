@@ -11,7 +11,7 @@ import numpy as np
 from vdscsm_drake.cli.common import emit, fixed, radius_m
 from vdscsm_drake.errors import check_in_range
 from vdscsm_drake.params import MAX_DURATION_S, MAX_END_MASS_KG, Params
-from vdscsm_drake.units import A_TO_MA, G_TO_KG, KG_TO_G, M_TO_MM
+from vdscsm_drake.unit_conversions import A_TO_MA, G_TO_KG, KG_TO_G, M_TO_MM
 
 
 def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:

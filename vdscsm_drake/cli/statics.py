@@ -32,7 +32,7 @@ from vdscsm_drake.statics import (
     unstretched_lengths_from_payout_m,
 )
 from vdscsm_drake.stiffness import planar_bend, stiffness_report
-from vdscsm_drake.units import G_TO_KG, KG_TO_G, M_TO_MM
+from vdscsm_drake.unit_conversions import G_TO_KG, KG_TO_G, M_TO_MM
 
 
 def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:

@@ -29,7 +29,7 @@ from functools import cached_property
 import numpy as np
 
 from vdscsm_drake.params import Params
-from vdscsm_drake.unit import VariableDiameterUnit
+from vdscsm_drake.variable_diameter_unit import VariableDiameterUnit
 
 CORNER_BLOCKS_PER_UNIT = 3
 # |dr/dh| below which a unit is reported as near its toggle (mechanical advantage

@@ -2,7 +2,7 @@
 
 The screw motor runs in velocity mode: the command is its shaft speed; the rods turn at that
 speed over the gearhead ratio, and the rod angle (zero at the closed end of the range,
-``vdscsm_drake.screw``) is the system's discrete state, updated every ``period_s``.
+``vdscsm_drake.screw_mechanism``) is the system's discrete state, updated every ``period_s``.
 
 At the ends of the operating range the rod stops: the angle is held at the end and the
 rod speed, and with it dr/dt, is zero, whatever the command (the mechanism's hard stops;
@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from vdscsm_drake.screw import ScrewMechanism
+from vdscsm_drake.screw_mechanism import ScrewMechanism
 
 
 class VariableDiameterScrew(LeafSystem):

@@ -1,6 +1,6 @@
 """``CableDrives``: the cable motors (Maxon DCX22S + GPX22 A 62:1) and their RMDS drivers.
 
-Each drive is ``vdscsm_drake.drive.CableDriveModel``: the driver's position loop with its
+Each drive is ``vdscsm_drake.cable_drive_model.CableDriveModel``: the driver's position loop with
 current and speed caps, the motor and gearhead reflected to the spool, and the spool
 (radius r_s), stepped every ``period_s`` (the CAN loop's period: the driver acts on the
 targets and reports its feedback at that rate). The tension it holds against is sampled
@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from vdscsm_drake.drive import CableDriveModel
+from vdscsm_drake.cable_drive_model import CableDriveModel
 
 
 class CableDrives(LeafSystem):
