@@ -1,5 +1,5 @@
 """Scripted experiments on the prototype (``vdscsm lab``): the station's diagram on the
-hardware build, stepped through ``lab.steps``.
+prototype build, stepped through ``lab.steps``.
 
 Each step sets its commands (radius, segment bends) and payload, then runs for its
 duration at real time while the hardware interface logs every frame and every control
@@ -69,10 +69,10 @@ def run_lab(params: Params, *, interface: HardwareInterface, report: Report) -> 
     interface is the caller's."""
     arm = Arm.from_params(params)
     steps = lab_steps(params)
-    simulation = StationSimulation(params, hardware=interface)
+    simulation = StationSimulation(params, interface=interface)
     targets = np.zeros(2 * arm.num_segments)
     radius, payload = params.unit.radius_m, params.station.payload_kg
-    interface.arm()
+    interface.enable_motion()
     results: list[StepResult] = []
     for index, step in enumerate(steps):
         targets = np.array(step.segment_targets_rad) if step.segment_targets_rad else targets
@@ -103,7 +103,7 @@ def run_lab(params: Params, *, interface: HardwareInterface, report: Report) -> 
         if not completed:
             break
     # Stop the drivers before anything slow: an armed host must keep cycling.
-    interface.disarm()
+    interface.disable_motion()
     return LabRun(
         steps=results,
         log=simulation.log(),

@@ -65,7 +65,7 @@ def _connected(params: Params, *, log_dir: Path | None = None) -> HardwareInterf
         state_log_path=None if log_dir is None else log_dir / "state.csv",
     )
     interface.connect()
-    interface.arm()
+    interface.enable_motion()
     return interface
 
 

@@ -1,8 +1,8 @@
 """``EncoderEstimates``: the joint state, cable tensions and end position of the prototype,
 from what its drivers measure.
 
-The prototype has no joint sensors: the hardware build estimates the station's
-``joint_state_measured``, ``cable_tensions`` and ``end_position`` from the spools'
+The prototype has no joint sensors: the prototype build estimates the station's
+``joint_state``, ``cable_tensions`` and ``end_position`` from the spools'
 pay-outs, the coil currents and the radius:
 
 - q: the equal-bend pose whose cables, stretched by the controller's pre-tension, take

@@ -7,14 +7,14 @@ command watchdog. In short:
 - start-up (``connect``): the manual's sequence, the online check of every driver, and
   the first feedback of every driver, taken as the start-up pose (the encoders are
   incremental: start the arm straight at ``unit.radius_m``, as the simulation starts);
-- nothing moves until ``arm`` is called (explicit arming); then every control cycle sends
+- nothing moves until ``enable_motion`` is called (explicit arming); then every control cycle sends
   each driver a current-velocity-position frame: the current cap
   ``station.drive_current_limit_A``, the motor's rated speed as the speed cap, and the
   target. A cable's target is its pay-out reference, which follows the commanded pay-out
   at most at ``hardware.cable_speed_limit_m_per_s`` (a step is ramped); the screw's
   target follows the commanded screw speed, capped at the screw motor's rated speed,
   inside the rod angles of the operating radius range;
-- every cycle checks, in this order: a stop signal (deferred from ``arm`` to the end of
+- every cycle checks, in this order: a stop signal (deferred from ``enable_motion`` to the end of
   the stop, ``vdscsm_drake.interrupts``), faults the host saw (CAN error frames, 0xD
   error frames, corrupt frames from a driver, command frames to a driver or its group
   that this host did not send), the age of every driver's latest feedback
@@ -185,7 +185,7 @@ class HardwareInterface:
         # When (the host's clock) each driver's target last moved away from where it reports.
         self._away_since_s: list[float | None] = [None] * (cables + 1)
         self.home_qc: np.ndarray | None = None
-        self.armed = False
+        self.motion_enabled = False
         self.fault: Fault | None = None
         self._faults_seen = 0
         self._started = self._closed = self._stopped = False
@@ -240,7 +240,7 @@ class HardwareInterface:
             self.host.poll(timeout_s=0.005)
         return offline
 
-    def arm(self) -> None:
+    def enable_motion(self) -> None:
         """Allows motion from the next control cycle on."""
         if self.fault is not None:
             raise HardwareError(f"cannot arm: a fault is latched ({self.fault.reason})")
@@ -248,22 +248,22 @@ class HardwareInterface:
             raise HardwareError("cannot arm before connect()")
         if self._closed or self._stopped:
             raise HardwareError("cannot arm: the drivers were stopped; open the hardware again")
-        if self.armed:
+        if self.motion_enabled:
             return
         measured = self.measure()
         self._rod_target = measured.rod_angle_rad
         self._reference_m = measured.payouts_m.copy()
-        self.armed = True
+        self.motion_enabled = True
         if self._supervisor is not None:
             self._supervisor.armed()
 
-    def disarm(self) -> None:
+    def disable_motion(self) -> None:
         """Holds and resets the drivers at the end of a run; the interface stays open (its
         measurements and logs), and arming again needs a new start-up. Nothing happens
         when it is not armed."""
-        if not self.armed:
+        if not self.motion_enabled:
             return
-        self.armed = False
+        self.motion_enabled = False
         self._stop_and_tell_supervisor()
 
     def close(self) -> None:
@@ -276,7 +276,7 @@ class HardwareInterface:
             if self._closed:
                 return
             self._closed = True
-            self.armed = False
+            self.motion_enabled = False
             if self._started and not self._stopped:
                 self._stop()
             released = self._stopped or not self._started
@@ -353,7 +353,7 @@ class HardwareInterface:
                 found = self._check_commands(payout_targets_m, screw_motor_speed_rad_per_s)
             if found is not None:
                 self._latch(*found)
-        if self.armed:
+        if self.motion_enabled:
             # The ramp and the screw's cap scale with the period: never more than two.
             period = min(max(period_s, 0.0), 2.0 * self.params.station.control_period_s)
             self._advance_targets(payout_targets_m, screw_motor_speed_rad_per_s, period)
@@ -365,7 +365,7 @@ class HardwareInterface:
                 )
             except Exception as error:
                 self._latch(None, f"bus: sending failed: {type(error).__name__}: {error}")
-        if self.armed and self._supervisor is not None:
+        if self.motion_enabled and self._supervisor is not None:
             self._supervisor.heartbeat()
         self._log(time_s, measured, self._reference_m)
         return measured
@@ -452,7 +452,7 @@ class HardwareInterface:
                 self._cables,
                 f"rod angle {rod:.1f} rad outside the screw's range [0, {rod_max:.1f}] rad",
             )
-        if self.armed:
+        if self.motion_enabled:
             errors = np.abs(self._reference_m - measured.payouts_m)
             worst = int(np.argmax(errors))
             if errors[worst] > hardware.following_error_m:
@@ -540,7 +540,7 @@ class HardwareInterface:
         where = "" if driver is None else f"{self._names([driver])}: "
         self.fault = Fault(time_s=self._clock(), driver=driver, reason=f"{where}{reason}")
         _logger.warning("fault latched: %s", self.fault.reason)
-        self.armed = False
+        self.motion_enabled = False
         self._stop_and_tell_supervisor()
 
     def _stop_and_tell_supervisor(self) -> None:
@@ -586,7 +586,7 @@ class HardwareInterface:
         now = self._clock()
         row: list[object] = [
             f"{time_s:.4f}",
-            int(self.armed),
+            int(self.motion_enabled),
             "" if self.fault is None else self.fault.reason,
         ]
         for feedback in self.host.feedback:

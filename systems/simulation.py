@@ -106,7 +106,7 @@ class StationSimulation:
     and the starting radius when they are empty) with ``station.payload_kg`` hung at the
     end.
 
-    With ``hardware`` (a connected ``systems.hardware.HardwareInterface``) it runs the
+    With ``interface`` (a connected ``systems.hardware.HardwareInterface``) it runs the
     same diagram on the prototype instead, at real-time rate; the payload is then hung by
     hand (``set_payload_mass`` refuses), and arming and closing stay the caller's.
     """
@@ -117,13 +117,13 @@ class StationSimulation:
         *,
         meshcat: Meshcat | None = None,
         log_period_s: float = 0.01,
-        hardware: HardwareInterface | None = None,
+        interface: HardwareInterface | None = None,
     ) -> None:
         check_in_range("log_period_s", log_period_s, low=0.0, unit="s", low_open=True)
         self.params = params
         self._arm = Arm.from_params(params)
         self.station = build_station(
-            params, meshcat=meshcat, hardware=hardware is not None, interface=hardware
+            params, meshcat=meshcat, prototype=interface is not None, interface=interface
         )
         builder = DiagramBuilder()
         diagram = builder.AddSystem(self.station.diagram)
@@ -136,7 +136,7 @@ class StationSimulation:
         self.diagram = builder.Build()
         self.simulator = Simulator(self.diagram)
         self.context = self.simulator.get_mutable_context()
-        if hardware is None:
+        if interface is None:
             self.set_payload_mass(mass_kg=params.station.payload_kg)
         else:
             self.simulator.set_target_realtime_rate(1.0)
@@ -190,10 +190,10 @@ class StationSimulation:
     def advance(self, *, duration_s: float, progress: Progress | None = None) -> None:
         """Simulates ``duration_s`` more, reporting progress after every chunk."""
         check_in_range("duration_s", duration_s, low=0.0, unit="s")
-        if self.station.hardware is not None:
+        if self.station.interface is not None:
             # Real time resumes now: no back-to-back catch-up of the time since the last call.
             self.simulator.ResetStatistics()
-            self.station.diagram.GetSubsystemByName("hardware").restart_pacing()
+            self.station.arm_hardware.restart_pacing()
         end = self.time_s + duration_s
         while self.time_s < end - 1e-12:
             self.simulator.AdvanceTo(min(self.time_s + _CHUNK_S, end))
@@ -230,8 +230,8 @@ class StationSimulation:
         n = self._arm.num_angles
         return Snapshot(
             time_s=self.time_s,
-            q_rad=value["joint_state_measured"][:n].copy(),
-            v_rad_per_s=value["joint_state_measured"][n:].copy(),
+            q_rad=value["joint_state"][:n].copy(),
+            v_rad_per_s=value["joint_state"][n:].copy(),
             radius_m=float(value["radius_measured"][0]),
             cable_tensions_N=value["cable_tensions"].copy(),
             spool_payouts_m=value["spool_payouts_measured"].copy(),
@@ -244,7 +244,7 @@ class StationSimulation:
         data = {name: logger.FindLog(self.context) for name, logger in self._loggers.items()}
         return Log(
             time_s=data["end_position"].sample_times().copy(),
-            joint_state=data["joint_state_measured"].data().T.copy(),
+            joint_state=data["joint_state"].data().T.copy(),
             radius_m=data["radius_measured"].data()[0].copy(),
             cable_tensions_N=data["cable_tensions"].data().T.copy(),
             spool_payouts_m=data["spool_payouts_measured"].data().T.copy(),

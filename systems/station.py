@@ -1,31 +1,36 @@
 """``build_station``: the arm, its drives and its controller as one Drake diagram.
 
 Modelled on ``MakeHardwareStation`` of RussTedrake/manipulation: one factory, the same
-exported ports whether the station simulates the arm (``hardware=False``) or drives the
-prototype over CAN (``hardware=True``: ``systems.hardware.ArmHardware`` in place of the
+exported ports whether the station simulates the arm (``prototype=False``) or drives the
+prototype over CAN (``prototype=True``: ``systems.hardware.ArmHardware`` in place of the
 plant, drives and screw, and ``systems.encoder_estimates.EncoderEstimates`` for what the
 prototype cannot measure). A controller or test written against these ports runs on either.
 
-Exported ports (SI, model order: q = [phi_1, psi_1, phi_2, psi_2, ...]):
+Exported ports (SI, model order: q = [phi_1, psi_1, phi_2, psi_2, ...]). The names are
+neutral: the last column says where each value comes from on the prototype build (on the
+simulated build every output is the simulation's own value):
 
-=========================  =====  ===================================================
-port                       size   meaning
-=========================  =====  ===================================================
+=========================  =====  ==========================================  ==========
+port                       size   meaning                                     hardware
+=========================  =====  ==========================================  ==========
 ``segment_targets``  (in)  2m     bend of each segment [phi_s, psi_s] [rad]
-``radius_target``    (in)  1      corner-block radius to drive the screw to [m]
-``joint_state_measured``   8m     [q; v] [rad, rad/s]
-``radius_measured``        1      corner-block radius [m]
-``cable_tensions``         3m     [N]
-``spool_payouts_measured`` 3m     cable released from each spool (the drives' encoders) [m]
-``motor_currents``         3m+1   the cable motors' coil currents, then the screw motor's [A]
-``end_position``           3      the end point in the arm frame [m]
-=========================  =====  ===================================================
+``radius_target``    (in)  1      corner-block radius to drive the screw to
+                                  [m]
+``joint_state``            8m     [q; v] [rad, rad/s]                         estimated
+``radius_measured``        1      corner-block radius [m]                     encoder
+``cable_tensions``         3m     [N]                                         estimated
+``spool_payouts_measured`` 3m     cable released from each spool [m]          encoders
+``motor_currents``         3m+1   the cable motors' coil currents, then the   drivers
+                                  screw motor's [A]
+``end_position``           3      the end point in the arm frame [m]          estimated
+=========================  =====  ==========================================  ==========
 
-On the hardware build ``joint_state_measured``, ``cable_tensions`` and ``end_position``
-are estimates from the encoders and currents (``EncoderEstimates``); the build opens the
-bus of ``hardware.bus`` (or uses the ``interface`` given), runs the start-up and stays
-disarmed until ``station.hardware.arm()``. Run it under a Simulator at real-time rate 1,
-and close it (``station.hardware.close()``) on every exit path.
+The estimates come from the encoders and currents (``EncoderEstimates``; the sag of the
+springs under a load is invisible to the encoders). The prototype build
+(``prototype=True``) opens the bus of ``params.hardware.bus`` (or uses the ``interface``
+given), runs the start-up and stays disarmed until
+``station.interface.enable_motion()``. Run it under a Simulator at real-time rate 1, and
+close it (``station.interface.close()``) on every exit path.
 
 Rates: the plant steps every ``station.plant_time_step_s``, and the cables and springs
 are evaluated once per plant step, each in one vectorized evaluation; the controller, the
@@ -66,7 +71,7 @@ from vdscsm_drake.screw_mechanism import ScrewMechanism
 
 INPUT_PORTS = ("segment_targets", "radius_target")
 OUTPUT_PORTS = (
-    "joint_state_measured",
+    "joint_state",
     "radius_measured",
     "cable_tensions",
     "spool_payouts_measured",
@@ -86,9 +91,10 @@ class Station:
     """The diagram and handles on its parts (for experiments and tests)."""
 
     diagram: Diagram
-    arm_plant: ArmPlant | None  # None on the hardware build
+    arm_plant: ArmPlant | None  # None on the prototype build
     controller: ArmController
-    hardware: HardwareInterface | None = None  # None on the simulated build
+    interface: HardwareInterface | None = None  # the prototype's CAN interface, or None
+    arm_hardware: ArmHardware | None = None  # the system that talks to it, or None
 
     def plant_context(self, root: Context) -> Context:
         """The plant's context inside a context of the station's diagram."""
@@ -103,17 +109,17 @@ def build_station(
     params: Params,
     *,
     meshcat: Meshcat | None = None,
-    hardware: bool = False,
+    prototype: bool = False,
     interface: HardwareInterface | None = None,
 ) -> Station:
     """The station for ``params``; with ``meshcat``, drawn there as it runs.
 
-    ``hardware``: the prototype over CAN instead of the simulated arm, through
+    ``prototype``: the prototype over CAN instead of the simulated arm, through
     ``interface`` (connected, from ``systems.hardware.open_hardware``) or, when None, one
     opened here for ``params.hardware``.
     """
-    if interface is not None and not hardware:
-        raise InputError("build_station: an interface is only used with hardware=True")
+    if interface is not None and not prototype:
+        raise InputError("build_station: an interface is only used with prototype=True")
     builder = DiagramBuilder()
     controller = builder.AddNamedSystem(
         "controller",
@@ -123,9 +129,9 @@ def build_station(
             initial_radius_m=params.unit.radius_m,
         ),
     )
-    if hardware:
+    if prototype:
         if meshcat is not None:
-            raise InputError("build_station: meshcat draws the simulated arm (hardware=False)")
+            raise InputError("build_station: meshcat draws the simulated arm (prototype=False)")
         if interface is not None:
             return _hardware_station(builder, controller, params, interface)
         opened = open_hardware(params)
@@ -197,7 +203,7 @@ def build_station(
     diagram = _export(
         builder,
         controller,
-        joint_state_measured=to_model.get_output_port(),
+        joint_state=to_model.get_output_port(),
         radius_measured=screw.radius,
         cable_tensions=cables.tensions,
         spool_payouts_measured=drives.spool_payouts,
@@ -212,7 +218,9 @@ def _hardware_station(
 ) -> Station:
     """The controller on the prototype: ``ArmHardware`` and ``EncoderEstimates``."""
     period = params.station.control_period_s
-    hardware = builder.AddNamedSystem("hardware", ArmHardware(interface=interface, period_s=period))
+    hardware = builder.AddNamedSystem(
+        "arm_hardware", ArmHardware(interface=interface, period_s=period)
+    )
     estimates = builder.AddNamedSystem(
         "estimates", EncoderEstimates(params=params, period_s=period)
     )
@@ -226,14 +234,20 @@ def _hardware_station(
     diagram = _export(
         builder,
         controller,
-        joint_state_measured=estimates.joint_state,
+        joint_state=estimates.joint_state,
         radius_measured=hardware.radius,
         cable_tensions=estimates.cable_tensions,
         spool_payouts_measured=hardware.spool_payouts,
         motor_currents=hardware.motor_currents,
         end_position=estimates.end_position,
     )
-    return Station(diagram=diagram, arm_plant=None, controller=controller, hardware=interface)
+    return Station(
+        diagram=diagram,
+        arm_plant=None,
+        controller=controller,
+        interface=interface,
+        arm_hardware=hardware,
+    )
 
 
 def _export(builder: DiagramBuilder, controller: ArmController, **outputs: OutputPort) -> Diagram:

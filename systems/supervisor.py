@@ -19,8 +19,8 @@ writes one byte at a time:
   stop, and the supervisor exits. After ``R`` it exits without a frame (the host closes
   the pipe right after it).
 
-An armed host must therefore cycle: ``HardwareInterface.arm`` is followed by control
-cycles, and a run ends with ``disarm`` or ``close`` before any long computation.
+An armed host must therefore cycle: ``HardwareInterface.enable_motion`` is followed by control
+cycles, and a run ends with ``disable_motion`` or ``close`` before any long computation.
 
 It runs in a session of its own and ignores SIGINT, SIGTERM, SIGHUP and SIGQUIT, so that
 Ctrl-C in the terminal, or a service manager stopping every process of the host's group,

@@ -301,7 +301,7 @@ def test_every_fault_latches_in_its_bound_and_stops_every_driver(kind, rig) -> N
     settings = f"feedback_timeout_s: {WATCHDOG_S}" + (f", {case.settings}" if case.settings else "")
     interface = rig.interface(rig_params(f"hardware: {{{settings}}}"))
     try:
-        interface.arm()
+        interface.enable_motion()
         run_cycles(interface, duration_s=0.1)
         assert interface.fault is None
         rig.observed()
@@ -326,7 +326,7 @@ def test_every_fault_latches_in_its_bound_and_stops_every_driver(kind, rig) -> N
             assert interface.fault.time_s - injected <= case.bound_s + SLACK_S
         else:
             assert cycles <= case.bound_cycles
-        assert not interface.armed
+        assert not interface.motion_enabled
         time.sleep(0.02)  # the drivers' thread handles the stop's frames
         commands_at_stop = list(rig.simulator.motion_commands)
         run_cycles(interface, duration_s=0.2, payout_targets_m=commanded)
@@ -335,7 +335,7 @@ def test_every_fault_latches_in_its_bound_and_stops_every_driver(kind, rig) -> N
         if case.inject is _stop_frames_fail_once:
             assert len(REFUSED) >= 2 * len(rig.addresses)  # every hold and reset, once
         with pytest.raises(HardwareError, match="fault is latched"):
-            interface.arm()
+            interface.enable_motion()
     finally:
         interface.close()
 
@@ -351,7 +351,7 @@ def _commanded_positions(rig, index: int) -> list[int]:
 
 def test_a_90_mm_step_is_ramped_at_the_cable_speed_limit(rig) -> None:
     with rig.interface() as interface:
-        interface.arm()
+        interface.enable_motion()
         rig.observed()
         step = interface.initial_payouts_m.copy()
         step[0] += 0.09
@@ -368,7 +368,7 @@ def test_a_90_mm_step_is_ramped_at_the_cable_speed_limit(rig) -> None:
 
 def test_a_huge_screw_speed_is_capped_at_the_rated_speed(rig) -> None:
     with rig.interface() as interface:
-        interface.arm()
+        interface.enable_motion()
         rig.observed()
         for _ in range(5):
             one_cycle(interface, period_s=CONTROL_S, screw_motor_speed_rad_per_s=1e9)
@@ -384,7 +384,7 @@ def test_a_driver_that_keeps_reporting_after_the_reset_is_reset_again(rig) -> No
     """A driver that comes back in a mode right after the stop's reset (a second host
     configured it, a reboot into a saved mode) gets another reset."""
     with rig.interface() as interface:
-        interface.arm()
+        interface.enable_motion()
         run_cycles(interface, duration_s=0.05)
         simulator = rig.simulator
         original = simulator._reset
@@ -419,7 +419,7 @@ def test_starting_to_move_after_a_long_rest_is_not_stale_feedback(rig) -> None:
     """At rest the feedback repeats byte for byte; the first cycles of a motion still see
     those frames, which is no fault (a regression: it once latched about 1 run in 6)."""
     with rig.interface() as interface:
-        interface.arm()
+        interface.enable_motion()
         for offset_m in (0.003, 0.0, 0.003, 0.0, 0.003):
             run_cycles(interface, duration_s=0.25)  # rest: the frames repeat
             assert max(interface.host.repeats) >= 10

@@ -1,4 +1,4 @@
-"""The hardware build of the station: the same ports and controller as the simulated one,
+"""The prototype build of the station: the same ports and controller as the simulated one,
 arming, latched faults within a bounded time, and a stop on every way out."""
 
 import time
@@ -49,8 +49,8 @@ def test_the_same_controller_test_passes_on_both_builds(build, rig) -> None:
         return
     interface = rig.interface()
     try:
-        simulation = StationSimulation(rig.params, hardware=interface)
-        interface.arm()
+        simulation = StationSimulation(rig.params, interface=interface)
+        interface.enable_motion()
         _controller_reaches_its_targets(simulation)
         assert interface.fault is None
     finally:
@@ -60,7 +60,7 @@ def test_the_same_controller_test_passes_on_both_builds(build, rig) -> None:
 def test_hardware_station_exports_the_simulated_ports(rig) -> None:
     interface = rig.interface()
     try:
-        hardware = build_station(rig.params, hardware=True, interface=interface)
+        hardware = build_station(rig.params, prototype=True, interface=interface)
         simulated = build_station(rig_params())
         for name in INPUT_PORTS:
             assert (
@@ -72,7 +72,8 @@ def test_hardware_station_exports_the_simulated_ports(rig) -> None:
                 hardware.diagram.GetOutputPort(name).size()
                 == simulated.diagram.GetOutputPort(name).size()
             )
-        assert hardware.arm_plant is None and hardware.hardware is interface
+        assert hardware.arm_plant is None and hardware.interface is interface
+        assert hardware.arm_hardware is hardware.diagram.GetSubsystemByName("arm_hardware")
     finally:
         interface.close()
 
@@ -81,21 +82,21 @@ def test_hardware_station_exports_the_simulated_ports(rig) -> None:
 def test_build_station_opens_the_configured_hardware_itself() -> None:
     """Without an interface it opens hardware.bus (here simulated drivers), started and
     disarmed; the caller closes it."""
-    station = build_station(rig_params(), hardware=True)
+    station = build_station(rig_params(), prototype=True)
     try:
-        assert station.hardware.home_qc is not None and not station.hardware.armed
-        assert station.hardware.simulator.running
+        assert station.interface.home_qc is not None and not station.interface.motion_enabled
+        assert station.interface.simulator.running
     finally:
-        station.hardware.close()
-    assert not station.hardware.simulator.running
+        station.interface.close()
+    assert not station.interface.simulator.running
 
 
 def test_build_station_refuses_mixed_arguments(rig) -> None:
     with rig.interface() as interface:
-        with pytest.raises(InputError, match="only used with hardware=True"):
+        with pytest.raises(InputError, match="only used with prototype=True"):
             build_station(rig.params, interface=interface)
         with pytest.raises(InputError, match="meshcat draws the simulated arm"):
-            build_station(rig.params, hardware=True, interface=interface, meshcat=object())
+            build_station(rig.params, prototype=True, interface=interface, meshcat=object())
 
 
 def test_nothing_moves_until_armed(rig) -> None:
@@ -108,7 +109,7 @@ def test_nothing_moves_until_armed(rig) -> None:
         np.testing.assert_allclose(
             interface.measure().payouts_m, interface.initial_payouts_m, atol=1e-5
         )
-        interface.arm()
+        interface.enable_motion()
         run_cycles(interface, duration_s=0.4, payout_targets_m=away)
         moves = [f for _, f in rig.observed() if f.function is Function.CURRENT_VELOCITY_POSITION]
         assert len(moves) >= 30 * len(rig.addresses)  # one per driver every 10 ms
@@ -120,7 +121,7 @@ def test_nothing_moves_until_armed(rig) -> None:
 def test_a_late_control_cycle_is_a_fault(rig) -> None:
     interface = rig.interface()
     try:
-        interface.arm()
+        interface.enable_motion()
         interface.cycle(
             time_s=0.0,
             payout_targets_m=interface.initial_payouts_m,
@@ -129,7 +130,7 @@ def test_a_late_control_cycle_is_a_fault(rig) -> None:
             lateness_s=0.6,
         )
         assert "ran 600.0 ms late" in interface.fault.reason
-        assert not interface.armed
+        assert not interface.motion_enabled
     finally:
         interface.close()
 
@@ -137,7 +138,7 @@ def test_a_late_control_cycle_is_a_fault(rig) -> None:
 def test_a_bus_that_fails_to_send_is_a_fault_not_a_crash(rig, monkeypatch) -> None:
     interface = rig.interface()
     try:
-        interface.arm()
+        interface.enable_motion()
 
         def fail(message, timeout=None):
             raise can.CanOperationError("Transmit buffer full")
@@ -147,7 +148,7 @@ def test_a_bus_that_fails_to_send_is_a_fault_not_a_crash(rig, monkeypatch) -> No
         assert (
             "bus: sending failed: CanOperationError: Transmit buffer full" in interface.fault.reason
         )
-        assert not interface.armed
+        assert not interface.motion_enabled
         assert any("Transmit buffer full" in f.reason for f in interface.host.faults)
     finally:
         interface.close()
@@ -170,7 +171,7 @@ def _stop_frames(rig) -> tuple[int, int]:
 
 def test_close_holds_and_resets_after_a_normal_run_and_closes_the_bus(rig) -> None:
     interface = rig.interface()
-    interface.arm()
+    interface.enable_motion()
     run_cycles(interface, duration_s=0.1)
     interface.close()
     time.sleep(0.01)
@@ -182,7 +183,7 @@ def test_close_holds_and_resets_after_a_normal_run_and_closes_the_bus(rig) -> No
 
 def test_an_exception_inside_the_run_still_holds_and_resets(rig) -> None:
     with pytest.raises(RuntimeError, match="boom"), rig.interface() as interface:
-        interface.arm()
+        interface.enable_motion()
         run_cycles(interface, duration_s=0.05)
         raise RuntimeError("boom")
     time.sleep(0.01)
@@ -195,8 +196,8 @@ def test_ctrl_c_during_a_station_run_holds_and_resets(rig) -> None:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt), rig.interface() as interface:
-        simulation = StationSimulation(rig.params, hardware=interface)
-        interface.arm()
+        simulation = StationSimulation(rig.params, interface=interface)
+        interface.enable_motion()
         simulation.command(segment_targets_rad=TARGETS_RAD)
         simulation.advance(duration_s=5.0, progress=interrupt)
     time.sleep(0.01)
@@ -207,8 +208,8 @@ def test_a_pause_between_advances_is_not_caught_up_back_to_back(rig) -> None:
     """After a pause the Simulator resumes real-time pacing instead of running the missed
     cycles at once (which would jump the controller's integral and the screw target)."""
     with rig.interface() as interface:
-        simulation = StationSimulation(rig.params, hardware=interface)
-        interface.arm()
+        simulation = StationSimulation(rig.params, interface=interface)
+        interface.enable_motion()
         simulation.advance(duration_s=0.1)
         time.sleep(0.3)
         started = time.perf_counter()
@@ -219,7 +220,7 @@ def test_a_pause_between_advances_is_not_caught_up_back_to_back(rig) -> None:
 
 def test_payload_is_hung_by_hand_on_the_hardware_build(rig) -> None:
     with rig.interface() as interface:
-        simulation = StationSimulation(rig.params, hardware=interface)
+        simulation = StationSimulation(rig.params, interface=interface)
         with pytest.raises(InputError, match="hung by hand"):
             simulation.set_payload_mass(mass_kg=0.5)
 

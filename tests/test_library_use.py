@@ -27,8 +27,8 @@ params = load_params(overrides=[
     " feedback_timeout_s: 0.3, deadline_s: 0.5}"])
 log = LogFolder(Path(sys.argv[1]))
 interface = open_hardware(params, log=log)
-simulation = StationSimulation(params, hardware=interface)
-interface.arm()
+simulation = StationSimulation(params, interface=interface)
+interface.enable_motion()
 if sys.argv[2] == "exit":
     simulation.advance(duration_s=0.3)
     sys.exit(0)  # no close(): the interpreter's exit stops the drivers
@@ -76,8 +76,8 @@ def test_a_full_radius_change_does_not_trip_the_screw(rig) -> None:
     so the motor keeps up with it."""
     params = rig_params("screw: {lead_m: 0.01}")
     with rig.interface(params) as interface:
-        simulation = StationSimulation(params, hardware=interface)
-        interface.arm()
+        simulation = StationSimulation(params, interface=interface)
+        interface.enable_motion()
         simulation.command(radius_m=0.059)
         simulation.advance(duration_s=5.0)
         assert interface.fault is None, interface.fault
@@ -86,11 +86,11 @@ def test_a_full_radius_change_does_not_trip_the_screw(rig) -> None:
 
 def test_a_closed_or_stopped_interface_cannot_be_armed(rig) -> None:
     interface = rig.interface()
-    interface.arm()
-    interface.arm()  # already armed: nothing more
-    interface.disarm()
+    interface.enable_motion()
+    interface.enable_motion()  # already armed: nothing more
+    interface.disable_motion()
     with pytest.raises(HardwareError, match="open the hardware again"):
-        interface.arm()
+        interface.enable_motion()
     interface.close()
     with pytest.raises(HardwareError, match="open the hardware again"):
-        interface.arm()
+        interface.enable_motion()

@@ -80,7 +80,7 @@ def test_station_exports_the_documented_ports(params) -> None:
     m = params.chain.num_segments
     assert inputs == {"segment_targets": 2 * m, "radius_target": 1}
     assert outputs == {
-        "joint_state_measured": 8 * m,
+        "joint_state": 8 * m,
         "radius_measured": 1,
         "cable_tensions": 3 * m,
         "spool_payouts_measured": 3 * m,
@@ -116,7 +116,7 @@ def test_station_end_position_is_the_model_end_point(params, rng) -> None:
         forward_kinematics(q_rad=q, arm=arm_plant.arm).p_AE[0],
         atol=1e-12,
     )
-    state = station.diagram.GetOutputPort("joint_state_measured").Eval(context)
+    state = station.diagram.GetOutputPort("joint_state").Eval(context)
     np.testing.assert_allclose(state[: arm_plant.arm.num_angles], q, atol=1e-15)
 
 

@@ -48,7 +48,7 @@ def test_a_frozen_host_is_stopped_by_the_supervisor(bus_rig) -> None:
     params, _, observer, _ = bus_rig
     interface = open_hardware(params)
     try:
-        interface.arm()
+        interface.enable_motion()
         run_cycles(interface, duration_s=0.2)
         frozen = time.monotonic()
         time.sleep(1.0)  # the host's thread stops cycling: as frozen as SIGSTOP makes it
@@ -70,7 +70,7 @@ def test_a_stop_the_bus_refused_is_done_again_by_the_supervisor(bus_rig) -> None
     heartbeat stopped it stops the drivers itself."""
     params, _, observer, _ = bus_rig
     interface = open_hardware(params)
-    interface.arm()
+    interface.enable_motion()
     run_cycles(interface, duration_s=0.1)
 
     def refuse(message, timeout=None):
@@ -95,7 +95,7 @@ def test_a_dead_supervisor_is_a_fault(bus_rig) -> None:
     params, _, _, _ = bus_rig
     interface = open_hardware(params)
     try:
-        interface.arm()
+        interface.enable_motion()
         run_cycles(interface, duration_s=0.1)
         os.kill(interface._supervisor._process.pid, signal.SIGKILL)
         interface._supervisor._process.wait(timeout=5)

@@ -246,7 +246,7 @@ class DriverAddress:
 
 @dataclass
 class HardwareParams:
-    """The prototype over CAN (``build_station(hardware=True)``, ``vdscsm lab``)."""
+    """The prototype over CAN (``build_station(prototype=True)``, ``vdscsm lab``)."""
 
     # The bus: !CanDriver {interface, channel, bitrate} or !SimulatedDrivers {channel}.
     bus: CanDriver | SimulatedDrivers = field(default_factory=CanDriver)
