@@ -30,7 +30,8 @@ FUZZ = settings(
         ("chain: {num_segments: " + "9" * 5000 + "}", "an integer of 5000 digits"),
         ("chain: {num_segments: 0x" + "f" * 4000 + "}", "an integer of 4002 digits"),
         ("unit: {mass_kg: 1" + "0" * 400 + ".0}", "unit.mass_kg = inf kg is out of range"),
-        ("unit: !ChainParams {}", "expected one of !UnitParams"),
+        ("unit: !ChainParams {}", "a tag only chooses the class of a field that takes several"),
+        ("hardware: {bus: !ChainParams {}}", "expected one of !CanDriver, !SimulatedDrivers"),
     ],
 )
 def test_hostile_yaml_is_one_input_error(text, words) -> None:
@@ -39,15 +40,16 @@ def test_hostile_yaml_is_one_input_error(text, words) -> None:
     assert len(str(raised.value)) < 300  # the input is not echoed whole
 
 
-def test_a_tag_on_a_nested_struct_is_accepted() -> None:
-    params = load_params(
-        overrides=[
-            "unit: !UnitParams {radius_m: 0.05}",
-            "lab: !LabParams {steps: [!LabStep {duration_s: 1}]}",
-            "hardware: !HardwareParams {drivers: []}",
-        ]
-    )
-    assert params.unit.radius_m == 0.05 and params.lab.steps[0].duration_s == 1
+def test_a_tag_on_a_nested_struct_is_one_clear_error() -> None:
+    """Drake's loader takes a tag only where a field takes several classes; elsewhere the
+    message says so, at the key that has it."""
+    for text, where in [
+        ("unit: !UnitParams {radius_m: 0.05}", "unit"),
+        ("lab: {steps: [!LabStep {duration_s: 1}]}", "lab.steps[0]"),
+    ]:
+        with pytest.raises(InputError, match="a tag only chooses") as raised:
+            load_params(overrides=[text])
+        assert f": {where} has the tag !" in str(raised.value)
 
 
 def test_a_billion_laughs_is_refused_at_once() -> None:
@@ -140,10 +142,8 @@ VALUES = st.one_of(
 @given(field=st.sampled_from(FIELDS), value=VALUES)
 def test_fuzz_every_field_through_set(field, value) -> None:
     """Any value for any field: parameters, or one InputError; nothing else."""
-    from vdscsm_drake.params import override_from_assignment
-
     with _memory_bounded(), contextlib.suppress(InputError):
-        load_params(overrides=[override_from_assignment(f"{field}={value}")])
+        load_params(assignments=[f"{field}={value}"])
 
 
 @FUZZ

@@ -6,7 +6,7 @@ import pytest
 
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.errors import InputError
-from vdscsm_drake.params import Params, dump_params, load_params, override_from_assignment
+from vdscsm_drake.params import Params, dump_params, load_params
 
 
 def test_defaults_are_the_papers_prototype(params: Params) -> None:
@@ -30,6 +30,12 @@ def test_layers_apply_in_order_and_leave_defaults_alone(tmp_path) -> None:
     assert params.unit.radius_m == pytest.approx(0.045)
     assert params.unit.rod_length_m == pytest.approx(0.050)  # untouched by either layer
     assert Params().chain.num_segments == 2
+
+
+def test_dump_names_the_class_of_every_union_field() -> None:
+    assert "bus: !CanDriver\n" in dump_params(Params())  # Drake's dumper leaves it out
+    simulated = load_params(assignments=["hardware.bus=!SimulatedDrivers"])
+    assert "bus: !SimulatedDrivers\n" in dump_params(simulated)
 
 
 def test_dump_loads_back_to_the_same_parameters(tmp_path) -> None:
@@ -126,8 +132,53 @@ def test_numbers_in_any_yaml_notation(tmp_path) -> None:
     assert params.unit.radius_m == 0.045
 
 
-def test_assignments_become_nested_yaml() -> None:
-    text = override_from_assignment("chain.num_segments=3")
-    assert load_params(overrides=[text]).chain.num_segments == 3
+def test_assignments_set_nested_fields_and_quote_what_was_typed() -> None:
+    params = load_params(assignments=["chain.num_segments=3", "hardware.bus=!SimulatedDrivers"])
+    assert params.chain.num_segments == 3
+    assert params.hardware.bus.reset_time_s == 0.5  # the tagged class with its defaults
     with pytest.raises(InputError, match="expected KEY=VALUE"):
-        override_from_assignment("chain.num_segments")
+        load_params(assignments=["chain.num_segments"])
+    with pytest.raises(InputError) as raised:
+        load_params(assignments=["unit.radius_m=abc"])
+    assert str(raised.value) == (
+        "--set unit.radius_m=abc: unit.radius_m = 'abc' has the wrong type: expected a number"
+    )
+
+
+def test_unknown_keys_name_the_valid_ones_and_the_line(tmp_path) -> None:
+    scenario = tmp_path / "arm.yaml"
+    scenario.write_text(
+        "unit:\n  radius_m: 0.05\nlab:\n  steps:\n    - {duration_s: 1}\n    - {mass: 2}\n"
+    )
+    with pytest.raises(InputError) as raised:
+        load_params(scenario_file=scenario)
+    assert str(raised.value) == (
+        f"{scenario}: line 6: unknown key 'lab.steps[1].mass' (valid keys here: duration_s,"
+        " radius_m, segment_targets_rad, payload_kg)"
+    )
+
+
+def test_every_field_declares_its_domain_once() -> None:
+    """Every number of every parameter class has a domain in its metadata (strings and
+    flags have none), and the validator reads nothing else."""
+    import dataclasses
+    import typing
+
+    from vdscsm_drake.params import domains
+    from vdscsm_drake.params.root import Params as Root
+
+    def walk(schema):
+        for item in dataclasses.fields(schema):
+            hint = typing.get_type_hints(schema)[item.name]
+            options = [o for o in typing.get_args(hint) if dataclasses.is_dataclass(o)]
+            nested = [hint] if dataclasses.is_dataclass(hint) else options
+            if not nested and typing.get_origin(hint) is list:
+                nested = [o for o in typing.get_args(hint) if dataclasses.is_dataclass(o)]
+            if nested:
+                for option in nested:
+                    yield from walk(option)
+            elif hint not in (str, bool):
+                yield schema.__name__, item.name, item.metadata.get(domains._DOMAIN)
+
+    undeclared = [(owner, name) for owner, name, checks in walk(Root) if not checks]
+    assert undeclared == []

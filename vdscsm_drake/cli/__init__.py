@@ -19,7 +19,7 @@ from vdscsm_drake.cli.common import Parser, common_options, join_negative_lists
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.interrupts import Interrupted, handled_signals
 from vdscsm_drake.memory import keep_freed_memory
-from vdscsm_drake.params import load_params, override_from_assignment
+from vdscsm_drake.params import load_params
 
 # Each module adds its commands with register(commands, common).
 COMMAND_MODULES = (model, statics, simulation, demonstrations, lab, reproduce)
@@ -34,7 +34,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             args = build_parser().parse_args(args_list)
             params = load_params(
                 scenario_file=args.scenario,
-                overrides=[override_from_assignment(item) for item in args.set],
+                assignments=args.set,
             )
             return args.run(args, params)
     except InputError as error:

@@ -1,0 +1,108 @@
+"""The simulated station's parameters and one simulated run (``vdscsm simulate``).
+
+Note: no ``from __future__ import annotations`` here (Drake's YAML loader reads the field
+types).
+"""
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+from vdscsm_drake.errors import InputError
+from vdscsm_drake.params.domains import (
+    MAX_DURATION_S,
+    MAX_END_MASS_KG,
+    Range,
+    Rule,
+    SegmentBends,
+    domain,
+    non_negative,
+    positive,
+)
+from vdscsm_drake.params.model_params import operating_range
+
+if TYPE_CHECKING:
+    from vdscsm_drake.params.root import Params
+
+
+def _whole_plant_steps(name: str, period_s: object, params: "Params") -> None:
+    """The controller and the drives act on plant steps."""
+    step_s = params.station.plant_time_step_s
+    steps = period_s / step_s  # type: ignore[operator]
+    if abs(steps - round(steps)) > 1e-9 * steps:
+        raise InputError(
+            f"{name} = {period_s:g} s is not a whole multiple of station.plant_time_step_s ="
+            f" {step_s:g} s: the controller and the drives act on plant steps"
+        )
+
+
+@dataclass
+class StationParams:
+    """The simulated station: the Drake plant, the drives and the controller."""
+
+    # Time step of the discrete MultibodyPlant [s]. Cables and springs are explicit forces
+    # (Drake integrates the joint damping implicitly), so the step must keep the cable-held
+    # modes stable: ``build_station`` checks it (docs/performance.md). 5 ms: transients
+    # within 2 % of a 1 ms run.
+    plant_time_step_s: float = field(
+        default=0.005, metadata=domain(Range(low=0.0, high=0.01, unit="s", low_open=True))
+    )
+    # Period of the controller and the drives, the CAN loop [s], a whole multiple of the
+    # plant time step. 10 ms (100 Hz), the drivers' recommended command interval.
+    control_period_s: float = field(
+        default=0.01,
+        metadata=domain(
+            Range(
+                low=lambda p: p.station.plant_time_step_s,
+                high=0.05,
+                unit="s",
+                hint="from the plant time step up to 50 ms",
+            ),
+            Rule(_whole_plant_steps),
+        ),
+    )
+    # Viscous damping of every universal-joint angle [N m s/rad]. Assumed: 1.0, so that
+    # the prototype settles under its heaviest load test within about a second.
+    joint_damping_N_m_s_per_rad: float = field(
+        default=1.0, metadata=domain(non_negative("N m s/rad"))
+    )
+    # Viscous damping of a cable along its length [N s/m]. Assumed: 0.
+    cable_damping_N_s_per_m: float = field(default=0.0, metadata=domain(non_negative("N s/m")))
+    # Tension the controller keeps in every cable on top of what holds the pose [N].
+    # Assumed: 5 N, enough to keep every cable taut in the straight pose.
+    pretension_N: float = field(default=5.0, metadata=domain(non_negative("N")))
+    # Proportional gain of the segment-angle loop [-]. Assumed.
+    segment_kp: float = field(default=0.5, metadata=domain(non_negative()))
+    # Integral gain of the segment-angle loop [1/s]. Assumed.
+    segment_ki_per_s: float = field(default=4.0, metadata=domain(non_negative("1/s")))
+    # Stiffness and damping of the drives' position loops, at the spool [N m/rad] and
+    # [N m s/rad]. Assumed: stiff against a cable (E A / u r_s^2 = 1.0-1.5 N m/rad).
+    drive_stiffness_N_m_per_rad: float = field(default=100.0, metadata=domain(positive("N m/rad")))
+    drive_damping_N_m_s_per_rad: float = field(
+        default=2.0, metadata=domain(non_negative("N m s/rad"))
+    )
+    # Current limit of the drives [A]. Assumed: 1.5 A, above the DCX22S's 0.869 A rated
+    # current for peaks, below its 6.51 A stall current.
+    drive_current_limit_A: float = field(default=1.5, metadata=domain(positive("A")))
+    # Gain of the radius loop: rod speed per rod-angle error [1/s]. Assumed.
+    radius_gain_per_s: float = field(default=5.0, metadata=domain(positive("1/s")))
+    # Mass hung at the end by default [kg]. Assumed: 0.2 kg (the paper's lightest).
+    payload_kg: float = field(
+        default=0.2, metadata=domain(Range(low=0.0, high=MAX_END_MASS_KG, unit="kg"))
+    )
+
+
+@dataclass
+class SimulationParams:
+    """One simulated run (``vdscsm simulate``)."""
+
+    # Simulated time [s].
+    duration_s: float = field(
+        default=2.0, metadata=domain(Range(low=0.0, high=MAX_DURATION_S, unit="s", low_open=True))
+    )
+    # Segment bend targets [phi_1, psi_1, ..., phi_m, psi_m] [rad], each within the joint
+    # limit; empty for the straight (horizontal) arm.
+    segment_targets_rad: list[float] = field(default_factory=list, metadata=domain(SegmentBends()))
+    # Radius the screw is driven to [m]; empty for unit.radius_m.
+    radius_target_m: list[float] = field(
+        default_factory=list, metadata=domain(operating_range(at_most_one=True))
+    )
