@@ -46,7 +46,7 @@ def cable_paths(
             radii = [exit_radius_m] + [radius_m] * (2 * segment)
             points = np.array(
                 [
-                    frame[:3, :3] @ (direction * (r - arm.hole_inset_m)) + frame[:3, 3]
+                    frame[:3, :3] @ (direction * arm.hole_radius_m(radius_m=r)) + frame[:3, 3]
                     for frame, r in zip(frames[: 2 * segment + 1], radii, strict=True)
                 ]
             )

@@ -29,13 +29,12 @@ from systems.hardware import HardwareInterface
 from systems.simulation import Log, Snapshot, StationSimulation
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.atomic import write_text_atomic
-from vdscsm_drake.cables import spool_payouts_m
+from vdscsm_drake.cables import spool_payouts_m, unstretched_lengths_from_payout_m
 from vdscsm_drake.params import LabStep, Params, lab_steps
 from vdscsm_drake.statics import (
     Equilibrium,
     Loads,
     forward_statics,
-    unstretched_lengths_from_payout_m,
 )
 from vdscsm_drake.unit_conversions import KG_TO_G, M_TO_MM
 

@@ -46,7 +46,7 @@ def spring_energies_J(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(E_a, E_b, E_b,beam) of the three springs of one joint [J], broadcast over theta, r."""
     theta = np.asarray(theta_rad, dtype=float)[..., None]
-    hole_radius = np.asarray(radius_m, dtype=float)[..., None] - arm.hole_inset_m
+    hole_radius = arm.hole_radius_m(radius_m=np.asarray(radius_m, dtype=float)[..., None])
     chords, _ = span_lengths(
         phi_rad=theta,
         psi_rad=0.0,

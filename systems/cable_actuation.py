@@ -25,7 +25,7 @@ from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import (
     cable_lengths_from_spans,
     spans_in_joint_frames,
-    straight_cable_lengths_m,
+    unstretched_lengths_from_payout_m,
 )
 from vdscsm_drake.statics import cable_tensions_N
 
@@ -37,7 +37,6 @@ class CableActuation(LeafSystem):
         super().__init__()
         self._arm = arm
         self._damping = damping_N_s_per_m
-        self._straight = straight_cable_lengths_m(arm=arm)
         self._crosses = arm.cable_crosses_joint[:, :, None]  # (2m, 3m, 1)
         n = arm.num_angles
         self.plant_state = self.DeclareVectorInputPort("plant_state", 2 * n)
@@ -69,7 +68,9 @@ class CableActuation(LeafSystem):
         )  # each (2m, 3m, 1)
         crosses = self._crosses
         lengths = cable_lengths_from_spans(spans, arm=arm)[0]
-        unstretched = self._straight + self.spool_payouts.Eval(context)
+        unstretched = unstretched_lengths_from_payout_m(
+            payout_m=self.spool_payouts.Eval(context), arm=arm
+        )
         tension, _ = cable_tensions_N(
             cable_lengths_m=lengths, unstretched_lengths_m=unstretched, arm=arm
         )

@@ -48,6 +48,7 @@ from systems.rmds_protocol import (
     Mode,
     decode,
     encode_fields,
+    id_fields,
 )
 from vdscsm_drake.errors import InputError
 
@@ -278,11 +279,11 @@ class RmdsHost:
             self.faults.append(Fault(time_s=now, driver=None, reason="CAN error frame"))
             return
         can_id = message.arbitration_id
-        group, number = (can_id >> 8) & 0x7, (can_id >> 4) & 0xF
+        group, number, code = id_fields(can_id)
         index = self._index.get((group, number))
         if message.is_extended_id or message.is_remote_frame or index is None:
             broadcast = number == 0 and group in self._groups and not message.is_extended_id
-            function = _HOST_FUNCTIONS.get(can_id & 0xF) if broadcast else None
+            function = _HOST_FUNCTIONS.get(code) if broadcast else None
             if function is not None:
                 # A command to every driver of one of our groups: this host never sends one.
                 first = next(k for k, a in enumerate(self.addresses) if a.group == group)

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 from vdscsm_drake.errors import InputError, check_in_range
+from vdscsm_drake.params.hardware_params import DRIVER_GROUPS, DRIVERS_PER_GROUP
 
 PAD = 0x55
 DLC = 8
@@ -78,8 +79,10 @@ class Address:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool):
                 raise TypeError(f"Address.{name} must be an int, got {value!r}")
-        check_in_range("group", self.group, low=0, high=7)
-        check_in_range("number", self.number, low=0, high=15, hint="0 broadcasts to the group")
+        check_in_range("group", self.group, low=0, high=DRIVER_GROUPS - 1)
+        check_in_range(
+            "number", self.number, low=0, high=DRIVERS_PER_GROUP, hint="0 broadcasts to the group"
+        )
 
 
 def arbitration_id(address: Address, function: Function) -> int:
@@ -87,17 +90,24 @@ def arbitration_id(address: Address, function: Function) -> int:
     return (address.group << 8) | (address.number << 4) | int(function)
 
 
+def id_fields(can_id: int) -> tuple[int, int, int]:
+    """(group, number, function code) of an 11-bit ID, unchecked (the inverse of
+    ``arbitration_id``, for a receiver that sorts every frame before decoding any)."""
+    return (can_id >> 8) & 0x7, (can_id >> 4) & 0xF, can_id & 0xF
+
+
 def split_id(can_id: int) -> tuple[Address, Function]:
     """(address, function) of an 11-bit ID; FrameError for one RMDS does not use."""
     if not 0 <= can_id <= 0x7FF:
         raise FrameError(f"ID 0x{can_id:X} is not an 11-bit standard ID")
+    group, number, code = id_fields(can_id)
     try:
-        function = Function(can_id & 0xF)
+        function = Function(code)
     except ValueError:
         raise FrameError(
-            f"ID 0x{can_id:03X}: function 0x{can_id & 0xF:X} is not an RMDS function"
+            f"ID 0x{can_id:03X}: function 0x{code:X} is not an RMDS function"
         ) from None
-    return Address(group=can_id >> 8, number=(can_id >> 4) & 0xF), function
+    return Address(group=group, number=number), function
 
 
 @dataclass(frozen=True)

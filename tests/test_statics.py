@@ -3,9 +3,10 @@ stiffness against the model's own response to a perturbed load (eq. 23 on the mo
 
 import numpy as np
 import pytest
-from conftest import arm_with_segments
 
-from vdscsm_drake.cables import cable_kinematics
+from tests.arms import arm_with_segments
+from tests.numerics import central_difference
+from vdscsm_drake.cables import cable_kinematics, unstretched_lengths_from_payout_m
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.kinematics import forward_kinematics, geometric_jacobian, unit_centres_of_mass
 from vdscsm_drake.statics import (
@@ -15,7 +16,6 @@ from vdscsm_drake.statics import (
     holding_tensions,
     load_terms,
     statics_terms,
-    unstretched_lengths_from_payout_m,
 )
 from vdscsm_drake.stiffness import directional_stiffness_N_per_m, end_compliance, stiffness_report
 
@@ -30,20 +30,16 @@ def test_generalized_forces_are_the_virtual_work_of_eq15(arm, rng) -> None:
     u = _payout(arm, -2e-4)
     q = rng.uniform(-0.2, 0.2, (4, arm.num_angles))
     terms = statics_terms(q_rad=q, radius_m=0.04, arm=arm, loads=loads, unstretched_lengths_m=u)
-    step = 1e-6
-    for k in range(arm.num_angles):
-        dq = np.zeros(arm.num_angles)
-        dq[k] = step
-        up = statics_terms(
-            q_rad=q + dq, radius_m=0.04, arm=arm, loads=loads, unstretched_lengths_m=u
+
+    def energy_and_force(angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        at = statics_terms(
+            q_rad=angles, radius_m=0.04, arm=arm, loads=loads, unstretched_lengths_m=u
         )
-        down = statics_terms(
-            q_rad=q - dq, radius_m=0.04, arm=arm, loads=loads, unstretched_lengths_m=u
-        )
-        dU = (up.potential_energy_J - down.potential_energy_J) / (2 * step)
-        np.testing.assert_allclose(terms.generalized_force_N_m[:, k], -dU, atol=1e-7)
-        dQ = (up.generalized_force_N_m - down.generalized_force_N_m) / (2 * step)
-        np.testing.assert_allclose(terms.stiffness_N_m_per_rad[:, :, k], -dQ, atol=1e-5)
+        return at.potential_energy_J, at.generalized_force_N_m
+
+    dU, dQ = central_difference(energy_and_force, q, step=1e-6)
+    np.testing.assert_allclose(terms.generalized_force_N_m, -dU, atol=1e-7)
+    np.testing.assert_allclose(terms.stiffness_N_m_per_rad, -dQ, atol=1e-5)
 
 
 def test_end_wrench_enters_as_j_transpose(arm, rng) -> None:
@@ -233,15 +229,14 @@ def test_stiffness_of_an_end_torque_is_its_non_symmetric_derivative(arm, rng) ->
     q = rng.uniform(-0.3, 0.3, (3, arm.num_angles))
     pose = forward_kinematics(q_rad=q, arm=arm)
     _, K, _ = load_terms(pose=pose, arm=arm, loads=loads)
-    step = 1e-6
-    for k in range(arm.num_angles):
-        dq = np.zeros(arm.num_angles)
-        dq[k] = step
-        up, _, _ = load_terms(pose=forward_kinematics(q_rad=q + dq, arm=arm), arm=arm, loads=loads)
-        down, _, _ = load_terms(
-            pose=forward_kinematics(q_rad=q - dq, arm=arm), arm=arm, loads=loads
-        )
-        np.testing.assert_allclose(K[:, :, k], -(up - down) / (2 * step), atol=1e-7)
+    dQ = central_difference(
+        lambda angles: load_terms(
+            pose=forward_kinematics(q_rad=angles, arm=arm), arm=arm, loads=loads
+        )[0],
+        q,
+        step=1e-6,
+    )
+    np.testing.assert_allclose(K, -dQ, atol=1e-7)
     assert np.abs(K - np.swapaxes(K, 1, 2)).max() > 1e-3  # a torque has no potential
 
 

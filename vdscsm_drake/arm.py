@@ -124,8 +124,9 @@ class Arm:
         return self.num_joints * self.joint_pitch_m
 
     def hole_radius_m(self, *, radius_m: np.ndarray | float) -> np.ndarray | float:
-        """r_c = r - hole inset, for a radius inside the operating range [m]."""
-        self.unit.check_radius(radius_m)
+        """r_c = r - hole inset: the radius of the cable holes where the corner blocks (or
+        the box exit) are at radius r [m]. It does not check r: a caller whose r must lie
+        in the operating range checks it (``unit.check_radius``)."""
         return radius_m - self.hole_inset_m
 
     def check_angles(self, q_rad: np.ndarray, *, name: str = "q_rad") -> np.ndarray:

@@ -73,6 +73,7 @@ def spans_in_joint_frames(
     """``joint_spans`` from the joints' own angles q' (2, 2m, N), the Drake plant's
     positions, for the hole columns ``holes`` (all 3m by default; springs use the first 3)."""
     sin, cos = np.sin(q_prime_rad)[:, :, None, :], np.cos(q_prime_rad)[:, :, None, :]
+    arm.unit.check_radius(radius_m)
     hole_radius = arm.hole_radius_m(radius_m=radius_m)
     return span_lengths_at_hole(
         sin_phi=sin[0],
@@ -180,6 +181,37 @@ def straight_cable_lengths_m(*, arm: Arm) -> np.ndarray:
     return arm.box_length_m + 2 * segment * arm.joint_pitch_m
 
 
+def unstretched_lengths_from_payout_m(*, payout_m: np.ndarray, arm: Arm) -> np.ndarray:
+    """u = straight-pose cable length + pay-out (positive pay-out releases cable) [m]."""
+    return straight_cable_lengths_m(arm=arm) + np.asarray(payout_m, dtype=float)
+
+
+def payouts_from_unstretched_lengths_m(
+    *, unstretched_lengths_m: np.ndarray, arm: Arm
+) -> np.ndarray:
+    """The inverse of ``unstretched_lengths_from_payout_m``: u - straight-pose length [m]."""
+    return np.asarray(unstretched_lengths_m, dtype=float) - straight_cable_lengths_m(arm=arm)
+
+
+def unstretched_lengths_m(
+    *, cable_lengths_m: np.ndarray, tension_N: np.ndarray | float, arm: Arm
+) -> np.ndarray:
+    """u = L / (1 + T / E A): the unstretched length of a cable that tension T stretches to
+    length L (the inverse of T = (E A / u) (L - u), ``statics.cable_tensions_N``) [m]."""
+    return np.asarray(cable_lengths_m, dtype=float) / (
+        1.0 + np.asarray(tension_N, dtype=float) / arm.cable_axial_rigidity_N
+    )
+
+
+def stretched_lengths_m(
+    *, unstretched_lengths_m: np.ndarray, tension_N: np.ndarray | float, arm: Arm
+) -> np.ndarray:
+    """L = u (1 + T / E A), the inverse of ``unstretched_lengths_m`` [m]."""
+    return np.asarray(unstretched_lengths_m, dtype=float) * (
+        1.0 + np.asarray(tension_N, dtype=float) / arm.cable_axial_rigidity_N
+    )
+
+
 def equal_bend_matrix(*, arm: Arm) -> np.ndarray:
     """S (4m x 2m): q = S x gives both joints of segment s the angles (phi_s, psi_s) of x."""
     S = np.zeros((arm.num_angles, 2 * arm.num_segments))
@@ -247,13 +279,11 @@ def spool_payouts_m(
 ) -> np.ndarray:
     """The spool pay-outs that pose the arm at these segment bends [phi_s, psi_s] (both
     joints of a segment alike) with ``pretension_N`` in every cable, (3m,) [m]: the cable
-    lengths L (eq. 3-5), shortened by the pre-tension's stretch, u = L / (1 + T / E A),
-    less the straight lengths."""
+    lengths L (eq. 3-5) as unstretched lengths u at the pre-tension, as pay-outs."""
     q = equal_bend_matrix(arm=arm) @ np.asarray(segment_bends_rad, dtype=float)
     lengths = cable_lengths_m(q_rad=q, radius_m=radius_m, arm=arm)[0]
-    return lengths / (1.0 + pretension_N / arm.cable_axial_rigidity_N) - straight_cable_lengths_m(
-        arm=arm
-    )
+    u = unstretched_lengths_m(cable_lengths_m=lengths, tension_N=pretension_N, arm=arm)
+    return payouts_from_unstretched_lengths_m(unstretched_lengths_m=u, arm=arm)
 
 
 def joint_angles_from_payouts(
@@ -266,8 +296,10 @@ def joint_angles_from_payouts(
 ) -> CableInverse:
     """The inverse of ``spool_payouts_m``: the equal-bend pose whose cables, stretched by
     ``pretension_N``, take these pay-outs (``joint_angles_from_cable_lengths``)."""
-    lengths = (np.asarray(payouts_m, dtype=float) + straight_cable_lengths_m(arm=arm)) * (
-        1.0 + pretension_N / arm.cable_axial_rigidity_N
+    lengths = stretched_lengths_m(
+        unstretched_lengths_m=unstretched_lengths_from_payout_m(payout_m=payouts_m, arm=arm),
+        tension_N=pretension_N,
+        arm=arm,
     )
     return joint_angles_from_cable_lengths(
         cable_lengths_m=lengths,

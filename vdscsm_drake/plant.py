@@ -40,7 +40,7 @@ from pydrake.multibody.tree import (
 from pydrake.systems.framework import Context, DiagramBuilder
 
 from vdscsm_drake.arm import Arm
-from vdscsm_drake.cables import cable_lengths_m
+from vdscsm_drake.cables import cable_lengths_m, unstretched_lengths_m
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.kinematics import R_AH0
 from vdscsm_drake.params import Params
@@ -201,7 +201,9 @@ def stable_time_step_s(*, arm_plant: ArmPlant, params: Params) -> float:
         radius_m=radius,
         arm=arm,
         loads=Loads.with_hanging_mass(mass_kg=station.payload_kg),
-        unstretched_lengths_m=lengths / (1.0 + station.pretension_N / arm.cable_axial_rigidity_N),
+        unstretched_lengths_m=unstretched_lengths_m(
+            cable_lengths_m=lengths, tension_N=station.pretension_N, arm=arm
+        ),
     )
     K = terms.stiffness_N_m_per_rad[0]
     if np.linalg.eigvalsh(0.5 * (K + K.T))[0] <= 0.0:

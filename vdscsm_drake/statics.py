@@ -29,10 +29,8 @@ from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import (
     CableKinematics,
     assemble_cable_kinematics,
-    cable_kinematics,
-    equal_bend_matrix,
+    joint_angles_from_cable_lengths,
     joint_spans,
-    straight_cable_lengths_m,
     tension_hessian,
 )
 from vdscsm_drake.errors import InputError, check_in_range
@@ -96,11 +94,6 @@ def spring_tensions_N(*, spring_lengths_m: np.ndarray, arm: Arm) -> np.ndarray:
     return (
         arm.spring_stiffness_N_per_m * (spring_lengths_m - arm.joint_pitch_m) - arm.spring_preload_N
     )
-
-
-def unstretched_lengths_from_payout_m(*, payout_m: np.ndarray, arm: Arm) -> np.ndarray:
-    """u = straight-pose cable length + pay-out (positive pay-out releases cable)."""
-    return straight_cable_lengths_m(arm=arm) + np.asarray(payout_m, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -174,8 +167,7 @@ def statics_terms(
     J_Lc_T, J_Ls_T = np.swapaxes(kin.J_Lc, 1, 2), np.swapaxes(kin.J_Ls, 1, 2)
     Q = load_force - (J_Lc_T @ tensions[:, :, None] + J_Ls_T @ springs[:, :, None])[:, :, 0]
     K = (
-        (J_Lc_T * rate[:, None, :]) @ kin.J_Lc
-        + arm.spring_stiffness_N_per_m * (J_Ls_T @ kin.J_Ls)
+        cable_and_spring_stiffness(cables=kin, cable_rate_N_per_m=rate, arm=arm)
         + tension_hessian(
             span_second_derivatives=spans[3:],
             cable_tensions_N=tensions,
@@ -195,6 +187,18 @@ def statics_terms(
         potential_energy_J=energy,
         cable_rate_N_per_m=full_rate,
         cable_stretch_m=stretch,
+    )
+
+
+def cable_and_spring_stiffness(
+    *, cables: CableKinematics, cable_rate_N_per_m: np.ndarray, arm: Arm
+) -> np.ndarray:
+    """The two terms of eq. (20), J_Lc^T K_c J_Lc + J_Ls^T K_s J_Ls (N, 4m, 4m) [N m/rad]:
+    every cable of axial rate K_c (N, 3m) [N/m] and every spring (eq. 22, K_s = k_a I)
+    along its length, at the pose of ``cables``."""
+    J_Lc_T, J_Ls_T = np.swapaxes(cables.J_Lc, 1, 2), np.swapaxes(cables.J_Ls, 1, 2)
+    return (J_Lc_T * cable_rate_N_per_m[:, None, :]) @ cables.J_Lc + (
+        arm.spring_stiffness_N_per_m * (J_Ls_T @ cables.J_Ls)
     )
 
 
@@ -260,7 +264,7 @@ def forward_statics(
     equilibrium.
 
     Args:
-        unstretched_lengths_m: (3m,) or (N, 3m), see ``unstretched_lengths_from_payout_m``.
+        unstretched_lengths_m: (3m,) or (N, 3m), see ``cables.unstretched_lengths_from_payout_m``.
         pull_only: False treats the cables as bilateral (they may push), which is useful to
             see which cables a pose would need to push with.
     """
@@ -270,12 +274,12 @@ def forward_statics(
     arm.unit.check_radius(radius_m)
     n = u.shape[0]
     if q_initial_rad is None:
-        # One linear step of eq. (7) from the straight pose: the equal-bend pose whose cable
+        # One step of eq. (7) from the straight pose towards the equal-bend pose whose cable
         # lengths are u, closely enough for Newton to start from.
-        straight = cable_kinematics(q_rad=np.zeros(arm.num_angles), radius_m=radius_m, arm=arm)
-        S = equal_bend_matrix(arm=arm)
-        segment_angles = (u - straight.cable_lengths_m) @ np.linalg.pinv(straight.J_Lc[0] @ S).T
-        q = np.clip(segment_angles @ S.T, -arm.joint_limit_rad, arm.joint_limit_rad)
+        step = joint_angles_from_cable_lengths(
+            cable_lengths_m=u, radius_m=radius_m, arm=arm, max_iterations=1
+        )
+        q = np.clip(step.q_rad, -arm.joint_limit_rad, arm.joint_limit_rad)
     else:
         q = np.array(np.broadcast_to(arm.check_angles(q_initial_rad), (n, arm.num_angles)))
 

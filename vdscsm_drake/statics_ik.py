@@ -31,6 +31,7 @@ from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoD
 from pydrake.solvers import MathematicalProgram, SnoptSolver, Solve
 
 from vdscsm_drake.arm import Arm
+from vdscsm_drake.cables import unstretched_lengths_from_payout_m
 from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.ik import whitney_ik
 from vdscsm_drake.kinematics import forward_kinematics, geometric_jacobian
@@ -40,7 +41,6 @@ from vdscsm_drake.statics import (
     holding_tensions,
     statics_terms,
     tension_upper_bound_N,
-    unstretched_lengths_from_payout_m,
 )
 from vdscsm_drake.unit_conversions import M_TO_MM
 

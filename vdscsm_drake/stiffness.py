@@ -40,8 +40,13 @@ import numpy as np
 
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import cable_kinematics
-from vdscsm_drake.kinematics import forward_kinematics, geometric_jacobian
-from vdscsm_drake.statics import Loads, holding_tensions, statics_terms
+from vdscsm_drake.kinematics import ChainPose, forward_kinematics, geometric_jacobian
+from vdscsm_drake.statics import (
+    Loads,
+    cable_and_spring_stiffness,
+    holding_tensions,
+    statics_terms,
+)
 
 # The arm frame's X, Y and Z, the directions of the paper's Figs. 12-15.
 ARM_AXES = np.eye(3)
@@ -57,10 +62,7 @@ def joint_stiffness_eq20(
     """
     kin = cable_kinematics(q_rad=q_rad, radius_m=radius_m, arm=arm)
     cable_rate = arm.cable_axial_rigidity_N / kin.cable_lengths_m  # K_c
-    J_Lc_T, J_Ls_T = np.swapaxes(kin.J_Lc, 1, 2), np.swapaxes(kin.J_Ls, 1, 2)
-    return (J_Lc_T * cable_rate[:, None, :]) @ kin.J_Lc + arm.spring_stiffness_N_per_m * (
-        J_Ls_T @ kin.J_Ls
-    )
+    return cable_and_spring_stiffness(cables=kin, cable_rate_N_per_m=cable_rate, arm=arm)
 
 
 def end_compliance(*, K_theta: np.ndarray, J_AE: np.ndarray) -> np.ndarray:
@@ -92,14 +94,32 @@ def end_stiffness(compliance: np.ndarray) -> np.ndarray:
     return np.linalg.pinv(compliance, rcond=1e-10, hermitian=True)
 
 
-def directional_stiffness_eq20(
-    *, q_rad: np.ndarray, radius_m: np.ndarray | float, arm: Arm
+def end_directional_stiffness_N_per_m(
+    *, K_theta: np.ndarray, pose: ChainPose, arm: Arm, directions: np.ndarray = ARM_AXES
 ) -> np.ndarray:
-    """eq. (20) directional stiffness along X, Y, Z of the arm frame, (N, 3) [N/m]."""
-    pose = forward_kinematics(q_rad=q_rad, arm=arm)
-    K_theta = joint_stiffness_eq20(q_rad=q_rad, radius_m=radius_m, arm=arm)
+    """The end's stiffness along each direction (rows of ``directions``) of a joint
+    stiffness K_theta (N, 4m, 4m) at ``pose``: C = J K_theta^-1 J^T, then 1 / (d^T C_p d),
+    (N, D) [N/m]."""
     J = geometric_jacobian(pose=pose, arm=arm)
-    return directional_stiffness_N_per_m(compliance=end_compliance(K_theta=K_theta, J_AE=J))
+    compliance = end_compliance(K_theta=K_theta, J_AE=J)
+    return directional_stiffness_N_per_m(compliance=compliance, directions=directions)
+
+
+def directional_stiffness_eq20(
+    *,
+    q_rad: np.ndarray,
+    radius_m: np.ndarray | float,
+    arm: Arm,
+    directions: np.ndarray = ARM_AXES,
+) -> np.ndarray:
+    """eq. (20) directional stiffness along ``directions`` (default X, Y, Z of the arm
+    frame), (N, D) [N/m]."""
+    return end_directional_stiffness_N_per_m(
+        K_theta=joint_stiffness_eq20(q_rad=q_rad, radius_m=radius_m, arm=arm),
+        pose=forward_kinematics(q_rad=q_rad, arm=arm),
+        arm=arm,
+        directions=directions,
+    )
 
 
 @dataclass(frozen=True)
@@ -208,6 +228,5 @@ def directional_stiffness_held(
         unstretched_lengths_m=unstretched_lengths_m,
     )
     K = terms.stiffness_N_m_per_rad
-    J = geometric_jacobian(pose=terms.pose, arm=arm)
-    C = end_compliance(K_theta=0.5 * (K + np.swapaxes(K, 1, 2)), J_AE=J)
-    return directional_stiffness_N_per_m(compliance=C)[0]
+    symmetric = 0.5 * (K + np.swapaxes(K, 1, 2))
+    return end_directional_stiffness_N_per_m(K_theta=symmetric, pose=terms.pose, arm=arm)[0]

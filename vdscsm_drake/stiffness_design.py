@@ -26,7 +26,7 @@ from pydrake.solvers import MathematicalProgram, SnoptSolver, Solve
 
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.errors import InputError, check_in_range
-from vdscsm_drake.kinematics import forward_kinematics, geometric_jacobian
+from vdscsm_drake.kinematics import forward_kinematics
 from vdscsm_drake.statics import Loads, statics_terms
 from vdscsm_drake.statics_ik import (
     EQUILIBRIUM_TOLERANCE_N_M,
@@ -35,11 +35,7 @@ from vdscsm_drake.statics_ik import (
     statics_ik,
     with_gradient,
 )
-from vdscsm_drake.stiffness import (
-    directional_stiffness_N_per_m,
-    end_compliance,
-    joint_stiffness_eq20,
-)
+from vdscsm_drake.stiffness import directional_stiffness_eq20
 from vdscsm_drake.unit_conversions import M_TO_MM
 
 _RADIUS_STEP_M = 1e-7  # central differences in r
@@ -67,11 +63,11 @@ def directional_stiffness_eq20_along(
     *, arm: Arm, q_rad: np.ndarray, radius_m: float, direction: np.ndarray
 ) -> float:
     """eq. (20) end stiffness along a direction (3,) of the arm frame, normalised [N/m]."""
-    direction = _unit_vector(direction)
-    pose = forward_kinematics(q_rad=q_rad, arm=arm)
-    K = joint_stiffness_eq20(q_rad=q_rad, radius_m=radius_m, arm=arm)
-    C = end_compliance(K_theta=K, J_AE=geometric_jacobian(pose=pose, arm=arm))
-    return float(directional_stiffness_N_per_m(compliance=C, directions=direction[None])[0, 0])
+    along = _unit_vector(direction)[None]
+    stiffness = directional_stiffness_eq20(
+        q_rad=q_rad, radius_m=radius_m, arm=arm, directions=along
+    )
+    return float(stiffness[0, 0])
 
 
 def smallest_radius_for_stiffness(

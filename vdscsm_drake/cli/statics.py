@@ -10,7 +10,7 @@ import sys
 import numpy as np
 
 from vdscsm_drake.arm import Arm
-from vdscsm_drake.cables import straight_cable_lengths_m
+from vdscsm_drake.cables import straight_cable_lengths_m, unstretched_lengths_from_payout_m
 from vdscsm_drake.cli.common import angles_rad, emit, fixed, floats, mm, radius_m
 from vdscsm_drake.errors import check_in_range
 from vdscsm_drake.params import (
@@ -29,7 +29,6 @@ from vdscsm_drake.statics import (
     cable_name,
     forward_statics,
     holding_tensions,
-    unstretched_lengths_from_payout_m,
 )
 from vdscsm_drake.stiffness import planar_bend, stiffness_report
 from vdscsm_drake.unit_conversions import G_TO_KG, KG_TO_G, M_TO_MM
