@@ -1,4 +1,6 @@
-"""Drake LeafSystems and diagrams of the arm (cable actuation, screw, springs, station).
+"""Drake LeafSystems and diagrams of the arm (cable actuation, screw, springs, drives, the
+station), and the prototype over CAN (the RMDS protocol, host, simulated drivers, the
+hardware interface and its supervisor, lab logs).
 
-Built on ``vdscsm_drake``; see the Drake-plant and hardware issues.
+Built on the model, ``vdscsm_drake``; never imported by it (only by its CLI).
 """

@@ -226,6 +226,7 @@ class HardwareInterface:
             )
         self.home_qc = np.array([f.position_qc for f in self.host.feedback], dtype=float)
         self._checked = list(self.host.feedback)
+        _logger.info("connected: %d drivers online, motion disabled", len(self.host.feedback))
 
     def _start_up(self) -> list[int]:
         """The manual's sequence, the online check and the wait for every driver's first
@@ -254,6 +255,7 @@ class HardwareInterface:
         self._rod_target = measured.rod_angle_rad
         self._reference_m = measured.payouts_m.copy()
         self.motion_enabled = True
+        _logger.info("motion enabled")
         if self._supervisor is not None:
             self._supervisor.armed()
 
@@ -265,6 +267,7 @@ class HardwareInterface:
             return
         self.motion_enabled = False
         self._stop_and_tell_supervisor()
+        _logger.info("motion disabled: the drivers are held and reset")
 
     def close(self) -> None:
         """Holds and resets the drivers (when started and not yet stopped), then closes the
@@ -553,6 +556,9 @@ class HardwareInterface:
         """Holds and resets the drivers; a stop that sent every frame is not repeated."""
         failures = len(self.host.faults)
         self._stopped = self.host.stop(current_limits_mA=self._current_limits_mA)
+        _logger.info(
+            "drivers stopped" if self._stopped else "drivers stopped, not every frame sent"
+        )
         for fault in self.host.faults[failures:]:
             _logger.error("while stopping the drivers: %s", fault.reason)
         if self._frame_log is not None:
@@ -752,10 +758,23 @@ class ArmHardware(LeafSystem):
     - output ``spool_payouts`` (3m) [m]; ``motor_currents`` (3m + 1) [A]; ``radius`` (1) [m],
       from the latest cycle's measurement.
 
-    The cycle's lateness is how far the wall clock has run past the simulated time since
-    the first cycle (or ``restart_pacing``); run it under a Simulator at real-time rate 1,
-    and restart both the Simulator's pacing (``ResetStatistics``) and this one's after a
-    pause between ``AdvanceTo`` calls, or the Simulator runs the missed cycles back to back.
+    Where the I/O happens, as in Drake's ``LcmInterfaceSystem``: the CAN bus, the drivers'
+    state, the safety latch and the logs live in the driver object, ``HardwareInterface``,
+    which the caller opens, owns and closes, outside any Context (like the
+    ``DrakeLcmInterface`` an ``LcmInterfaceSystem`` pumps). This system only declares a
+    periodic discrete update whose side effect is one ``cycle`` of that object (send the
+    commands of its inputs, read the feedback), and keeps the measurement in its discrete
+    state, so the outputs are what the latest cycle read. Consequences:
+
+    - use one Context, under one Simulator: a second Context, a cloned one or a Context
+      set back in time drives the same motors again (the real world does not rewind);
+    - the pacing (``restart_pacing``) is wall-clock state, kept here and not in the Context
+      for the same reason: it belongs to the session with the prototype, not to the
+      simulated state. The cycle's lateness is how far the wall clock has run past the
+      simulated time since the first cycle (or ``restart_pacing``); run it under a
+      Simulator at real-time rate 1, and restart both the Simulator's pacing
+      (``ResetStatistics``) and this one's after a pause between ``AdvanceTo`` calls, or the
+      Simulator runs the missed cycles back to back.
     """
 
     def __init__(self, *, interface: HardwareInterface, period_s: float) -> None:

@@ -104,11 +104,11 @@ class RmdsHost:
         sleep: Callable[[float], None] = time.sleep,
     ) -> None:
         if not addresses:
-            raise InputError("addresses: at least one driver is needed")
+            raise ValueError("addresses: at least one driver is needed")
         if len(set(addresses)) != len(addresses):
-            raise InputError(f"addresses: a driver is given twice: {list(addresses)}")
+            raise ValueError(f"addresses: a driver is given twice: {list(addresses)}")
         if any(a.number == 0 for a in addresses):
-            raise InputError("addresses: number 0 is a broadcast address, not a driver")
+            raise ValueError("addresses: number 0 is a broadcast address, not a driver")
         self.bus = bus
         self.addresses = list(addresses)
         self._index = {(a.group, a.number): k for k, a in enumerate(self.addresses)}

@@ -218,13 +218,13 @@ def _checked_values(function: Function, fields: dict[str, int]) -> list[int]:
     """The field values in layout order, each checked (names, integers, ranges)."""
     codec = _CODECS[function]
     if len(fields) != len(codec.names) or not all(name in fields for name in codec.names):
-        raise InputError(f"{function.name} takes fields {list(codec.names)}, got {sorted(fields)}")
+        raise TypeError(f"{function.name} takes fields {list(codec.names)}, got {sorted(fields)}")
     values = []
     for name, (low, high) in zip(codec.names, codec.ranges, strict=True):
         value = fields[name]
         if type(value) is not int:
             if not isinstance(value, int) or isinstance(value, bool):
-                raise InputError(f"{function.name}.{name} = {value!r}: expected an integer")
+                raise TypeError(f"{function.name}.{name} = {value!r}: expected an integer")
             value = int(value)
         if not low <= value <= high:
             raise InputError(

@@ -24,7 +24,7 @@ from systems.hardware import HardwareInterface
 from systems.station import INPUT_PORTS, OUTPUT_PORTS, build_station
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.atomic import atomic_path, write_text_atomic
-from vdscsm_drake.errors import InputError, check_in_range
+from vdscsm_drake.errors import check_in_range
 from vdscsm_drake.params import Params, check_segment_bends
 
 # Simulated time per call of the simulator between progress reports and settling checks [s].
@@ -172,7 +172,7 @@ class StationSimulation:
         """Hangs ``mass_kg`` at the end (from now on)."""
         check_in_range("mass_kg", mass_kg, low=0.0, unit="kg")
         if self.station.arm_plant is None:
-            raise InputError("set_payload_mass: the prototype's payload is hung by hand")
+            raise ValueError("set_payload_mass: the prototype's payload is hung by hand")
         self.station.arm_plant.set_payload_mass(
             self.station.plant_context(self.context), mass_kg=mass_kg
         )

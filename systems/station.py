@@ -119,7 +119,7 @@ def build_station(
     opened here for ``params.hardware``.
     """
     if interface is not None and not prototype:
-        raise InputError("build_station: an interface is only used with prototype=True")
+        raise ValueError("build_station: an interface is only used with prototype=True")
     builder = DiagramBuilder()
     controller = builder.AddNamedSystem(
         "controller",
@@ -131,7 +131,7 @@ def build_station(
     )
     if prototype:
         if meshcat is not None:
-            raise InputError("build_station: meshcat draws the simulated arm (prototype=False)")
+            raise ValueError("build_station: meshcat draws the simulated arm (prototype=False)")
         if interface is not None:
             return _hardware_station(builder, controller, params, interface)
         opened = open_hardware(params)

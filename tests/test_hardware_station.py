@@ -1,6 +1,7 @@
 """The prototype build of the station: the same ports and controller as the simulated one,
 arming, latched faults within a bounded time, and a stop on every way out."""
 
+import logging
 import time
 
 import can
@@ -16,7 +17,7 @@ from tests.can_rig import rig_params, run_cycles, simulated_only
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cable_drive_model import CableDriveModel
 from vdscsm_drake.cables import equal_bend_matrix, spool_payouts_m
-from vdscsm_drake.errors import HardwareError, InputError
+from vdscsm_drake.errors import HardwareError
 from vdscsm_drake.kinematics import forward_kinematics
 
 TARGETS_RAD = np.array([0.05, 0.0, 0.0, -0.03])
@@ -93,9 +94,9 @@ def test_build_station_opens_the_configured_hardware_itself() -> None:
 
 def test_build_station_refuses_mixed_arguments(rig) -> None:
     with rig.interface() as interface:
-        with pytest.raises(InputError, match="only used with prototype=True"):
+        with pytest.raises(ValueError, match="only used with prototype=True"):
             build_station(rig.params, interface=interface)
-        with pytest.raises(InputError, match="meshcat draws the simulated arm"):
+        with pytest.raises(ValueError, match="meshcat draws the simulated arm"):
             build_station(rig.params, prototype=True, interface=interface, meshcat=object())
 
 
@@ -133,6 +134,28 @@ def test_a_late_control_cycle_is_a_fault(rig) -> None:
         assert not interface.motion_enabled
     finally:
         interface.close()
+
+
+def test_state_changes_and_faults_go_through_logging(rig, caplog) -> None:
+    caplog.set_level(logging.INFO, logger="systems.hardware")
+    interface = rig.interface()
+    try:
+        interface.enable_motion()
+        interface.cycle(
+            time_s=0.0,
+            payout_targets_m=interface.initial_payouts_m,
+            screw_motor_speed_rad_per_s=0.0,
+            period_s=0.01,
+            lateness_s=0.6,
+        )
+    finally:
+        interface.close()
+    said = [(r.levelname, r.getMessage()) for r in caplog.records if r.name == "systems.hardware"]
+    assert said[0] == ("INFO", f"connected: {len(rig.addresses)} drivers online, motion disabled")
+    assert said[1] == ("INFO", "motion enabled")
+    assert said[2][0] == "WARNING" and said[2][1].startswith("fault latched: ")
+    assert "ran 600.0 ms late" in said[2][1]
+    assert ("INFO", "drivers stopped") in said[3:]
 
 
 def test_a_bus_that_fails_to_send_is_a_fault_not_a_crash(rig, monkeypatch) -> None:
@@ -221,7 +244,7 @@ def test_a_pause_between_advances_is_not_caught_up_back_to_back(rig) -> None:
 def test_payload_is_hung_by_hand_on_the_hardware_build(rig) -> None:
     with rig.interface() as interface:
         simulation = StationSimulation(rig.params, interface=interface)
-        with pytest.raises(InputError, match="hung by hand"):
+        with pytest.raises(ValueError, match="hung by hand"):
             simulation.set_payload_mass(mass_kg=0.5)
 
 

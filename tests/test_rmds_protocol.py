@@ -107,13 +107,20 @@ def test_every_function_round_trips(rng) -> None:
             {"current_limit_mA": 100, "velocity_limit_rpm": 100, "position_qc": 2**31},
             r"position_qc = 2147483648 is out of range",
         ),
-        (Function.OPEN_LOOP, {"pwm": 1.5}, r"pwm = 1.5: expected an integer"),
-        (Function.OPEN_LOOP, {}, r"OPEN_LOOP takes fields \['pwm'\]"),
     ],
 )
 def test_out_of_range_values_are_errors_never_wraps(function, fields, message) -> None:
     with pytest.raises(InputError, match=message):
         make_frame(DRIVER, function, **fields)
+
+
+@pytest.mark.parametrize(
+    ("fields", "message"),
+    [({"pwm": 1.5}, r"pwm = 1.5: expected an integer"), ({}, r"OPEN_LOOP takes fields \['pwm'\]")],
+)
+def test_wrong_fields_are_a_programming_error(fields, message) -> None:
+    with pytest.raises(TypeError, match=message):
+        make_frame(DRIVER, Function.OPEN_LOOP, **fields)
 
 
 def test_addresses_are_checked() -> None:

@@ -134,7 +134,7 @@ def statics_terms(
     """
     q = arm.check_angles(q_rad).reshape(-1, arm.num_angles)
     if (unstretched_lengths_m is None) == (cable_tensions is None):
-        raise InputError("give exactly one of unstretched_lengths_m and cable_tensions")
+        raise TypeError("give exactly one of unstretched_lengths_m and cable_tensions")
     pose = forward_kinematics(q_rad=q, arm=arm)
     spans = joint_spans(q_rad=q, radius_m=radius_m, arm=arm, second_derivatives=True)
     kin = assemble_cable_kinematics(*spans[:3], arm=arm)

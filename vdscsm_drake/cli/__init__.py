@@ -7,6 +7,8 @@ SIGTERM, SIGHUP and SIGQUIT end any command with one line and 128 + the signal n
 (130 for Ctrl-C), after its ``finally`` blocks (a lab run's stop of the drivers) ran.
 """
 
+# The application layer: the only part of ``vdscsm_drake`` that imports ``systems`` and
+# ``analysis`` (the package docstring of ``vdscsm_drake`` says why).
 from __future__ import annotations
 
 import argparse
