@@ -4,6 +4,8 @@ again when it ends."""
 
 import os
 import signal
+import subprocess
+import sys
 
 import pytest
 
@@ -66,3 +68,34 @@ def test_a_signal_the_caller_ignores_stays_ignored() -> None:
         assert interrupts.received == []
     finally:
         signal.signal(signal.SIGHUP, previous)
+
+
+@pytest.mark.parametrize(
+    ("argv", "started"),
+    [
+        (["simulate", "--duration", "600"], "simulating:"),
+        (["reproduce", "--out", "{tmp}/figures"], "[1/"),
+    ],
+)
+def test_ctrl_c_in_a_long_command_is_one_line_and_130(argv, started, tmp_path) -> None:
+    """The newcomer's Ctrl-C: once the command shows progress, SIGINT ends it with one
+    line (no traceback) and exit 130."""
+    command = [sys.executable, "-m", "vdscsm_drake", *(a.format(tmp=tmp_path) for a in argv)]
+    process = subprocess.Popen(
+        command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=tmp_path
+    )
+    seen = ""
+    try:
+        while started not in seen:  # progress is written as it goes; wait for the first
+            character = process.stderr.read(1)
+            assert character, f"the command ended before it showed progress: {seen!r}"
+            seen += character
+        process.send_signal(signal.SIGINT)
+        rest = process.stderr.read()
+        code = process.wait(timeout=60)
+    finally:
+        process.kill()
+        process.wait()
+    assert code == 130
+    assert rest.rstrip().endswith("vdscsm: interrupted (SIGINT)")
+    assert "Traceback" not in seen + rest
