@@ -65,7 +65,7 @@ def write_diameter_change(*, params: Params, out_dir: Path) -> StudyOutput:
     log, arm = run.log, Arm.from_params(params)
     stem = "diameter_change_under_load"
     header = (
-        ["time_s", "radius_mm", "end_x_mm", "end_y_mm", "end_z_mm"]
+        ["time_s", "radius_command_mm", "radius_mm", "end_x_mm", "end_y_mm", "end_z_mm"]
         + [f"tension_{i + 1}_N" for i in range(arm.num_cables)]
         + [f"current_{i + 1}_mA" for i in range(arm.num_cables)]
         + ["screw_current_mA"]
@@ -73,6 +73,7 @@ def write_diameter_change(*, params: Params, out_dir: Path) -> StudyOutput:
     rows = [
         [
             t,
+            (START_RADIUS_M if t < run.command_time_s else END_RADIUS_M) * M_TO_MM,
             log.radius_m[k] * M_TO_MM,
             *(log.end_position_m[k] * M_TO_MM),
             *log.cable_tensions_N[k],

@@ -110,29 +110,53 @@ def _write_sweep(
         )
     )
     csv_path = write_csv(out_dir / f"{stem}.csv", header=header, rows=rows)
-    figure = Figure(figsize=(10.0, 3.8))
+    figure = Figure(figsize=(10.0, 3.8), layout="constrained")
     pose_axes, stiffness_axes = figure.subplots(1, 2, gridspec_kw={"width_ratios": [1, 1.4]})
     _draw_pose(pose_axes, arm=arm, theta_rad=float(sweep.theta_rad[-1]))
     x = sweep.radius_m * M_TO_MM if against == "radius" else np.degrees(sweep.theta_rad)
-    for axis, colour in zip(range(3), ("tab:red", "tab:green", "tab:blue"), strict=True):
-        finite = np.isfinite(sweep.eq20_N_per_m[:, axis])
-        stiffness_axes.semilogy(
-            x[finite],
-            sweep.eq20_N_per_m[finite, axis],
-            color=colour,
-            label=f"{AXES[axis].upper()}, eq. (20)",
+    curves = {
+        f"{a.upper()} eq. ({eq})": values[:, axis]
+        for axis, a in enumerate(AXES)
+        for eq, values in ((20, sweep.eq20_N_per_m), (19, sweep.eq19_N_per_m))
+    }
+    groups = coincident_groups(curves)
+    on_another = {name for group in groups for name in group}
+    for index, (name, values) in enumerate(curves.items()):
+        axis, eq20 = index // 2, index % 2 == 0
+        finite = np.isfinite(values)
+        # A curve within COINCIDENT_RTOL of another would hide under it: it gets markers,
+        # spaced so that the markers of the curves on one line interleave.
+        marker = (
+            {}
+            if name not in on_another
+            else {
+                "marker": "o" if eq20 else "x",
+                "fillstyle": "none",
+                "markersize": 5,
+                "markevery": (index % 6, 6),
+            }
         )
         stiffness_axes.semilogy(
             x[finite],
-            sweep.eq19_N_per_m[finite, axis],
-            color=colour,
-            linestyle="--",
-            label=f"{AXES[axis].upper()}, eq. (19), no gravity",
+            values[finite],
+            color=("tab:red", "tab:green", "tab:blue")[axis],
+            linestyle="-" if eq20 else "--",
+            label=f"{AXES[axis].upper()}, " + ("eq. (20)" if eq20 else "eq. (19), no gravity"),
+            **marker,
         )
     stiffness_axes.set_xlabel("radius r [mm]" if against == "radius" else "joint angle theta [deg]")
     stiffness_axes.set_ylabel("end stiffness [N/m]")
     stiffness_axes.grid(True, which="both", alpha=0.3)
     stiffness_axes.legend(fontsize=7)
+    if groups:
+        stiffness_axes.text(
+            0.0,
+            -0.2,
+            coincidence_caption(groups),
+            transform=stiffness_axes.transAxes,
+            va="top",
+            fontsize=7,
+        )
     figure.suptitle(title, fontsize=10)
     png_path = save_png(figure, out_dir / f"{stem}.png")
     return StudyOutput(key=key, title=title, csv_path=csv_path, png_path=png_path, summary=summary)
@@ -144,11 +168,50 @@ def _draw_pose(axes, *, arm: Arm, theta_rad: float) -> None:
     points = np.vstack([pose.p_AJ[0], pose.p_AE[0]]) * M_TO_MM
     axes.plot(points[:, 0], points[:, 2], "-o", color="0.3", markersize=3)
     axes.plot([-arm.d_a_m * M_TO_MM, 0.0], [0.0, 0.0], color="0.6", linewidth=6)  # box exit
-    axes.set_aspect("equal")
+    # Equal scales by widening the data limits, not by shrinking the panel: a straight
+    # arm then stays a line across a panel of full height with readable Z ticks.
+    axes.set_aspect("equal", adjustable="datalim")
     axes.set_xlabel("X [mm]")
     axes.set_ylabel("Z [mm]")
     axes.set_title(f"pose: theta = {np.degrees(theta_rad):.2f} deg at every pitch", fontsize=8)
     axes.grid(True, alpha=0.3)
+
+
+# Curves closer than this (relative, everywhere) are drawn one on the other: the figures
+# give them markers and name them under the plot.
+COINCIDENT_RTOL = 0.01
+
+
+def coincident_groups(curves: dict[str, np.ndarray]) -> list[list[str]]:
+    """The names of the curves that lie within ``COINCIDENT_RTOL`` of another, grouped
+    (in the order given); curves that lie on no other are left out."""
+    names = list(curves)
+    group_of = {name: {name} for name in names}
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            u, v = np.asarray(curves[a], float), np.asarray(curves[b], float)
+            both = np.isfinite(u) & np.isfinite(v)
+            if both.any() and np.all(
+                np.abs(u[both] - v[both]) <= COINCIDENT_RTOL * np.abs(v[both])
+            ):
+                merged = group_of[a] | group_of[b]
+                for name in merged:
+                    group_of[name] = merged
+    groups = []
+    for name in names:
+        group = [n for n in names if n in group_of[name]]
+        if len(group) > 1 and group not in groups:
+            groups.append(group)
+    return groups
+
+
+def coincidence_caption(groups: list[list[str]]) -> str:
+    """One line per group: which curves lie on one another (and carry markers)."""
+    lines = [" = ".join(group) for group in groups]
+    return (
+        f"Within {COINCIDENT_RTOL:.0%} of each other (open markers show each curve):\n"
+        + "\n".join(lines)
+    )
 
 
 def _growth_text(sweep: StiffnessSweep) -> str:
@@ -296,28 +359,41 @@ def write_scaling_law(*, params: Params, out_dir: Path) -> StudyOutput:
         )
     ]
     csv_path = write_csv(out_dir / "scaling_law.csv", header=header, rows=rows)
-    figure = Figure(figsize=(9.0, 3.6))
+    figure = Figure(figsize=(9.0, 3.6), layout="constrained")
     for axes, law in zip(figure.subplots(1, 2), laws, strict=True):
-        for axis, colour in zip(range(3), ("tab:red", "tab:green", "tab:blue"), strict=True):
+        curves = {
+            f"{AXES[axis].upper()} vs {against}": slopes[:, axis]
+            for axis in range(3)
+            for against, slopes in (("r", law.slope_vs_radius), ("r_c", law.slope_vs_hole_radius))
+        }
+        groups = coincident_groups(curves)
+        on_another = {name for group in groups for name in group}
+        for index, (name, slopes) in enumerate(curves.items()):
+            axis, against_r = index // 2, index % 2 == 0
+            # Curves on one another get nested open markers, largest first, so each shows.
+            hidden = {"fillstyle": "none", "markersize": 12 - 1.4 * index}
             axes.plot(
                 np.degrees(law.theta_rad),
-                law.slope_vs_radius[:, axis],
-                "-o",
-                color=colour,
-                label=f"{AXES[axis].upper()} vs r",
-            )
-            axes.plot(
-                np.degrees(law.theta_rad),
-                law.slope_vs_hole_radius[:, axis],
-                ":s",
-                color=colour,
-                label=f"{AXES[axis].upper()} vs r_c",
+                slopes,
+                "-o" if against_r else ":s",
+                color=("tab:red", "tab:green", "tab:blue")[axis],
+                label=name,
+                **(hidden if name in on_another else {}),
             )
         axes.axhline(2.0, color="k", linewidth=0.8)
         axes.set_xlabel("joint angle theta [deg]")
         axes.set_ylabel("log-log slope of stiffness")
         axes.set_title(f"hole inset {law.hole_inset_m * M_TO_MM:.0f} mm", fontsize=9)
         axes.grid(True, alpha=0.3)
+        if groups:
+            axes.text(
+                0.0,
+                -0.2,
+                coincidence_caption(groups),
+                transform=axes.transAxes,
+                va="top",
+                fontsize=7,
+            )
     figure.axes[0].legend(fontsize=7)
     figure.suptitle(
         "Scaling law: stiffness ~ r_c^slope (the paper: ratio ~ square of the diameter ratio)",

@@ -138,10 +138,13 @@ def write_fig05(*, params: Params, out_dir: Path) -> StudyOutput:
         ),
     )
     b = params.unit.disk_radius_m
-    figure = Figure(figsize=(10.0, 3.6))
+    figure = Figure(figsize=(11.0, 3.8), layout="constrained")
     curve, *sketches = figure.subplots(
         1, 1 + len(stages), gridspec_kw={"width_ratios": [2, 1, 1, 1]}
     )
+    for axes in sketches[1:]:  # one axial scale for the sketches, labelled once
+        axes.sharey(sketches[0])
+        axes.tick_params(labelleft=False)
     surface = radius_surface(disk_radius_m=b, rod_lengths_m=np.array([params.unit.rod_length_m]))
     curve.plot(surface.h_m[0] * M_TO_MM, surface.radius_m[0] * M_TO_MM, color="0.4")
     curve.axvspan(
@@ -157,11 +160,12 @@ def write_fig05(*, params: Params, out_dir: Path) -> StudyOutput:
     curve.set_ylabel("radius r [mm]")
     curve.set_title("Fig. 5: stages of the unit (eq. 1)")
     curve.grid(True, alpha=0.3)
-    curve.legend(fontsize=8)
+    curve.legend(fontsize=8, loc="lower left")
     for axes, stage in zip(sketches, stages, strict=True):
         _sketch_unit(axes, h_m=stage.h_m, radius_m=stage.radius_m, disk_radius_m=b)
         radius_mm, h_mm = stage.radius_m * M_TO_MM, stage.h_m * M_TO_MM
-        axes.set_title(f"{stage.name}\nr = {radius_mm:.1f} mm, h = {h_mm:.1f} mm", fontsize=8)
+        axes.set_title(f"{stage.name}\nr = {radius_mm:.1f} mm\nh = {h_mm:.1f} mm", fontsize=8)
+    sketches[0].set_ylabel("axial [mm]", fontsize=8)
     png_path = save_png(figure, out_dir / "fig05_unit_stages.png")
     return StudyOutput(
         key="fig05",
@@ -194,6 +198,6 @@ def _sketch_unit(axes, *, h_m: float, radius_m: float, disk_radius_m: float) -> 
     axes.set_xlim(-65, 65)
     axes.set_ylim(-52, 52)
     axes.set_aspect("equal")
-    axes.set_xlabel("radial [mm]")
-    axes.set_ylabel("axial [mm]", fontsize=7)
+    axes.set_xlabel("radial [mm]", fontsize=8)
+    axes.set_xticks([-50, 0, 50])
     axes.tick_params(labelsize=7)
