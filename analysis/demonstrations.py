@@ -30,6 +30,7 @@ from analysis.output import StudyOutput, save_png, write_csv
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.params import Params
+from vdscsm_drake.progress import Progress
 from vdscsm_drake.screw_mechanism import ScrewMechanism
 from vdscsm_drake.statics import STANDARD_GRAVITY_M_PER_S2, Loads
 from vdscsm_drake.stiffness_design import stiffest_within_radius
@@ -71,9 +72,14 @@ class AperturePlan:
 
 
 def plan_apertures(
-    *, params: Params, ring_radii_m: tuple[float, ...], clearance_m: float = DEFAULT_CLEARANCE_M
+    *,
+    params: Params,
+    ring_radii_m: tuple[float, ...],
+    clearance_m: float = DEFAULT_CLEARANCE_M,
+    progress: Progress | None = None,
 ) -> AperturePlan:
-    """The radius schedule through the rings (placed at ``RING_X_M`` in order)."""
+    """The radius schedule through the rings (placed at ``RING_X_M`` in order);
+    ``progress`` gets the path samples planned out of ``PATH_SAMPLES``."""
     arm = Arm.from_params(params)
     check_in_range("clearance_m", clearance_m, low=0.0, unit="m")
     if not 1 <= len(ring_radii_m) <= len(RING_X_M):
@@ -100,6 +106,8 @@ def plan_apertures(
             break
         radius[index], stiffness[index] = design.radius_m, design.stiffness_N_per_m
         poses[index] = design.q_rad
+        if progress is not None:
+            progress(index + 1, PATH_SAMPLES)
     rings = []
     for k, (ring, cap) in enumerate(zip(ring_radii_m, caps, strict=True)):
         at = int(np.argmax(path[:, 0] >= RING_X_M[k]))
@@ -192,16 +200,51 @@ def write_apertures(*, params: Params, out_dir: Path) -> StudyOutput:
     )
     figure = Figure(figsize=(8, 6))
     top, bottom = figure.subplots(2, 1, sharex=True)
-    top.plot(plan.path_x_m * M_TO_MM, plan.radius_m * M_TO_MM, "o-")
+    # The cap on the radius steps down where a ring narrower than the caps so far is
+    # passed: drawn as a step, exactly there. The chosen radius and stiffness are drawn per
+    # stretch of equal cap, not across a step: the schedule has no sample between the last
+    # sample before such a ring and the first past it, and a line would show a gradual
+    # change that the cap does not allow.
+    r_max = params.unit.radius_max_m
+    cap_x, cap = [plan.path_x_m[0]], [r_max]
     for x, ring in zip(RING_X_M, plan.rings, strict=False):
-        top.axvline(x * M_TO_MM, color="k", ls="--", lw=0.8)
+        if ring.radius_cap_m < cap[-1]:
+            cap_x += [x, x]
+            cap += [cap[-1], ring.radius_cap_m]
+    cap_x.append(plan.path_x_m[-1])
+    cap.append(cap[-1])
+    top.plot(
+        np.array(cap_x) * M_TO_MM,
+        np.array(cap) * M_TO_MM,
+        color="0.6",
+        lw=5,
+        alpha=0.4,
+        label="cap: ring radius - clearance, at most r_max",
+    )
+    steps = np.array(cap_x[1:-1:2])
+    stretch = (plan.path_x_m[:, None] >= steps[None, :]).sum(axis=1)
+    for k in np.unique(stretch):
+        here = stretch == k
+        top.plot(
+            plan.path_x_m[here] * M_TO_MM,
+            plan.radius_m[here] * M_TO_MM,
+            "o-",
+            color="tab:blue",
+            label="chosen radius" if k == stretch[0] else None,
+        )
+        bottom.plot(
+            plan.path_x_m[here] * M_TO_MM, plan.stiffness_z_N_per_m[here], "s-", color="tab:blue"
+        )
+    for x, ring in zip(RING_X_M, plan.rings, strict=False):
+        for ax in (top, bottom):
+            ax.axvline(x * M_TO_MM, color="k", ls="--", lw=0.8)
         top.annotate(
             f" ring {ring.ring_radius_m * M_TO_MM:.0f} mm",
-            xy=(x * M_TO_MM, 0.92),
+            xy=(x * M_TO_MM, 0.5),
             xycoords=("data", "axes fraction"),
         )
     top.set_ylabel("arm radius r [mm]")
-    bottom.plot(plan.path_x_m * M_TO_MM, plan.stiffness_z_N_per_m, "s-")
+    top.legend(fontsize=8, loc="lower left")
     bottom.set_ylabel("eq. (20) stiffness along Z [N/m]")
     bottom.set_xlabel("end X along the path [mm]")
     for ax in (top, bottom):
@@ -250,19 +293,19 @@ def write_grasp(*, params: Params, out_dir: Path) -> StudyOutput:
             for g in grasps
         ],
     )
-    figure = Figure(figsize=(7, 4.5))
-    ax = figure.subplots()
-    ax.plot(masses / G_TO_KG, [g.radial_force_N for g in grasps], "o-", label="radial force [N]")
-    ax.plot(
-        masses / G_TO_KG,
-        [g.motor_current_A * 1e3 for g in grasps],
-        "s-",
-        label="screw motor current [mA]",
+    # Two quantities in two units: one panel each, each axis labelled with its unit.
+    figure = Figure(figsize=(7, 5.5), layout="constrained")
+    force_axes, current_axes = figure.subplots(2, 1, sharex=True)
+    force_axes.plot(masses / G_TO_KG, [g.radial_force_N for g in grasps], "o-")
+    force_axes.set_ylabel("radial force, distal unit [N]")
+    current_axes.plot(
+        masses / G_TO_KG, [g.motor_current_A * 1e3 for g in grasps], "s-", color="tab:orange"
     )
-    ax.set_xlabel("cup mass [g]")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    ax.set_title(
+    current_axes.set_ylabel("screw motor current [mA]")
+    current_axes.set_xlabel("cup mass [g]")
+    for ax in (force_axes, current_axes):
+        ax.grid(True, alpha=0.3)
+    figure.suptitle(
         f"Grasp by expansion: cup radius {PAPER_CUP_RADIUS_M * M_TO_MM:.0f} mm, friction"
         f" {DEFAULT_FRICTION:g}"
     )

@@ -29,6 +29,7 @@ from systems.simulation import Log, Snapshot, StationSimulation
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import unstretched_lengths_from_payout_m
 from vdscsm_drake.params import Params
+from vdscsm_drake.progress import Progress
 from vdscsm_drake.statics import (
     STANDARD_GRAVITY_M_PER_S2,
     Equilibrium,
@@ -74,23 +75,45 @@ def case_params(params: Params, *, radius_m: float, mass_kg: float) -> Params:
 
 
 def run_load_case(
-    *, params: Params, radius_m: float, mass_kg: float, delta_mass_kg: float = 0.02
+    *,
+    params: Params,
+    radius_m: float,
+    mass_kg: float,
+    delta_mass_kg: float = 0.02,
+    progress: Progress | None = None,
 ) -> LoadCase:
-    """Hangs ``mass_kg`` at the horizontal arm at ``radius_m``, settles, measures K_p."""
+    """Hangs ``mass_kg`` at the horizontal arm at ``radius_m``, settles, measures K_p.
+
+    ``progress`` gets the simulated time against the longest the three settles may take
+    (each that settles early skips the rest of its timeout).
+    """
     params = case_params(params, radius_m=radius_m, mass_kg=mass_kg)
     arm = Arm.from_params(params)
     simulation = StationSimulation(params)
-    settled = simulation.settle(timeout_s=CONTROLLED_SETTLE_S)
+    # Central about mass_kg, one-sided where mass_kg < delta_mass_kg (no negative mass).
+    masses = (mass_kg + delta_mass_kg, max(mass_kg - delta_mass_kg, 0.0))
+    horizon = CONTROLLED_SETTLE_S + len(masses) * HELD_SETTLE_S
+
+    def phase(before_s: float) -> Progress | None:
+        """The progress of a settle that starts ``before_s`` into the horizon."""
+        if progress is None:
+            return None
+        started = simulation.time_s
+        return lambda time_s, _end_s: progress(before_s + time_s - started, horizon)
+
+    settled = simulation.settle(timeout_s=CONTROLLED_SETTLE_S, progress=phase(0.0))
     state = simulation.snapshot()
     log = simulation.log()
     simulation.hold(holding=True)
-    # Central about mass_kg, one-sided where mass_kg < delta_mass_kg (no negative mass).
-    masses = (mass_kg + delta_mass_kg, max(mass_kg - delta_mass_kg, 0.0))
     heights = []
-    for mass in masses:
+    for index, mass in enumerate(masses):
         simulation.set_payload_mass(mass_kg=mass)
-        settled &= simulation.settle(timeout_s=HELD_SETTLE_S)
+        settled &= simulation.settle(
+            timeout_s=HELD_SETTLE_S, progress=phase(CONTROLLED_SETTLE_S + index * HELD_SETTLE_S)
+        )
         heights.append(simulation.snapshot().end_position_m[2])
+    if progress is not None:
+        progress(horizon, horizon)
     simulated = (masses[0] - masses[1]) * STANDARD_GRAVITY_M_PER_S2 / (heights[1] - heights[0])
     loads = Loads.with_hanging_mass(mass_kg=mass_kg)
     unstretched = unstretched_lengths_from_payout_m(payout_m=state.spool_payouts_m, arm=arm)

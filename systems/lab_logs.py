@@ -21,7 +21,7 @@ import logging
 import os
 import re
 import uuid
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,6 +30,7 @@ import can
 from systems.rmds_protocol import ERROR_NAMES, Address, FrameError, Function, decode
 from vdscsm_drake.atomic import atomic_path, write_text_atomic
 from vdscsm_drake.errors import InputError
+from vdscsm_drake.progress import Progress
 
 # The files of one run, in the order it writes them; ``run.json`` names the run.
 RUN_FILES = ("run.json", "frames.asc", "state.csv", "station.csv", "summary.json")
@@ -189,8 +190,9 @@ class Replay:
     duration_s: float
 
 
-def replay(path: Path) -> Replay:
-    """Decodes every frame of a CAN log (any format python-can reads)."""
+def replay(path: Path, *, progress: Progress | None = None) -> Replay:
+    """Decodes every frame of a CAN log (any format python-can reads), as it is read;
+    ``progress`` gets the bytes of the file read so far out of its size."""
     if path.is_dir():
         raise InputError(f"CAN log {path}: is a folder; give a log file in it (frames.asc)")
     if path.exists() and not path.is_file():
@@ -201,21 +203,7 @@ def replay(path: Path) -> Replay:
     rows: list[FeedbackRow] = []
     error_frames = undecodable = 0
     start = last = None
-    readers = logging.getLogger("can")
-    level = readers.level
-    readers.setLevel(logging.CRITICAL)  # python-can's readers log every line they skip
-    try:
-        messages = list(can.LogReader(str(path)))
-    except Exception as error:  # a reader of any format may raise anything on garbage
-        raise InputError(
-            f"CAN log {path}: python-can cannot read it as a {path.suffix or 'suffix-less'}"
-            f" log ({error})"
-        ) from error
-    finally:
-        readers.setLevel(level)
-    if not messages:
-        raise InputError(f"CAN log {path}: no CAN frames in it")
-    for message in messages:
+    for message in _frames(path, progress=progress):
         start = message.timestamp if start is None else start
         last = message.timestamp
         if message.is_error_frame:
@@ -256,10 +244,65 @@ def replay(path: Path) -> Replay:
             code = frame.value("error")
             name = ERROR_NAMES.get(code, "unknown error")
             driver.errors.append(f"{message.timestamp - start:.3f} s: 0x{code:02X} ({name})")
+    if start is None:
+        raise InputError(f"CAN log {path}: no CAN frames in it")
     return Replay(
         drivers=dict(sorted(drivers.items())),
         feedback=rows,
         error_frames=error_frames,
         undecodable_frames=undecodable,
-        duration_s=0.0 if start is None else last - start,
+        duration_s=last - start,
     )
+
+
+# Frames read between two progress reports.
+_PROGRESS_FRAMES = 2000
+
+
+def _frames(path: Path, *, progress: Progress | None) -> Iterator[can.Message]:
+    """The frames of a CAN log one by one; whatever the reader raises is an InputError."""
+
+    def unreadable(error: Exception) -> InputError:
+        return InputError(
+            f"CAN log {path}: python-can cannot read it as a {path.suffix or 'suffix-less'}"
+            f" log ({error})"
+        )
+
+    size = path.stat().st_size
+    readers = logging.getLogger("can")
+    level = readers.level
+    readers.setLevel(logging.CRITICAL)  # python-can's readers log every line they skip
+    try:
+        try:
+            reader = can.LogReader(str(path))
+        except Exception as error:  # a reader of any format may raise anything on garbage
+            raise unreadable(error) from error
+        with reader:
+            frames = iter(reader)
+            count = 0
+            while True:
+                try:
+                    message = next(frames)
+                except StopIteration:
+                    break
+                except Exception as error:
+                    raise unreadable(error) from error
+                yield message
+                count += 1
+                if progress is not None and count % _PROGRESS_FRAMES == 0:
+                    position = _bytes_read(reader)
+                    if position is not None:
+                        progress(min(position, size), size)
+        if progress is not None:
+            progress(size, size)
+    finally:
+        readers.setLevel(level)
+
+
+def _bytes_read(reader: object) -> int | None:
+    """How far a python-can reader has read into its file (its buffered reads run a few
+    kB ahead), or None for a reader that cannot tell."""
+    try:
+        return os.lseek(reader.file.fileno(), 0, os.SEEK_CUR)  # type: ignore[attr-defined]
+    except (AttributeError, OSError, ValueError):
+        return None

@@ -10,27 +10,26 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import Meshcat, MeshcatParams
+from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from systems.hardware import HardwareInterface
 from systems.station import INPUT_PORTS, OUTPUT_PORTS, build_station
+from systems.visualization import localhost_meshcat
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.atomic import atomic_path, write_text_atomic
 from vdscsm_drake.errors import check_in_range
 from vdscsm_drake.params import Params, check_segment_bends
+from vdscsm_drake.progress import Progress
 
 # Simulated time per call of the simulator between progress reports and settling checks [s].
 _CHUNK_S = 0.1
-
-Progress = Callable[[float, float], None]  # (simulated time [s], end time [s])
 
 
 @dataclass(frozen=True)
@@ -206,14 +205,18 @@ class StationSimulation:
         timeout_s: float,
         speed_tolerance_rad_per_s: float = 1e-6,
         motion_tolerance_rad: float = 1e-7,
+        progress: Progress | None = None,
     ) -> bool:
         """Advances until a whole chunk moved no angle by more than ``motion_tolerance_rad``
         and ends with every joint speed below ``speed_tolerance_rad_per_s``, or until
-        ``timeout_s`` has passed; returns whether it settled."""
+        ``timeout_s`` has passed; returns whether it settled. ``progress`` gets the time
+        against the timeout after every chunk."""
         end = self.time_s + timeout_s
         previous = self.snapshot().q_rad
         while self.time_s < end - 1e-12:
             self.simulator.AdvanceTo(min(self.time_s + _CHUNK_S, end))
+            if progress is not None:
+                progress(self.time_s, end)
             now = self.snapshot()
             if (
                 np.abs(now.q_rad - previous).max() < motion_tolerance_rad
@@ -283,7 +286,7 @@ def run_scenario(
     duration = params.simulation.duration_s if duration_s is None else duration_s
     check_in_range("duration_s", duration, low=0.0, unit="s", low_open=True)
     if html_path is not None and meshcat is None:
-        meshcat = Meshcat(MeshcatParams(host="localhost"))
+        meshcat = localhost_meshcat()
     simulation = StationSimulation(params, meshcat=meshcat)
     if realtime:
         simulation.simulator.set_target_realtime_rate(1.0)

@@ -17,12 +17,15 @@ Ports of ``ArmDrawing``: input ``body_poses`` (the plant's body poses, abstract)
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import (
     Box,
     Cylinder,
     Meshcat,
+    MeshcatParams,
     MeshcatVisualizer,
     MeshcatVisualizerParams,
     Rgba,
@@ -43,6 +46,19 @@ _BLOCK_RGBA = Rgba(0.25, 0.25, 0.3, 1.0)
 _BOX_RGBA = Rgba(0.5, 0.5, 0.55, 0.35)
 # Corner block size: radial, tangential, axial [m].
 _BLOCK_SIZE_M = (0.010, 0.014, 0.012)
+
+
+def localhost_meshcat() -> Meshcat:
+    """A Meshcat server on localhost, started without Drake's "Meshcat listening for
+    connections at ..." log line: a run that only records a replay (``--html``) has no URL
+    to show, and ``vdscsm simulate --meshcat`` prints its own."""
+    drake = logging.getLogger("drake")  # pydrake forwards its C++ log to this logger
+    level = drake.level
+    drake.setLevel(logging.WARNING)
+    try:
+        return Meshcat(MeshcatParams(host="localhost"))
+    finally:
+        drake.setLevel(level)
 
 
 def add_visualization(

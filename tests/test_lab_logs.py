@@ -88,7 +88,7 @@ def test_a_bad_log_folder_fails_before_any_driver_starts(tmp_path) -> None:
         timeout=120,
     )
     assert process.returncode == 2
-    assert process.stderr.count("\n") == 1 and "log folder" in process.stderr
+    assert process.stderr.count("\n") == 1 and f"--log: {blocker / 'x'}" in process.stderr
     assert "not properly shut down" not in process.stderr
 
 

@@ -23,7 +23,8 @@ _UMASK = _read_umask()
 def atomic_path(path: Path | str) -> Iterator[Path]:
     """Yields a temporary path next to ``path``; on success it replaces ``path`` in one step.
 
-    On an exception the temporary file is removed and ``path`` is left as it was. The file
+    On an exception the temporary file is removed and ``path`` is left as it was; an
+    OSError about the temporary file (a full disk) is raised naming ``path``. The file
     gets the usual permissions (0o666 less the umask), not mkstemp's private 0o600.
 
     A symbolic link is followed: the file it points to is replaced, the link stays. A
@@ -47,6 +48,11 @@ def atomic_path(path: Path | str) -> Iterator[Path]:
         yield Path(temporary)
         os.chmod(temporary, 0o666 & ~_UMASK)
         os.replace(temporary, target)
+    except OSError as error:
+        Path(temporary).unlink(missing_ok=True)
+        if error.filename is not None and str(error.filename) == temporary:
+            raise type(error)(error.errno, error.strerror, str(given)) from error
+        raise
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise

@@ -35,6 +35,7 @@ from vdscsm_drake.cables import unstretched_lengths_from_payout_m
 from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.ik import whitney_ik
 from vdscsm_drake.kinematics import forward_kinematics, geometric_jacobian
+from vdscsm_drake.progress import Progress
 from vdscsm_drake.statics import (
     Loads,
     forward_statics,
@@ -75,10 +76,12 @@ def statics_ik(
     tension_max_N: float | None = None,
     restarts: int = 3,
     seed: int = 0,
+    progress: Progress | None = None,
 ) -> StaticsIkResult:
     """The least-tension pose that puts the end at ``p_AE_target_m`` (3,) [m] and holds
     it under ``loads`` with tensions in [tension_min_N, tension_max_N] [N], trying
-    ``restarts`` seeded random starts after Whitney's if that one fails."""
+    ``restarts`` seeded random starts after Whitney's if that one fails; ``progress``
+    gets the starts tried out of 1 + ``restarts``."""
     target = np.asarray(p_AE_target_m, dtype=float)
     if target.shape != (3,):
         raise InputError(f"p_AE_target_m has shape {target.shape}: expected (3,)")
@@ -155,6 +158,8 @@ def statics_ik(
         score = checks[0] * M_TO_MM + checks[1]
         if best is None or checks[4] or score < best[0]:
             best = (score, result, q_sol, T_sol, checks)
+        if progress is not None:
+            progress(attempt + 1, 1 + restarts)
         if checks[4]:
             break
     _, result, q_sol, T_sol, checks = best

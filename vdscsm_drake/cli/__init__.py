@@ -4,7 +4,9 @@ Inputs and text output are in mm and deg (labelled); --json prints SI values und
 that carry their unit (radius_m, q_rad). Bad input prints one line and exits 2; an IK
 target that is not reached, or cable lengths that no pose produces, exit 1. Ctrl-C,
 SIGTERM, SIGHUP and SIGQUIT end any command with one line and 128 + the signal number
-(130 for Ctrl-C), after its ``finally`` blocks (a lab run's stop of the drivers) ran.
+(130 for Ctrl-C), after its ``finally`` blocks (a lab run's stop of the drivers) ran. A
+reader that closes the output early (``vdscsm params --json | head -1``) ends it quietly
+with 141, the status of a command that SIGPIPE ends.
 """
 
 # The application layer: the only part of ``vdscsm_drake`` that imports ``systems`` and
@@ -12,6 +14,8 @@ SIGTERM, SIGHUP and SIGQUIT end any command with one line and 128 + the signal n
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
 from collections.abc import Sequence
 
@@ -33,12 +37,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     args_list = join_negative_lists(list(sys.argv[1:] if argv is None else argv))
     try:
         with handled_signals():
-            args = build_parser().parse_args(args_list)
-            params = load_params(
-                scenario_file=args.scenario,
-                assignments=args.set,
-            )
-            return args.run(args, params)
+            try:
+                args = build_parser().parse_args(args_list)
+                params = load_params(
+                    scenario_file=args.scenario,
+                    assignments=args.set,
+                )
+                return args.run(args, params)
+            finally:
+                sys.stdout.flush()  # a reader that went away shows here, not at exit
+    except BrokenPipeError:
+        # Python ignores SIGPIPE, so a closed pipe is this error. End as a command that
+        # SIGPIPE kills (128 + 13, what `set -o pipefail` shows), without a message: the
+        # reader asked for no more. Standard output goes to /dev/null so that Python's
+        # own flush at exit does not fail again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
     except InputError as error:
         print(f"vdscsm: error: {error}", file=sys.stderr)
         return 2

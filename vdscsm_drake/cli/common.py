@@ -5,8 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import re
+import sys
+import tempfile
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from types import TracebackType
+from typing import Any
 
 import numpy as np
 
@@ -20,10 +26,119 @@ _NUMBER_LIST = re.compile(rf"^-{_NUMBER}(?:,-?{_NUMBER})*$", re.IGNORECASE)
 
 
 class Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose usage errors become one-line InputErrors (exit 2)."""
+    """An ArgumentParser whose usage errors become one-line InputErrors (exit 2).
+
+    ``add_arguments_later`` defers adding options until this parser parses, i.e. until its
+    command is the one given: a command whose options need a heavy import (a default that
+    lives in ``analysis``, the list of studies) then costs ``vdscsm --help`` and every
+    other command nothing.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._later: list[Callable[[argparse.ArgumentParser], None]] = []
+
+    def add_arguments_later(self, add: Callable[[argparse.ArgumentParser], None]) -> None:
+        """Calls ``add(self)`` just before this parser first parses."""
+        self._later.append(add)
+
+    def parse_known_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        while self._later:
+            self._later.pop(0)(self)
+        return super().parse_known_args(args, namespace)
 
     def error(self, message: str) -> None:  # type: ignore[override]
         raise InputError(f"{message} (see {self.prog} --help)")
+
+
+def output_file(text: str) -> Path:
+    """The argparse type of an option that names a file to write (--csv, --html).
+
+    Checked when the command line is read, before any work: the path is not a folder, and
+    the folder it goes in exists, or can be created, and can be written. A device or FIFO
+    (``/dev/null``) is accepted: it is written in place.
+    """
+    path = Path(text)
+    target = Path(os.path.realpath(path))
+    if target.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: is a folder; give the name of a file")
+    if target.exists() and not target.is_file():
+        return path
+    _check_writable_folder(text, target.parent)
+    return path
+
+
+def output_folder(text: str) -> Path:
+    """The argparse type of an option that names a folder to write into (--out, --log):
+    checked like ``output_file``, the folder created later if missing."""
+    path = Path(text)
+    target = Path(os.path.realpath(path))
+    if target.exists() and not target.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: is a file; give a folder (made if missing)")
+    _check_writable_folder(text, target)
+    return path
+
+
+def _check_writable_folder(text: str, folder: Path) -> None:
+    """Raises ArgumentTypeError naming ``text`` (the path as typed) unless files can be
+    created in ``folder``, or in the nearest folder above it that exists."""
+    existing = folder
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: {existing} is not a folder")
+    try:  # an unnamed file (O_TMPFILE) where the kernel allows it: nothing to clean up
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as error:
+        raise argparse.ArgumentTypeError(
+            f"{text}: cannot write in {existing} ({error.strerror or error})"
+        ) from None
+
+
+class ProgressLine:
+    """The CLI's progress report on standard error, for any ``Progress`` callback
+    (``progress(done, total)``): on a terminal one line redrawn in place, elsewhere (a
+    log, a pipe) a line at every tenth of the way and one at the end.
+
+    Use it as a context manager, so that a line left unfinished (the work stopped early,
+    Ctrl-C) is ended before anything else is printed.
+    """
+
+    def __init__(self, label: str, *, unit: str = "", decimals: int = 0) -> None:
+        self._label, self._unit, self._decimals = label, f" {unit}" if unit else "", decimals
+        self._tenths = 0  # tenths of the way already reported (not on a terminal)
+        self._open = False  # a terminal line is drawn and not yet ended
+
+    def __call__(self, done: float, total: float) -> None:
+        fraction = done / total if total > 0 else 1.0
+        finished = fraction >= 1.0 - 1e-9
+        d = self._decimals
+        text = (
+            f"{self._label}: {done:{4 + d}.{d}f} / {total:.{d}f}{self._unit}"
+            f" ({100 * fraction:3.0f} %)"
+        )
+        if sys.stderr.isatty():
+            print(f"\r{text}", end="\n" if finished else "", file=sys.stderr, flush=True)
+            self._open = not finished
+        elif (tenths := 10 if finished else math.floor(10 * fraction)) > self._tenths:
+            self._tenths = tenths
+            print(text, file=sys.stderr, flush=True)
+
+    def __enter__(self) -> ProgressLine:
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        error: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        if self._open:
+            print(file=sys.stderr, flush=True)
+            self._open = False
 
 
 def common_options() -> argparse.ArgumentParser:

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
-from analysis.demonstrations import DEFAULT_CLEARANCE_M, DEFAULT_FRICTION, PAPER_CUP_RADIUS_M
-from vdscsm_drake.cli.common import emit, floats
+from vdscsm_drake.cli.common import ProgressLine, emit, floats
 from vdscsm_drake.errors import check_in_range
 from vdscsm_drake.params import MAX_END_MASS_KG, Params
 from vdscsm_drake.unit_conversions import A_TO_MA, G_TO_KG, KG_TO_G, M_TO_MM
+
+# The defaults of the options live in analysis.demonstrations, which imports matplotlib and
+# scipy (1.5 s): each command adds its options only when it runs (Parser.add_arguments_later).
 
 
 def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
@@ -17,6 +20,19 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
         parents=[common],
         help="the radius for each ring along a path: the stiffest that passes (Fig. 20)",
     )
+    sub.add_arguments_later(_aperture_options)
+    sub.set_defaults(run=run_apertures)
+
+    sub = commands.add_parser(
+        "grasp", parents=[common], help="radial force and screw effort to hold a cup by widening"
+    )
+    sub.add_arguments_later(_grasp_options)
+    sub.set_defaults(run=run_grasp)
+
+
+def _aperture_options(sub: argparse.ArgumentParser) -> None:
+    from analysis.demonstrations import DEFAULT_CLEARANCE_M
+
     sub.add_argument(
         "--rings-mm", default="70,40", help="ring radii in path order [mm] (default 70,40)"
     )
@@ -26,17 +42,18 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
         default=DEFAULT_CLEARANCE_M * M_TO_MM,
         help="ring radius less arm radius [mm] (default %(default)g)",
     )
-    sub.set_defaults(run=run_apertures)
 
-    sub = commands.add_parser(
-        "grasp", parents=[common], help="radial force and screw effort to hold a cup by widening"
-    )
+
+def _grasp_options(sub: argparse.ArgumentParser) -> None:
+    from analysis.demonstrations import DEFAULT_FRICTION, PAPER_CUP_RADIUS_M
+
     sub.add_argument(
-        "--cup-inner-diameter-mm",
+        "--cup-inner-radius-mm",
         type=float,
         default=PAPER_CUP_RADIUS_M * M_TO_MM,
-        help="the paper's 'inner diameter', read as the corner-block radius it widens to [mm]"
-        " (default %(default)g)",
+        help="the cup's inner radius, the corner-block radius r the distal unit widens to"
+        " [mm] (default %(default)g: the paper's cup, whose 'inner diameter 32 mm' is read"
+        " as a radius, as the paper quotes radii)",
     )
     sub.add_argument("--cup-mass-g", type=float, required=True, help="the cup's mass [g]")
     sub.add_argument(
@@ -45,7 +62,6 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
         default=DEFAULT_FRICTION,
         help="block-on-cup friction coefficient (default %(default)g)",
     )
-    sub.set_defaults(run=run_grasp)
 
 
 def run_apertures(args: argparse.Namespace, params: Params) -> int:
@@ -56,9 +72,13 @@ def run_apertures(args: argparse.Namespace, params: Params) -> int:
     if rings.size > len(RING_X_M):
         check_in_range("--rings-mm (count)", rings.size, high=len(RING_X_M))
     check_in_range("--clearance-mm", args.clearance_mm, low=0.0, unit="mm")
-    plan = plan_apertures(
-        params=params, ring_radii_m=tuple(rings), clearance_m=args.clearance_mm / M_TO_MM
-    )
+    with ProgressLine("planning, path samples") as progress:
+        plan = plan_apertures(
+            params=params,
+            ring_radii_m=tuple(rings),
+            clearance_m=args.clearance_mm / M_TO_MM,
+            progress=progress,
+        )
     data = {
         "clearance_m": args.clearance_mm / M_TO_MM,
         "complete": plan.complete,
@@ -91,16 +111,16 @@ def run_apertures(args: argparse.Namespace, params: Params) -> int:
 
 
 def run_grasp(args: argparse.Namespace, params: Params) -> int:
-    from analysis.demonstrations import grasp_by_expansion
+    from analysis.demonstrations import PAPER_CUP_RADIUS_M, grasp_by_expansion
     from vdscsm_drake.arm import Arm
     from vdscsm_drake.cli.common import radius_m
 
     arm = Arm.from_params(params)
     radius = radius_m(
-        args.cup_inner_diameter_mm,
+        args.cup_inner_radius_mm,
         arm=arm,
         default_m=PAPER_CUP_RADIUS_M,
-        name="--cup-inner-diameter-mm",
+        name="--cup-inner-radius-mm",
     )
     check_in_range(
         "--cup-mass-g", args.cup_mass_g, low=0.0, high=MAX_END_MASS_KG * KG_TO_G, unit="g"
@@ -122,6 +142,14 @@ def run_grasp(args: argparse.Namespace, params: Params) -> int:
         "screw_motor_current_A": grasp.motor_current_A,
         "near_toggle": grasp.near_toggle,
     }
+    limit_A = params.station.drive_current_limit_A
+    if grasp.motor_current_A > limit_A:
+        print(
+            f"vdscsm: warning: the screw motor would need {grasp.motor_current_A * A_TO_MA:.0f}"
+            f" mA, above the drives' current limit of {limit_A * A_TO_MA:.0f} mA"
+            " (station.drive_current_limit_A): its drive cannot hold this cup",
+            file=sys.stderr,
+        )
     emit(
         args,
         data,

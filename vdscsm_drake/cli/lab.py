@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from vdscsm_drake import interrupts
-from vdscsm_drake.cli.common import emit
+from vdscsm_drake.cli.common import ProgressLine, emit, output_file, output_folder
 from vdscsm_drake.errors import HardwareError
 from vdscsm_drake.interrupts import Interrupted
 from vdscsm_drake.params import Params, SimulatedDrivers, lab_steps
@@ -37,7 +37,9 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
         "--arm", action="store_true", help="allow the prototype to move (not needed with --dry-run)"
     )
     sub.add_argument(
-        "--log", type=Path, help="folder for frames.asc, state.csv, station.csv, summary.json"
+        "--log",
+        type=output_folder,
+        help="folder for frames.asc, state.csv, station.csv, summary.json",
     )
     sub.set_defaults(run=run_lab_command)
 
@@ -45,7 +47,7 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
         "replay", parents=[common], help="decode a CAN log into motor positions, currents, faults"
     )
     sub.add_argument("log", type=Path, help="a CAN log (.asc, .blf, ... any python-can reads)")
-    sub.add_argument("--csv", type=Path, help="save every decoded feedback frame here")
+    sub.add_argument("--csv", type=output_file, help="save every decoded feedback frame here")
     sub.set_defaults(run=run_replay)
 
 
@@ -110,7 +112,8 @@ def run_replay(args: argparse.Namespace, params: Params) -> int:
     from systems.lab_logs import replay
     from vdscsm_drake.atomic import write_text_atomic
 
-    result = replay(args.log)
+    with ProgressLine(f"reading {args.log.name}", unit="kB") as line:
+        result = replay(args.log, progress=lambda done, total: line(done / 1e3, total / 1e3))
     if args.csv is not None:
         rows = ["time_s,group,number,current_mA,velocity_rpm,position_qc"] + [
             f"{r.time_s:.6f},{r.address.group},{r.address.number},{r.current_mA},"

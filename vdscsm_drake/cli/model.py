@@ -11,7 +11,7 @@ import numpy as np
 
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import cable_kinematics, joint_angles_from_cable_lengths
-from vdscsm_drake.cli.common import angles_rad, emit, fixed, floats, mm, radius_m
+from vdscsm_drake.cli.common import ProgressLine, angles_rad, emit, fixed, floats, mm, radius_m
 from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.ik import STATUS_BEYOND_REACH, whitney_ik
 from vdscsm_drake.kinematics import forward_kinematics
@@ -74,9 +74,12 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
         "--method",
         choices=("whitney", "drake", "statics"),
         default="whitney",
-        help="whitney: damped eq. (12); drake: InverseKinematics on the plant, from Whitney's"
-        " solution; statics: the least-tension pose held in equilibrium under gravity and"
-        " --load-g (default whitney)",
+        help="whitney: damped eq. (12) from --q0-deg (default: the planar arc towards the"
+        " target), then seeded random starts; drake: InverseKinematics (SNOPT) on the plant,"
+        " from --q0-deg if given, else from the planar arc towards the target and, if SNOPT"
+        " misses from there, from Whitney's solution; statics: the least-tension pose held in"
+        " equilibrium under gravity and --load-g, from Whitney's solution, then seeded random"
+        " starts (default whitney)",
     )
     sub.add_argument(
         "--load-g", type=float, default=0.0, help="with --method statics: mass hung at the end [g]"
@@ -95,7 +98,9 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
     )
     sub.add_argument("--target-mm", required=True, help="end position X,Y,Z in the arm frame [mm]")
     sub.add_argument(
-        "--q0-deg", help="first start, 4m angles [deg] (default: a planar arc towards the target)"
+        "--q0-deg",
+        help="with --method whitney or drake: the first start, 4m angles [deg] (drake then"
+        " tries no other; default: the planar arc towards the target)",
     )
     sub.add_argument(
         "--tolerance-mm",
@@ -335,6 +340,15 @@ def run_ik(args: argparse.Namespace, params: Params) -> int:
                 if "cable_tensions_N" in data
                 else []
             ),
+            *(
+                [
+                    f"eq. (20) stiffness of this pose along {args.stiffest_along}"
+                    f" (normalised): {data['stiffness_N_per_m']:.4g} N/m at r ="
+                    f" {radius * M_TO_MM:.2f} mm"
+                ]
+                if math.isfinite(data.get("stiffness_N_per_m", math.nan))
+                else []
+            ),
         ],
     )
     return 0 if success else 1
@@ -384,7 +398,10 @@ def _statics_ik(
 
     check_in_range("--load-g", args.load_g, low=0.0, unit="g")
     loads = Loads.with_hanging_mass(mass_kg=args.load_g * G_TO_KG)
-    result = statics_ik(arm=arm, p_AE_target_m=target, radius_m=radius, loads=loads)
+    with ProgressLine("statics IK, starts tried") as progress:
+        result = statics_ik(
+            arm=arm, p_AE_target_m=target, radius_m=radius, loads=loads, progress=progress
+        )
     data = {
         "status": _status(result.success, target=target, arm=arm, failed="infeasible"),
         "reason": result.reason,

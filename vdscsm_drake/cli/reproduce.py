@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from vdscsm_drake.cli.common import emit
+from vdscsm_drake.cli.common import emit, output_folder
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.params import Params
 
@@ -17,15 +16,22 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
         help="write CSV + PNG of every reproduced figure and report.md",
     )
     sub.add_argument(
-        "--out", type=Path, default=Path("reproduce"), help="output folder (default: ./reproduce)"
+        "--out",
+        type=output_folder,
+        default="reproduce",
+        help="output folder (default: ./reproduce)",
     )
+    sub.add_arguments_later(_only_option)  # the studies' names: analysis imports all (2 s)
+    sub.set_defaults(run=run)
+
+
+def _only_option(sub: argparse.ArgumentParser) -> None:
     sub.add_argument(
         "--only",
         nargs="+",
         metavar="STUDY",
         help="run only these studies: " + ", ".join(_study_keys()),
     )
-    sub.set_defaults(run=run)
 
 
 def _study_keys() -> list[str]:

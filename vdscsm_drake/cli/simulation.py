@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
-from pathlib import Path
 
 import numpy as np
 
-from vdscsm_drake.cli.common import emit, fixed, radius_m
-from vdscsm_drake.errors import check_in_range
+from vdscsm_drake.cli.common import ProgressLine, emit, fixed, output_file, radius_m
+from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.params import MAX_DURATION_S, MAX_END_MASS_KG, Params
 from vdscsm_drake.unit_conversions import A_TO_MA, G_TO_KG, KG_TO_G, M_TO_MM
 
@@ -28,8 +28,14 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
         action="store_true",
         help="draw it live in Meshcat on localhost at real time (prints the URL)",
     )
-    sub.add_argument("--html", type=Path, help="save a self-contained Meshcat replay here")
-    sub.add_argument("--csv", type=Path, help="save the logged outputs here (SI units)")
+    sub.add_argument(
+        "--keep-open",
+        action="store_true",
+        help="with --meshcat: keep the viewer open after the run until Ctrl-C (without it:"
+        " until Enter when standard input is a terminal, else it closes at once)",
+    )
+    sub.add_argument("--html", type=output_file, help="save a self-contained Meshcat replay here")
+    sub.add_argument("--csv", type=output_file, help="save the logged outputs here (SI units)")
     sub.set_defaults(run=run_simulate)
 
     sub = commands.add_parser(
@@ -42,35 +48,28 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
     sub.set_defaults(run=run_loadtest)
 
 
-def _progress(time_s: float, end_s: float) -> None:
-    """One line on standard error, redrawn in place on a terminal."""
-    text = f"simulating: {time_s:6.2f} / {end_s:.2f} s ({100 * time_s / end_s:3.0f} %)"
-    if sys.stderr.isatty():
-        print(f"\r{text}", end="\n" if time_s >= end_s - 1e-9 else "", file=sys.stderr, flush=True)
-    elif round(10 * time_s / end_s) != round(10 * (time_s - 0.1) / end_s) or time_s >= end_s - 1e-9:
-        print(text, file=sys.stderr, flush=True)
-
-
 def run_simulate(args: argparse.Namespace, params: Params) -> int:
-    from pydrake.geometry import Meshcat, MeshcatParams
-
     from systems.simulation import run_scenario
+    from systems.visualization import localhost_meshcat
 
     if args.duration is not None:
         check_in_range(
             "--duration", args.duration, low=0.0, high=MAX_DURATION_S, unit="s", low_open=True
         )
-    meshcat = Meshcat(MeshcatParams(host="localhost")) if args.meshcat else None
+    if args.keep_open and not args.meshcat:
+        raise InputError("--keep-open needs --meshcat (it keeps the live viewer open)")
+    meshcat = localhost_meshcat() if args.meshcat else None
     if meshcat is not None:
         print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr, flush=True)
-    run = run_scenario(
-        params,
-        duration_s=args.duration,
-        meshcat=meshcat,
-        html_path=args.html,
-        realtime=args.meshcat,
-        progress=_progress,
-    )
+    with ProgressLine("simulating", unit="s", decimals=2) as progress:
+        run = run_scenario(
+            params,
+            duration_s=args.duration,
+            meshcat=meshcat,
+            html_path=args.html,
+            realtime=args.meshcat,
+            progress=progress,
+        )
     if args.csv is not None:
         run.log.write_csv(args.csv)
     final = run.final
@@ -98,6 +97,15 @@ def run_simulate(args: argparse.Namespace, params: Params) -> int:
     ]
     lines += [f"wrote {path}" for path in (args.html, args.csv) if path is not None]
     emit(args, data, lines)
+    if args.keep_open:
+        sys.stdout.flush()
+        print(
+            f"Meshcat stays open at {meshcat.web_url()}; press Ctrl-C to quit",
+            file=sys.stderr,
+            flush=True,
+        )
+        while True:  # Ctrl-C (or SIGTERM, ...) ends it with 130 (143, ...), as any command
+            signal.pause()
     if meshcat is not None and sys.stdin.isatty():
         input("The replay is in Meshcat; press Enter to quit. ")
     return 0
@@ -110,7 +118,10 @@ def run_loadtest(args: argparse.Namespace, params: Params) -> int:
     arm = Arm.from_params(params)
     radius = radius_m(args.radius_mm, arm=arm, default_m=params.unit.radius_m)
     check_in_range("--mass-g", args.mass_g, low=0.0, high=MAX_END_MASS_KG * KG_TO_G, unit="g")
-    case = run_load_case(params=params, radius_m=radius, mass_kg=args.mass_g * G_TO_KG)
+    with ProgressLine("settling (simulated time, at most)", unit="s", decimals=1) as progress:
+        case = run_load_case(
+            params=params, radius_m=radius, mass_kg=args.mass_g * G_TO_KG, progress=progress
+        )
     state = case.state
     data = {
         "radius_m": radius,

@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 import math
 import sys
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,55 +23,70 @@ from vdscsm_drake.params import (
     Params,
     validate_params,
 )
-from vdscsm_drake.statics import (
-    STANDARD_GRAVITY_M_PER_S2,
-    Loads,
-    angle_name,
-    cable_name,
-    forward_statics,
-    holding_tensions,
-)
-from vdscsm_drake.stiffness import planar_bend, stiffness_report
 from vdscsm_drake.unit_conversions import G_TO_KG, KG_TO_G, M_TO_MM
+
+if TYPE_CHECKING:
+    from vdscsm_drake.statics import Loads
+
+# The statics and stiffness models import scipy (0.5 s): each command imports them when it
+# runs, and adds its options then (Parser.add_arguments_later), since one of their help
+# texts quotes standard gravity from vdscsm_drake.statics.
+
+# The components of an end motion (twist), in the order of K_r's rows and columns.
+_TWIST_NAMES = ("w_x", "w_y", "w_z", "v_x", "v_y", "v_z")
 
 
 def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
-    loads = argparse.ArgumentParser(add_help=False)
-    loads.add_argument(
+    sub = commands.add_parser(
+        "stiffness",
+        parents=[common],
+        help="end stiffness along X, Y, Z by eq. (20) and eq. (19) at a planar bend",
+    )
+    sub.add_arguments_later(_stiffness_options)
+    sub.set_defaults(run=run_stiffness)
+
+    sub = commands.add_parser(
+        "statics",
+        parents=[common],
+        help="forward statics from spool pay-outs, or the tensions that hold a pose",
+    )
+    sub.add_arguments_later(_statics_options)
+    sub.set_defaults(run=run_statics)
+
+
+def _load_options(sub: argparse.ArgumentParser) -> None:
+    from vdscsm_drake.statics import STANDARD_GRAVITY_M_PER_S2
+
+    sub.add_argument(
         "--load-g", type=float, default=0.0, help="mass hung at the end [g] (default 0)"
     )
-    loads.add_argument("--force-N", help="extra end force X,Y,Z in the arm frame [N]")
-    loads.add_argument("--torque-N-m", help="end torque X,Y,Z in the arm frame [N m]")
-    loads.add_argument(
+    sub.add_argument("--force-N", help="extra end force X,Y,Z in the arm frame [N]")
+    sub.add_argument("--torque-N-m", help="end torque X,Y,Z in the arm frame [N m]")
+    sub.add_argument(
         "--gravity-m-per-s2",
         help=f"gravity X,Y,Z in the arm frame [m/s^2] (default: 0,0,-{STANDARD_GRAVITY_M_PER_S2}"
         " for statics; none for stiffness, as in the paper's study)",
     )
-    loads.add_argument(
+    sub.add_argument(
         "--radius-mm", type=float, help="corner-block radius r [mm] (default: unit.radius_m)"
     )
-    loads.add_argument(
+    sub.add_argument(
         "--segments", type=int, help="number of segments m (default: chain.num_segments)"
     )
 
-    sub = commands.add_parser(
-        "stiffness",
-        parents=[common, loads],
-        help="end stiffness along X, Y, Z by eq. (20) and eq. (19) at a planar bend",
-    )
+
+def _stiffness_options(sub: argparse.ArgumentParser) -> None:
+    _load_options(sub)
     sub.add_argument(
         "--theta-deg", type=float, default=0.0, help="every pitch angle [deg] (default 0)"
     )
     sub.add_argument(
         "--full", action="store_true", help="report eq. (19) (with the Hessian terms) as the result"
     )
-    sub.set_defaults(run=run_stiffness)
 
-    sub = commands.add_parser(
-        "statics",
-        parents=[common, loads],
-        help="forward statics from spool pay-outs, or the tensions that hold a pose",
-    )
+
+def _statics_options(sub: argparse.ArgumentParser) -> None:
+    _load_options(sub)
     which = sub.add_mutually_exclusive_group(required=True)
     which.add_argument(
         "--payout-mm",
@@ -84,10 +100,11 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
         action="store_true",
         help="let cables push (rods), to see which would have to",
     )
-    sub.set_defaults(run=run_statics)
 
 
 def _loads(args: argparse.Namespace, *, default_gravity: np.ndarray) -> Loads:
+    from vdscsm_drake.statics import Loads
+
     check_in_range("--load-g", args.load_g, low=0.0, high=MAX_END_MASS_KG * KG_TO_G, unit="g")
     gravity = (
         default_gravity
@@ -140,6 +157,8 @@ def _with_segments(args: argparse.Namespace, params: Params) -> Params:
 
 
 def run_stiffness(args: argparse.Namespace, params: Params) -> int:
+    from vdscsm_drake.stiffness import planar_bend, stiffness_report
+
     params = _with_segments(args, params)
     arm = Arm.from_params(params)
     limit_deg = math.degrees(arm.joint_limit_rad)
@@ -182,6 +201,12 @@ def run_stiffness(args: argparse.Namespace, params: Params) -> int:
         else f"best hold the pose, leaving {report.holding_residual_N_m:.3g} N m unbalanced"
     )
     stability = "" if report.eq19_stable else "; eq. (19) is NOT positive definite: unstable"
+    # K_r is the pseudo-inverse of the compliance: 0 on what the end cannot do at all.
+    fixed_motions = [
+        name
+        for name, row in zip(_TWIST_NAMES, K_r, strict=True)
+        if np.abs(row).max() <= 1e-9 * np.abs(K_r).max()
+    ]
     emit(
         args,
         data,
@@ -195,8 +220,19 @@ def run_stiffness(args: argparse.Namespace, params: Params) -> int:
             f"eq. (19) against eq. (20): the dropped terms change the joint stiffness by up to"
             f" {100 * report.dropped_term_ratio:.1f} % (with the tensions that {held}:"
             f" {fixed(report.cable_tensions_N, 1)} N){stability}",
-            "end stiffness K_r (rows and columns [w; v]: N m/rad, N/rad, N m/m, N/m):",
+            "end stiffness K_r, the end wrench [torque; force] per end motion [rotation w;"
+            " translation v], rows and columns in the order w_x, w_y, w_z, v_x, v_y, v_z"
+            " (blocks: N m/rad, N m/m; N/rad, N/m):",
             *(f"  {fixed(row, 4)}" for row in K_r),
+            *(
+                [
+                    f"the end cannot move in {', '.join(fixed_motions)} at this pose: the model"
+                    " has no compliance there (rigid), and K_r, the pseudo-inverse of the"
+                    " compliance, is 0 in those rows and columns (left out, not zero stiffness)"
+                ]
+                if fixed_motions
+                else []
+            ),
         ],
     )
     return 0
@@ -204,11 +240,19 @@ def run_stiffness(args: argparse.Namespace, params: Params) -> int:
 
 def _stiffness_text(value: float) -> str:
     if np.isinf(value):
-        return "rigid (no compliance)"
+        return "rigid (the end cannot move along it at this pose)"
     return f"{value:.4g} N/m" if value > 0 else f"unstable ({value:.4g} N/m)"
 
 
 def run_statics(args: argparse.Namespace, params: Params) -> int:
+    from vdscsm_drake.statics import (
+        Loads,
+        angle_name,
+        cable_name,
+        forward_statics,
+        holding_tensions,
+    )
+
     arm = Arm.from_params(_with_segments(args, params))
     radius = radius_m(args.radius_mm, arm=arm, default_m=params.unit.radius_m)
     loads = _loads(args, default_gravity=Loads().gravity_m_per_s2)
@@ -288,7 +332,11 @@ def run_statics(args: argparse.Namespace, params: Params) -> int:
             f" residual {data['residual_N_m']:.2e} N m",
             f"q = {fixed(np.degrees(eq.q_rad[0]), 3)} deg",
             f"cable tensions {fixed(eq.cable_tensions_N[0], 2)} N"
-            + (f", slack: {np.flatnonzero(eq.slack[0]).tolist()}" if eq.slack[0].any() else ""),
+            + (
+                ", slack: " + ", ".join(cable_name(i) for i in np.flatnonzero(eq.slack[0]))
+                if eq.slack[0].any()
+                else ""
+            ),
             f"end position {mm(eq.p_AE_m[0])} mm",
             *notes,
         ],
