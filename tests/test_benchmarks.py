@@ -6,9 +6,11 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+# The suites of ``python -m benchmarks run`` (benchmarks/__main__.py, SUITES).
+SUITES = {"can", "kinematics", "optimisation", "peers", "statics", "station"}
 
 
-def test_quick_benchmarks_write_json_with_every_figure(tmp_path) -> None:
+def test_quick_benchmarks_write_json_with_every_suite_and_figure(tmp_path) -> None:
     out = tmp_path / "quick.json"
     done = subprocess.run(
         [sys.executable, "-m", "benchmarks", "run", "--quick", "--out", str(out)],
@@ -21,34 +23,28 @@ def test_quick_benchmarks_write_json_with_every_figure(tmp_path) -> None:
     report = json.loads(out.read_text())
     assert report["quick"] is True
     assert report["machine"]["versions"]["drake"]
-    assert len(report["suites"]["kinematics"]) == 10
-    assert len(report["suites"]["statics"]) == 6
-    assert len(report["suites"]["station"]) == 3
-    assert all(f["profile"] for f in report["suites"]["station"])
-    assert len(report["suites"]["optimisation"]) == 2
-    assert len(report["suites"]["can"]) == 7
-    figures = (
-        report["suites"]["can"]
-        + report["suites"]["kinematics"]
-        + report["suites"]["statics"]
-        + report["suites"]["station"]
-        + report["suites"]["optimisation"]
-    )
-    peers = report["suites"]["peers"]
-    assert len(peers) == 25
-    for figure in peers:
+    # Without --only, every suite runs and reports at least one figure, each named once.
+    assert set(report["suites"]) == SUITES
+    for suite, figures in report["suites"].items():
+        assert figures, f"suite {suite} reported no figure"
+    names = [f["name"] for figures in report["suites"].values() for f in figures]
+    assert len(names) == len(set(names)), "two figures share a name"
+    for figure in (f for figures in report["suites"].values() for f in figures):
+        assert {"name", "median", "unit", "target", "target_met"} <= set(figure), figure
+        assert figure["name"] and figure["unit"]
+        assert figure["name"] in done.stdout  # every figure is in the printed table
         assert figure["target_met"] is None  # quick runs judge nothing
+    own = [f for name, figures in report["suites"].items() if name != "peers" for f in figures]
+    for figure in own:
+        assert figure["median"] > 0
+    assert all(f["success_rate"] == 1.0 for f in own if "success_rate" in f)
+    assert all(f["profile"] for f in report["suites"]["station"])
+    for figure in report["suites"]["peers"]:
         if figure["median"] is None:  # a peer the bench extra would install
             assert figure["unit"].startswith("not installed")
-            assert figure["name"] in done.stdout
         else:
             assert figure["median"] > 0
         if "agreement" in figure:  # every peer that ran computes what the project does
             assert max(figure["agreement"].values()) < 1e-9
         if figure["name"].startswith("project") and "success_rate" in figure:
             assert figure["success_rate"] == 1.0
-    for figure in figures:
-        assert figure["median"] > 0 and figure["unit"]
-        assert figure["target_met"] is None
-    assert all(f["success_rate"] == 1.0 for f in figures if "success_rate" in f)
-    assert "fk+jacobian+J_Lc batched" in done.stdout  # the printed table

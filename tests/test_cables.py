@@ -4,8 +4,9 @@ import itertools
 
 import numpy as np
 import pytest
-from conftest import arm_with_segments, random_angles
 
+from tests.arms import arm_with_segments
+from tests.numerics import central_difference, random_angles
 from vdscsm_drake.cables import (
     cable_kinematics,
     equal_bend_matrix,
@@ -64,22 +65,14 @@ def test_j_lc_and_j_ls_match_finite_differences(rng, segments: int) -> None:
     q = random_angles(arm, rng, 10)
     radius = rng.uniform(arm.unit.radius_min_m, arm.unit.radius_max_m, 10)
     kin = cable_kinematics(q_rad=q, radius_m=radius, arm=arm)
-    step = 1e-6
-    for k in range(arm.num_angles):
-        dq = np.zeros(arm.num_angles)
-        dq[k] = step
-        plus = cable_kinematics(q_rad=q + dq, radius_m=radius, arm=arm)
-        minus = cable_kinematics(q_rad=q - dq, radius_m=radius, arm=arm)
-        np.testing.assert_allclose(
-            kin.J_Lc[:, :, k],
-            (plus.cable_lengths_m - minus.cable_lengths_m) / (2 * step),
-            atol=1e-9,
-        )
-        np.testing.assert_allclose(
-            kin.J_Ls[:, :, k],
-            (plus.spring_lengths_m - minus.spring_lengths_m) / (2 * step),
-            atol=1e-9,
-        )
+
+    def lengths(angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        at = cable_kinematics(q_rad=angles, radius_m=radius, arm=arm)
+        return at.cable_lengths_m, at.spring_lengths_m
+
+    J_Lc, J_Ls = central_difference(lengths, q, step=1e-6)
+    np.testing.assert_allclose(kin.J_Lc, J_Lc, atol=1e-9)
+    np.testing.assert_allclose(kin.J_Ls, J_Ls, atol=1e-9)
 
 
 def test_a_cable_only_feels_the_joints_it_crosses(arm, rng) -> None:

@@ -5,10 +5,13 @@ import math
 import shutil
 import subprocess
 import sys
+import sysconfig
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tests.claims_table import check_claims_table
 from vdscsm_drake.cli import main
 
 
@@ -142,16 +145,31 @@ def test_version_and_scientific_notation(capsys) -> None:
     assert code == 0 and data["cables"]["axial_rigidity_N"] == 30000.0
 
 
-def test_console_script_exits_2_without_a_traceback() -> None:
-    script = shutil.which("vdscsm") or f"{sys.executable} -m vdscsm_drake.cli"
+def _command(how: str) -> list[str]:
+    """The vdscsm command line as a user runs it: the ``vdscsm`` console script, or
+    ``python -m vdscsm_drake``, which needs no script on PATH."""
+    if how == "python -m vdscsm_drake":
+        return [sys.executable, "-m", "vdscsm_drake"]
+    # The script pip installed beside this interpreter: an unactivated virtual
+    # environment's bin is not on PATH, so PATH is only the fallback.
+    beside = Path(sysconfig.get_path("scripts")) / "vdscsm"
+    script = str(beside) if beside.is_file() else shutil.which("vdscsm")
+    if script is None:
+        pytest.skip(f"the vdscsm console script is not installed (not at {beside}, not on PATH)")
+    return [script]
+
+
+@pytest.mark.parametrize("how", ["vdscsm", "python -m vdscsm_drake"])
+def test_the_command_line_exits_2_without_a_traceback(how: str) -> None:
     done = subprocess.run(
-        [*script.split(), "geometry", "--h-mm", "-1"], capture_output=True, text=True
+        [*_command(how), "geometry", "--h-mm", "-1"], capture_output=True, text=True, timeout=60
     )
     assert done.returncode == 2
     assert done.stderr.startswith("vdscsm: error: --h-mm = -1 mm is out of range")
     assert "Traceback" not in done.stderr
 
 
+@pytest.mark.slow  # about 36 s: every figure and the Drake load tests
 def test_reproduce_writes_every_figure_and_the_report(capsys, tmp_path) -> None:
     code, data, err = run(capsys, "reproduce", "--out", str(tmp_path), "--json")
     assert code == 0
@@ -176,6 +194,9 @@ def test_reproduce_writes_every_figure_and_the_report(capsys, tmp_path) -> None:
             assert (tmp_path / figure[key].split("/")[-1]).stat().st_size > 0
     report = (tmp_path / "report.md").read_text()
     assert "fig04b_radius_vs_h_and_l.png" in report and "fig05_unit_stages.csv" in report
+    # The claims table opens the report; every study ran, so every claim has its values.
+    claims = check_claims_table(tmp_path)
+    assert all(c["verdict"] != "not run" and "could not read" not in c["note"] for c in claims)
     assert (tmp_path / "params.yaml").exists()
     assert "[1/" in err  # progress
     assert not list(tmp_path.glob(".*.tmp"))  # no half-written files left behind

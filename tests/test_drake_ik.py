@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
 
-from tests.conftest import random_angles
+from tests.numerics import random_angles
 from vdscsm_drake.drake_ik import drake_ik
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.ik import arc_start_rad, whitney_ik

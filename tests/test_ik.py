@@ -2,8 +2,9 @@
 
 import numpy as np
 import pytest
-from conftest import arm_with_segments, random_angles
 
+from tests.arms import arm_with_segments
+from tests.numerics import random_angles
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.ik import STATUS_BEYOND_REACH, STATUS_NOT_CONVERGED, STATUS_SOLVED, whitney_ik
 from vdscsm_drake.kinematics import forward_kinematics

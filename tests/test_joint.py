@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from tests.numerics import central_difference
 from vdscsm_drake.joint import (
     hole_group_angles,
     joint_angles_from_spans,
@@ -83,25 +84,15 @@ def test_every_span_is_d_a_plus_d_b_in_the_straight_pose() -> None:
 def test_j_d_matches_finite_differences(rng, yaw_first: bool) -> None:
     beta = hole_group_angles(0.3)
     step = 1e-6
+    kwargs = dict(
+        hole_angle_rad=beta, hole_radius_m=0.04, d_a_m=D_A, d_b_m=D_B, yaw_first=yaw_first
+    )
     for phi, psi in rng.uniform(-0.5, 0.5, (20, 2)):
-        kwargs = dict(
-            hole_angle_rad=beta, hole_radius_m=0.04, d_a_m=D_A, d_b_m=D_B, yaw_first=yaw_first
-        )
         _, J_d = span_lengths(phi_rad=phi, psi_rad=psi, **kwargs)
-        numeric = np.stack(
-            [
-                (
-                    span_lengths(phi_rad=phi + step, psi_rad=psi, **kwargs)[0]
-                    - span_lengths(phi_rad=phi - step, psi_rad=psi, **kwargs)[0]
-                )
-                / (2 * step),
-                (
-                    span_lengths(phi_rad=phi, psi_rad=psi + step, **kwargs)[0]
-                    - span_lengths(phi_rad=phi, psi_rad=psi - step, **kwargs)[0]
-                )
-                / (2 * step),
-            ],
-            axis=-1,
+        numeric = central_difference(
+            lambda angles: span_lengths(phi_rad=angles[0], psi_rad=angles[1], **kwargs)[0],
+            [phi, psi],
+            step=step,
         )
         assert J_d.shape == (3, 2)
         np.testing.assert_allclose(J_d, numeric, atol=1e-9)

@@ -2,8 +2,9 @@
 
 import numpy as np
 import pytest
-from conftest import arm_with_segments, random_angles
 
+from tests.arms import arm_with_segments
+from tests.numerics import central_difference, random_angles
 from vdscsm_drake.kinematics import (
     R_AH0,
     dh_link_transform,
@@ -85,19 +86,16 @@ def test_geometric_jacobian_matches_finite_differences(rng, segments: int) -> No
     pose = forward_kinematics(q_rad=q, arm=arm)
     J = geometric_jacobian(pose=pose, arm=arm)
     assert J.shape == (10, 6, arm.num_angles)
-    step = 1e-6
-    for k in range(arm.num_angles):
-        dq = np.zeros(arm.num_angles)
-        dq[k] = step
-        plus, minus = (
-            forward_kinematics(q_rad=q + dq, arm=arm),
-            forward_kinematics(q_rad=q - dq, arm=arm),
-        )
-        v = (plus.p_AE - minus.p_AE) / (2 * step)
-        W = (plus.R_AE - minus.R_AE) / (2 * step) @ np.swapaxes(pose.R_AE, 1, 2)  # skew(w)
-        w = np.stack([W[:, 2, 1], W[:, 0, 2], W[:, 1, 0]], axis=1)
-        np.testing.assert_allclose(J[:, 3:, k], v, atol=1e-9)
-        np.testing.assert_allclose(J[:, :3, k], w, atol=1e-9)
+
+    def position_and_rotation(angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        moved = forward_kinematics(q_rad=angles, arm=arm)
+        return moved.p_AE, moved.R_AE
+
+    v, dR = central_difference(position_and_rotation, q, step=1e-6)  # (N, 3, n), (N, 3, 3, n)
+    W = np.moveaxis(dR, -1, 1) @ np.swapaxes(pose.R_AE, 1, 2)[:, None]  # skew(w), (N, n, 3, 3)
+    w = np.stack([W[..., 2, 1], W[..., 0, 2], W[..., 1, 0]], axis=1)  # (N, 3, n)
+    np.testing.assert_allclose(J[:, 3:], v, atol=1e-9)
+    np.testing.assert_allclose(J[:, :3], w, atol=1e-9)
 
 
 def test_batch_equals_one_at_a_time(arm, rng) -> None:

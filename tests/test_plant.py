@@ -7,7 +7,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from systems.station import INPUT_PORTS, OUTPUT_PORTS, build_station
 from systems.visualization import hole_points_W
-from tests.conftest import random_angles
+from tests.numerics import random_angles
 from vdscsm_drake.cables import joint_spans
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.kinematics import forward_kinematics, geometric_jacobian

@@ -119,6 +119,7 @@ def _stopped_every_driver(frames) -> None:
         assert not _moving(after), f"{address}: a motion command after the hold"
 
 
+@pytest.mark.slow  # 7 cases, each starting a lab run in its own process: about 40 s
 @pytest.mark.parametrize(
     ("signals", "code"),
     [

@@ -2,8 +2,9 @@
 
 import numpy as np
 import pytest
-from conftest import arm_with_segments, random_angles
 
+from tests.arms import arm_with_segments
+from tests.numerics import central_difference, random_angles
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import cable_kinematics, joint_spans, tension_hessian
 from vdscsm_drake.kinematics import forward_kinematics, geometric_jacobian
@@ -61,12 +62,7 @@ def test_tension_hessian_matches_finite_differences_of_j_transpose_t(arm, rng) -
             "ns,nsi->ni", springs, kin.J_Ls
         )
 
-    step = 1e-6
-    for k in range(arm.num_angles):
-        dq = np.zeros(arm.num_angles)
-        dq[k] = step
-        numeric = (j_transpose_t(q + dq) - j_transpose_t(q - dq)) / (2 * step)
-        np.testing.assert_allclose(H[:, :, k], numeric, atol=1e-8)
+    np.testing.assert_allclose(H, central_difference(j_transpose_t, q, step=1e-6), atol=1e-8)
 
 
 def test_the_straight_pose_is_infinitely_stiff_along_its_axis(arm) -> None:

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from tests.numerics import central_difference
 from vdscsm_drake.statics import Loads, statics_terms
 from vdscsm_drake.stiffness_design import (
     directional_stiffness_eq20_along,
@@ -96,6 +97,6 @@ def test_reach_and_balance_jacobian_matches_central_differences(arm, rng) -> Non
     _, jacobian = reach_and_balance(
         q_rad=q, cable_tensions_N=T, radius_m=0.045, arm=arm, loads=loads, target_m=TARGET
     )
-    steps = np.diag(np.r_[np.full(arm.num_angles, 1e-6), np.full(arm.num_cables, 1e-4)])
-    numeric = np.stack([(f(x + s) - f(x - s)) / (2 * s.sum()) for s in steps], axis=1)
+    steps = np.r_[np.full(arm.num_angles, 1e-6), np.full(arm.num_cables, 1e-4)]
+    numeric = central_difference(f, x, step=steps)
     np.testing.assert_allclose(jacobian, numeric, rtol=1e-5, atol=1e-6)

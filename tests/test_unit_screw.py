@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from analysis.unit_geometry import unit_stages
+from tests.numerics import central_difference
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.params import Params
 from vdscsm_drake.screw_mechanism import ScrewMechanism
@@ -62,11 +63,12 @@ def test_radius_and_h_round_trip(params: Params) -> None:
 
 def test_dradius_dh_matches_finite_differences() -> None:
     h = np.linspace(0.005, 0.095, 50)
-    step = 1e-7
-    numeric = (
-        radius_from_h(h_m=h + step, rod_length_m=L, disk_radius_m=B)
-        - radius_from_h(h_m=h - step, rod_length_m=L, disk_radius_m=B)
-    ) / (2 * step)
+    numeric = central_difference(
+        lambda x: radius_from_h(h_m=x, rod_length_m=L, disk_radius_m=B),
+        h,
+        step=1e-7,
+        elementwise=True,
+    )
     np.testing.assert_allclose(dradius_dh(h_m=h, rod_length_m=L), numeric, rtol=1e-6)
     assert dradius_dh(h_m=0.0, rod_length_m=L) == 0.0  # the toggle
     assert dradius_dh(h_m=2 * L - 1e-9, rod_length_m=L) < -100  # the closed unit
@@ -105,7 +107,7 @@ def test_radius_rate_is_the_derivative_of_r_along_the_rod_angle(params: Params) 
     def radius(a: float) -> float:
         return float(screw.unit.radius_m(h_m=screw.h_m(rod_angle_rad=a)))
 
-    numeric = (radius(angle + speed * dt) - radius(angle - speed * dt)) / (2 * dt)
+    numeric = central_difference(lambda t: radius(angle + speed * t), 0.0, step=dt)  # dr/dt
     analytic = screw.radius_rate_m_per_s(
         h_m=screw.h_m(rod_angle_rad=angle), rod_speed_rad_per_s=speed
     )
@@ -117,21 +119,21 @@ def test_screw_statics_follow_virtual_work(params: Params) -> None:
     screw = ScrewMechanism.from_params(params)
     torque, h = 0.01, 0.05
     statics = screw.statics(motor_torque_N_m=torque, h_m=h)
-    # Energy: the motor's work through the gearhead, shared by the 4 units, over a small
-    # rod turn equals the axial force times the disk travel (screw efficiency included).
+    # Energy: the motor's work through the gearhead, shared by the 4 units, per radian of
+    # rod turn equals the axial force times the disk travel per radian (screw efficiency
+    # included). A forward turn closes the disks: h falls.
     motor = params.screw.motor
-    angle = screw.rod_angle_rad(h_m=h)
-    turn = 1e-3  # rad of rod angle
-    travel = screw.h_m(rod_angle_rad=angle - turn) - screw.h_m(rod_angle_rad=angle + turn)
-    work_in = torque * motor.gear_ratio * motor.gearhead_efficiency / 4 * 2 * turn
-    assert statics.axial_force_N * travel == pytest.approx(
-        params.screw.efficiency * work_in, rel=1e-9
+    dh_dangle = central_difference(
+        lambda angle: screw.h_m(rod_angle_rad=angle), screw.rod_angle_rad(h_m=h), step=1e-3
+    )
+    work_in_per_rad = torque * motor.gear_ratio * motor.gearhead_efficiency / 4
+    assert statics.axial_force_N * -dh_dangle == pytest.approx(
+        params.screw.efficiency * work_in_per_rad, rel=1e-9
     )
     # Virtual work between the axial and the radial force over a small change of h.
-    dh = 1e-7
-    dr = screw.unit.radius_m(h_m=h - dh) - screw.unit.radius_m(h_m=h + dh)
-    assert statics.radial_force_per_unit_N * dr == pytest.approx(
-        statics.axial_force_N * 2 * dh, rel=1e-6
+    dr_dh = central_difference(lambda x: screw.unit.radius_m(h_m=x), h, step=1e-7)
+    assert statics.radial_force_per_unit_N * -dr_dh == pytest.approx(
+        statics.axial_force_N, rel=1e-6
     )
     assert statics.radial_force_per_block_N == pytest.approx(statics.radial_force_per_unit_N / 3)
     assert not statics.near_toggle
