@@ -79,10 +79,7 @@ def test_statics_names_the_slack_cables(capsys) -> None:
     assert code == 0
     (line,) = [line for line in out.splitlines() if "slack:" in line]
     assert "slack: [" not in line
-    assert line.endswith(
-        "slack: cable (segment 1, hole 1), cable (segment 1, hole 2),"
-        " cable (segment 1, hole 3), cable (segment 2, hole 2)"
-    )
+    assert line.endswith("slack: cable 1.1, cable 1.2, cable 1.3, cable 2.2")
 
 
 # 3. The grasp option takes a radius and says so.

@@ -541,6 +541,6 @@ def angle_name(index: int) -> str:
 
 
 def cable_name(index: int) -> str:
-    """'cable (segment 1, hole 2)' for the cable at ``index``."""
+    """'cable 1.2' (segment 1, hole 2; the README's numbering) for the cable at ``index``."""
     segment, hole = divmod(index, 3)
-    return f"cable (segment {segment + 1}, hole {hole + 1})"
+    return f"cable {segment + 1}.{hole + 1}"
