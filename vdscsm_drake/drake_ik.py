@@ -10,7 +10,7 @@ the cost ||q - q_guess||^2 picks the solution nearest the initial guess: the pla
 towards the target (``ik.arc_start_rad``, Whitney's own first start), and, when SNOPT does
 not reach the target from it, Whitney's solution (``ik.whitney_ik``); either is projected
 onto equal bends when they are asked for. The arc start spares most targets Whitney's own
-solve (the README's performance section has the times); a target that cannot be reached
+solve (docs/performance.md has the times); a target that cannot be reached
 costs both solves.
 
 Every result is checked again with the model, and success is the model's verdict: the
