@@ -170,35 +170,24 @@ def test_the_command_line_exits_2_without_a_traceback(how: str) -> None:
 
 
 @pytest.mark.slow  # about 36 s: every figure and the Drake load tests
-def test_reproduce_writes_every_figure_and_the_report(capsys, tmp_path) -> None:
-    code, data, err = run(capsys, "reproduce", "--out", str(tmp_path), "--json")
+def test_reproduce_writes_the_figures_asked_for_and_the_report(capsys, tmp_path) -> None:
+    """``--only`` a part; the README's full ``vdscsm reproduce`` runs in test_readme.py,
+    which checks every figure and claim there."""
+    code, data, err = run(
+        capsys, "reproduce", "--out", str(tmp_path), "--only", "fig04b", "fig05", "--json"
+    )
     assert code == 0
-    assert {f["key"] for f in data["figures"]} == {
-        "fig04b",
-        "fig05",
-        "decoupling",
-        "fig11",
-        "fig12",
-        "fig13",
-        "fig14",
-        "fig15",
-        "scaling_law",
-        "load_test",
-        "stiffness_measurement",
-        "diameter_change",
-        "apertures",
-        "grasp",
-    }
+    assert [f["key"] for f in data["figures"]] == ["fig04b", "fig05"]
     for figure in data["figures"]:
         for key in ("csv", "png"):
             assert (tmp_path / figure[key].split("/")[-1]).stat().st_size > 0
     report = (tmp_path / "report.md").read_text()
     assert "fig04b_radius_vs_h_and_l.png" in report and "fig05_unit_stages.csv" in report
-    # The claims table opens the report; every study ran, so every claim has its values.
-    claims = check_claims_table(tmp_path)
-    assert all(c["verdict"] != "not run" and "could not read" not in c["note"] for c in claims)
+    # The claims table opens the report; the studies left out are "not run".
+    verdicts = {c["verdict"] for c in check_claims_table(tmp_path)}
+    assert "not run" in verdicts and "reproduced" in verdicts
     assert (tmp_path / "params.yaml").exists()
-    assert "[1/" in err  # progress
+    assert "[1/2]" in err  # progress
     assert not list(tmp_path.glob(".*.tmp"))  # no half-written files left behind
 
 

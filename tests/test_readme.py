@@ -43,6 +43,8 @@ from pathlib import Path
 
 import pytest
 
+from analysis.reproduce import study_keys
+from tests.claims_table import check_claims_table
 from vdscsm_drake.params import load_params
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -178,6 +180,22 @@ def test_bash_block_runs_as_written(block: Block, clone_root: Path) -> None:
             f" {command.expected_code}\n--- stdout\n{done.stdout[-3000:]}\n"
             f"--- stderr\n{done.stderr[-3000:]}"
         )
+        if command.run == "vdscsm reproduce":
+            _check_the_readmes_promise(clone_root / "reproduce")
+
+
+def _check_the_readmes_promise(out: Path) -> None:
+    """What the README says its first command writes: a CSV and a PNG per figure, every
+    study run, and report.md opening with the claims table, each claim with its values."""
+    report = (out / "report.md").read_text(encoding="utf-8")
+    figures = sorted(out.glob("*.png"))
+    assert len(figures) == len(study_keys())
+    for figure in figures:
+        assert figure.stat().st_size > 0 and figure.with_suffix(".csv").stat().st_size > 0
+        assert f"]({figure.name})" in report, f"report.md shows no {figure.name}"
+    claims = check_claims_table(out)
+    assert all(c["verdict"] != "not run" and "could not read" not in c["note"] for c in claims)
+    assert (out / "params.yaml").exists()
 
 
 def test_every_bash_line_is_run_or_listed() -> None:

@@ -172,7 +172,7 @@ def test_tension_bounds_are_respected(arm) -> None:
     )
     assert not held.feasible
     assert held.cable_tensions_N.max() <= cap + 1e-9
-    assert "cable (segment" in held.message
+    assert "cable 1.1" in held.message
 
 
 @pytest.mark.parametrize("radius_m", [0.03, 0.04, 0.05])
