@@ -119,7 +119,9 @@ def test_nothing_moves_until_armed(rig) -> None:
         interface.close()
 
 
-def test_a_late_control_cycle_is_a_fault(rig) -> None:
+def test_a_late_control_cycle_is_a_fault_and_the_log_says_so(rig, caplog) -> None:
+    """Faults and state changes go through Python's logging."""
+    caplog.set_level(logging.INFO, logger="systems.hardware")
     interface = rig.interface()
     try:
         interface.enable_motion()
@@ -132,22 +134,6 @@ def test_a_late_control_cycle_is_a_fault(rig) -> None:
         )
         assert "ran 600.0 ms late" in interface.fault.reason
         assert not interface.motion_enabled
-    finally:
-        interface.close()
-
-
-def test_state_changes_and_faults_go_through_logging(rig, caplog) -> None:
-    caplog.set_level(logging.INFO, logger="systems.hardware")
-    interface = rig.interface()
-    try:
-        interface.enable_motion()
-        interface.cycle(
-            time_s=0.0,
-            payout_targets_m=interface.initial_payouts_m,
-            screw_motor_speed_rad_per_s=0.0,
-            period_s=0.01,
-            lateness_s=0.6,
-        )
     finally:
         interface.close()
     said = [(r.levelname, r.getMessage()) for r in caplog.records if r.name == "systems.hardware"]
