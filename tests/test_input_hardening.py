@@ -30,6 +30,7 @@ FUZZ = settings(
         ("chain: {num_segments: " + "9" * 5000 + "}", "an integer of 5000 digits"),
         ("chain: {num_segments: 0x" + "f" * 4000 + "}", "an integer of 4002 digits"),
         ("unit: {mass_kg: 1" + "0" * 400 + ".0}", "unit.mass_kg = inf kg is out of range"),
+        ("station: {plant_time_step_s: 5e-324}", "is not a whole multiple"),  # found by the fuzz
         ("unit: !ChainParams {}", "a tag only chooses the class of a field that takes several"),
         ("hardware: {bus: !ChainParams {}}", "expected one of !CanDriver, !SimulatedDrivers"),
     ],
@@ -102,6 +103,7 @@ def _fields(schema: type, prefix: str = "") -> list[str]:
     for field in dataclasses.fields(schema):
         value = field.default_factory() if callable(field.default_factory) else field.default
         if dataclasses.is_dataclass(value):
+            names.append(f"{prefix}{field.name}")  # a scalar or a list for a class too
             names += _fields(type(value), f"{prefix}{field.name}.")
         else:
             names.append(f"{prefix}{field.name}")

@@ -107,6 +107,21 @@ def test_any_number_of_segments_from_one_to_six(segments: int) -> None:
         ("unit: [1", "not valid YAML: line 1, column 9"),
         ("unit: {radius_m: 0.04, radius_m: 0.05}", "line 1: the key 'radius_m' is given twice"),
         ("chain.num_segments=3", "overrides are YAML mappings"),
+        # Drake's loader would turn these into values (issue 11's review): the kinds are
+        # checked before it.
+        ("hardware: {bus: 3}", "hardware.bus must be a mapping, got 3"),
+        ("hardware: {bus: ~}", "hardware.bus must be a mapping, got nothing"),
+        ("hardware: {bus: {interface: 3}}", "hardware.bus.interface = 3 has the wrong type"),
+        ("chain: {num_segments: '2'}", "chain.num_segments = '2' has the wrong type"),
+        ("chain: {num_segments: 2.0}", "chain.num_segments = 2.0 has the wrong type"),
+        ("unit: {radius_m: '0.05'}", "unit.radius_m = '0.05' has the wrong type"),
+        (
+            "simulation: {segment_targets_rad: '0000'}",
+            "segment_targets_rad = '0000' must be a list",
+        ),
+        ("lab: {steps: {}}", "lab.steps = {} must be a list"),
+        ("lab: {steps: ~}", "lab.steps = nothing must be a list"),
+        ("unit: {radius_m: 0.05, <<: {radius_m: 0.03}}", "merge keys (<<) are not accepted"),
     ],
 )
 def test_bad_values_name_the_field_value_and_range(override: str, expected: str) -> None:
@@ -156,6 +171,34 @@ def test_unknown_keys_name_the_valid_ones_and_the_line(tmp_path) -> None:
         f"{scenario}: line 6: unknown key 'lab.steps[1].mass' (valid keys here: duration_s,"
         " radius_m, segment_targets_rad, payload_kg)"
     )
+
+
+def test_lines_are_those_of_the_keys_in_block_style(tmp_path) -> None:
+    scenario = tmp_path / "arm.yaml"
+    for text, expected in [
+        ("# my arm\nunits:\n  radius_m: 0.05\n", "line 2: unknown key 'units'"),
+        ("hardware:\n  drivers:\n    - {group: 0}\n  bus:\n    bitrate: fast\n", "line 5:"),
+        ("lab:\n  steps:\n    - {duration_s: 1}\n    - duration_s: 1\n      mass: 2\n", "line 5:"),
+    ]:
+        scenario.write_text(text)
+        with pytest.raises(InputError, match=expected):
+            load_params(scenario_file=scenario)
+
+
+def test_an_empty_layer_changes_nothing(tmp_path) -> None:
+    scenario = tmp_path / "empty.yaml"
+    scenario.write_text("---\n# nothing yet\n")
+    assert load_params(scenario_file=scenario, overrides=["~", ""]) == Params()
+
+
+def test_an_untagged_mapping_keeps_the_class_a_field_has() -> None:
+    """Setting the channel of the simulated drivers must not turn them into a CAN bus."""
+    params = load_params(
+        overrides=["hardware: {bus: !SimulatedDrivers {reset_time_s: 0.1}}"],
+        assignments=["hardware.bus.channel=vcan0"],
+    )
+    assert type(params.hardware.bus).__name__ == "SimulatedDrivers"
+    assert (params.hardware.bus.channel, params.hardware.bus.reset_time_s) == ("vcan0", 0.1)
 
 
 def test_every_field_declares_its_domain_once() -> None:

@@ -1,16 +1,22 @@
 """Loading parameters in layers: the defaults, a YAML file, YAML overrides, ``KEY=VALUE``.
 
 Drake's ``yaml_load_typed`` reads every layer into ``Params``: it knows the schema, and
-refuses unknown keys, tags that name no class of a field, and values of the wrong type.
-This module adds what it lacks:
+refuses unknown keys and tags that name no class of a field. This module adds what it
+lacks:
 
-- a strict first read of the text (``_StrictLoader``): a key given twice, anchors and
-  aliases (an alias bomb expands without bound), more than ``MAX_NESTING`` levels, keys that
-  are not plain names and integers of more than ``MAX_INTEGER_DIGITS`` digits are refused
-  with the line they are on;
+- a strict first read of the text (``_StrictLoader``): a key given twice, merge keys,
+  anchors and aliases (an alias bomb expands without bound), more than ``MAX_NESTING``
+  levels, keys that are not plain names and integers of more than ``MAX_INTEGER_DIGITS``
+  digits are refused with the line they are on;
+- the kind of every value (``_checked``): Drake's loader turns the string '0.05' into a
+  number, iterates the string '0000' as a list and calls a field's first class with a
+  scalar (``bus: 3``), so a value must be a plain number for a number field, a list for a
+  list field, a mapping for a class; and a mapping without a tag for a field that takes
+  several classes keeps the class the field has (a layer that sets ``hardware.bus.channel``
+  does not turn the simulated drivers into a CAN bus);
 - when Drake refuses a layer, the key it refused, found by loading smaller and smaller parts
   of that layer with Drake itself (``_refused``), and its message said in the terms of the
-  scenario: the key path, the line, the value and what the field takes.
+  scenario: the key path, the line of the key, the value and what the field takes.
 """
 
 from __future__ import annotations
@@ -59,10 +65,11 @@ def load_params(
     for name, texts in (("overrides", overrides), ("assignments", assignments)):
         if isinstance(texts, str | bytes | dict) or not all(isinstance(t, str) for t in texts):
             raise TypeError(f"{name} must be a sequence of strings")
-    layers: list[tuple[str, yaml.Node | None]] = []
+    # (source, node, whether a line number helps: in a file or a YAML text, not in KEY=VALUE)
+    layers: list[tuple[str, yaml.Node | None, bool]] = []
     if scenario_file is not None:
         path = Path(scenario_file)
-        layers.append((str(path), _compose(_read_scenario(path), source=str(path))))
+        layers.append((str(path), _compose(_read_scenario(path), source=str(path)), True))
     for text in overrides:
         source = f"override {_shown(text)}"
         _check_size(text, source=source)
@@ -71,20 +78,20 @@ def load_params(
             raise InputError(
                 f"{source}: overrides are YAML mappings; for KEY=VALUE use assignments"
             )
-        layers.append((source, node))
+        layers.append((source, node, True))
     for assignment in assignments:
-        source = f"--set {_shown(assignment)[1:-1]}"
+        source = f"--set {_cut(assignment)}"
         _check_size(assignment, source=source)
-        node = _assignment_node(assignment, source=source)
-        layers.append((source, node))
+        layers.append((source, _assignment_node(assignment, source=source), False))
     params = Params()
-    for source, node in layers:
-        if node is None:
+    for source, node, lines in layers:
+        if node is None or _is_null(node):  # an empty document: nothing to apply
             continue
-        if not isinstance(node, yaml.MappingNode):
-            raise InputError(f"{source}: the top level must be a mapping, got {_value(node)}")
-        # A line number helps in a file or a YAML text, not in one KEY=VALUE.
-        lines = not source.startswith("--set")
+        try:
+            _checked(node, schema=Params, current=params, path="", mark=node.start_mark)
+        except _KindError as error:
+            line = f"line {error.mark.line + 1}: " if lines and error.mark else ""
+            raise InputError(f"{source}: {line}{error}") from None
         params = _load_layer(node, defaults=params, source=source, lines=lines)
     validate_params(params)
     return params
@@ -97,27 +104,94 @@ def dump_params(params: Params) -> str:
     from pydrake.common.yaml import yaml_dump_typed
 
     node = yaml.compose(yaml_dump_typed(params))
-    _tag_unions(node, Params)
+    _checked(node, schema=Params, current=params, path="", mark=None)
     return yaml.serialize(node)
 
 
-def _tag_unions(node: yaml.Node, schema: object) -> None:
-    """Tags every untagged mapping of ``node`` whose field takes several classes with the
-    first of them, the class Drake's dumper leaves untagged."""
-    if isinstance(node, yaml.SequenceNode):
-        (item,) = typing.get_args(schema) or (None,)
-        for value in node.value:
-            _tag_unions(value, item)
-        return
+class _KindError(InputError):
+    """A value of the wrong kind, with the mark of its key."""
+
+    def __init__(self, message: str, mark: yaml.Mark | None) -> None:
+        super().__init__(message)
+        self.mark = mark
+
+
+_INT = "tag:yaml.org,2002:int"
+_FLOAT = "tag:yaml.org,2002:float"
+_STR = "tag:yaml.org,2002:str"
+_BOOL = "tag:yaml.org,2002:bool"
+
+
+def _checked(
+    node: yaml.Node, *, schema: object, current: object, path: str, mark: yaml.Mark | None
+) -> None:
+    """Checks the kind of every value of ``node`` against the field it sets (``schema``,
+    whose value so far is ``current``) and tags each untagged mapping of a field that takes
+    several classes with the class of ``current``. Keys the schema does not know, and tags,
+    are left to Drake's loader; ``mark`` is where the key of ``node`` is."""
+    where = path or "the top level"
     classes = _classes(schema)
-    if not isinstance(node, yaml.MappingNode) or not classes:
-        return
-    if len(classes) > 1 and not node.tag.startswith("!"):
-        node.tag = f"!{classes[0].__name__}"
-    named = [c for c in classes if node.tag == f"!{c.__name__}"] or classes[:1]
-    hints = typing.get_type_hints(named[0])
-    for key, value in node.value:
-        _tag_unions(value, hints.get(key.value))
+    if classes:
+        if not isinstance(node, yaml.MappingNode):
+            raise _KindError(f"{where} must be a mapping, got {_value(node)}", mark)
+        if len(classes) > 1 and not node.tag.startswith("!"):
+            kept = type(current) if type(current) in classes else classes[0]
+            node.tag = f"!{kept.__name__}"
+        named = [c for c in classes if node.tag in (f"!{c.__name__}", "tag:yaml.org,2002:map")]
+        if len(named) != 1:
+            return  # a tag that names no class of the field: Drake says so
+        hints = typing.get_type_hints(named[0])
+        for key, value in node.value:
+            if key.value in hints:
+                _checked(
+                    value,
+                    schema=hints[key.value],
+                    current=getattr(current, key.value, None),
+                    path=f"{path}.{key.value}" if path else key.value,
+                    mark=key.start_mark,
+                )
+    elif typing.get_origin(schema) is list:
+        if not isinstance(node, yaml.SequenceNode):
+            raise _KindError(f"{where} = {_value(node)} must be a list", mark)
+        (item,) = typing.get_args(schema)
+        before = current if isinstance(current, list) else []
+        for index, value in enumerate(node.value):
+            _checked(
+                value,
+                schema=item,
+                current=before[index] if index < len(before) else None,
+                path=f"{path}[{index}]",
+                mark=value.start_mark,
+            )
+    elif not _scalar_fits(node, schema):
+        raise _KindError(
+            f"{where} = {_value(node)} has the wrong type: expected {_type_name(schema)}", mark
+        )
+
+
+def _scalar_fits(node: yaml.Node, schema: object) -> bool:
+    """A plain number for a number field (an integer for an integer field), true or false
+    for a flag, a string for a string field."""
+    if not isinstance(node, yaml.ScalarNode):
+        return False
+    if schema is str:
+        return node.tag == _STR
+    if schema is bool:
+        return node.tag == _BOOL
+    if node.style is not None or node.tag not in (_INT, _FLOAT, _STR):
+        return False  # quoted, or true/false/null
+    if schema is int:
+        return node.tag == _INT
+    # YAML 1.1 reads 3e4 as a string; it is a number.
+    return schema is float and (node.tag != _STR or _is_number(node.value))
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text.replace("_", ""))
+    except ValueError:
+        return False
+    return True
 
 
 def _read_scenario(path: Path) -> str:
@@ -201,6 +275,8 @@ def _check_keys(node: yaml.MappingNode) -> None:
     seen: set[str] = set()
     for key, _ in node.value:
         line = key.start_mark.line + 1
+        if key.tag == "tag:yaml.org,2002:merge":
+            raise InputError(f"line {line}: merge keys (<<) are not accepted")
         if not isinstance(key, yaml.ScalarNode) or key.tag.startswith("!"):
             raise InputError(
                 f"line {line}: a key must be a plain name, not a collection or a tagged value"
@@ -232,7 +308,7 @@ def _load_layer(node: yaml.MappingNode, *, defaults: Params, source: str, lines:
         return yaml_load_typed(schema=Params, data=yaml.serialize(node), defaults=defaults)
     except Exception as error:  # Drake's loader raises many types
         refusal = _refused(node, defaults)
-        mark = refusal.node.start_mark
+        mark = refusal.mark
         line = f"line {mark.line + 1}: " if lines and mark is not None else ""
         raise InputError(f"{source}: {line}{refusal.message(error)}") from None
 
@@ -249,11 +325,12 @@ def _drake_accepts(document: yaml.Node, defaults: Params) -> bool:
 
 @dataclasses.dataclass(frozen=True)
 class _Refusal:
-    """The node Drake refused, its key path, the type its field takes (None: no such
-    field) and the keys of the mapping that holds it."""
+    """The node Drake refused, its key path, where its key is, the type its field takes
+    (None: no such field) and the keys of the mapping that holds it."""
 
     path: str
     node: yaml.Node
+    mark: yaml.Mark | None
     schema: object
     keys: Sequence[str]
 
@@ -284,7 +361,7 @@ def _refused(root: yaml.MappingNode, defaults: Params) -> _Refusal:
     """Where Drake refuses ``root``: from the root down, the first child whose document
     alone (its parents each holding just it) Drake refuses, until a mapping that Drake
     refuses even empty, a value of a field that takes no mapping or list, or a leaf."""
-    path, node, schema, keys = "", root, Params, ()
+    path, node, mark, schema, keys = "", root, root.start_mark, Params, ()
     around = lambda inner: inner  # noqa: E731 (the document around ``node``)
     while True:
         if isinstance(node, yaml.MappingNode) and (classes := _classes(schema)):
@@ -294,24 +371,29 @@ def _refused(root: yaml.MappingNode, defaults: Params) -> _Refusal:
             hints = typing.get_type_hints(named[0])
             for key, value in node.value:
                 inner = _inside(around, node, key)
-                if not _drake_accepts(inner(value), defaults):
+                # A mapping of one key: its document alone is the one Drake refused.
+                if len(node.value) == 1 or not _drake_accepts(inner(value), defaults):
                     path = f"{path}.{key.value}" if path else key.value
-                    node, schema, keys, around = value, hints.get(key.value), list(hints), inner
+                    node, mark, around = value, key.start_mark, inner
+                    schema, keys = hints.get(key.value), list(hints)
                     break
             else:
                 break
         elif isinstance(node, yaml.SequenceNode) and typing.get_origin(schema) is list:
-            (item,) = typing.get_args(schema)
-            for index, value in enumerate(node.value):
-                inner = _inside(around, node, None)
-                if not _drake_accepts(inner(value), defaults):
-                    path, node, schema, around = f"{path}[{index}]", value, item, inner
-                    break
-            else:
+            # The items are independent: halve the list to the first one Drake refuses.
+            items = list(enumerate(node.value))
+            while len(items) > 1:
+                half = items[: len(items) // 2]
+                held = around(_holding(node, [value for _, value in half]))
+                items = half if not _drake_accepts(held, defaults) else items[len(half) :]
+            (index, value), inner = items[0], _inside(around, node, None)
+            if len(node.value) > 1 and _drake_accepts(inner(value), defaults):
                 break
+            (schema,) = typing.get_args(schema)
+            path, node, mark, around = f"{path}[{index}]", value, value.start_mark, inner
         else:
             break
-    return _Refusal(path=path, node=node, schema=schema, keys=keys)
+    return _Refusal(path=path, node=node, mark=mark, schema=schema, keys=keys)
 
 
 def _inside(around, node: yaml.Node, key: yaml.Node | None):  # type: ignore[no-untyped-def]
@@ -333,8 +415,16 @@ def _classes(schema: object) -> list[type]:
     return []
 
 
+def _is_null(node: yaml.Node) -> bool:
+    return isinstance(node, yaml.ScalarNode) and node.tag == "tag:yaml.org,2002:null"
+
+
 def _value(node: yaml.Node) -> str:
     """A node's value as a message shows it."""
+    if _is_null(node):
+        return "nothing"
+    if isinstance(node, yaml.ScalarNode) and node.style is None and _is_number(node.value):
+        return _cut(node.value)  # as written: 1e6, not '1e6'
     try:
         return _shown(yaml.safe_load(yaml.serialize(node)))
     except yaml.YAMLError:
@@ -343,11 +433,17 @@ def _value(node: yaml.Node) -> str:
 
 def _shown(value: object) -> str:
     """A value as a message shows it: its repr, cut to a line."""
-    text = repr(value)
+    return _cut(repr(value))
+
+
+def _cut(text: str) -> str:
+    """``text`` cut to fit in a line of a message."""
     return text if len(text) <= 60 else f"{text[:57]}..."
 
 
 def _type_name(schema: object) -> str:
+    if _classes(schema):
+        return "a mapping"
     if typing.get_origin(schema) is list:
         return f"a list of {_type_name(typing.get_args(schema)[0]).removeprefix('a ')}s"
     names = {float: "a number", int: "an integer", bool: "true or false", str: "a string"}

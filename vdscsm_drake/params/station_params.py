@@ -4,6 +4,7 @@ Note: no ``from __future__ import annotations`` here (Drake's YAML loader reads 
 types).
 """
 
+import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -28,7 +29,7 @@ def _whole_plant_steps(name: str, period_s: object, params: "Params") -> None:
     """The controller and the drives act on plant steps."""
     step_s = params.station.plant_time_step_s
     steps = period_s / step_s  # type: ignore[operator]
-    if abs(steps - round(steps)) > 1e-9 * steps:
+    if not math.isfinite(steps) or abs(steps - round(steps)) > 1e-9 * steps:
         raise InputError(
             f"{name} = {period_s:g} s is not a whole multiple of station.plant_time_step_s ="
             f" {step_s:g} s: the controller and the drives act on plant steps"
