@@ -119,7 +119,7 @@ def _write_sweep(
         for axis, a in enumerate(AXES)
         for eq, values in ((20, sweep.eq20_N_per_m), (19, sweep.eq19_N_per_m))
     }
-    groups = coincident_groups(curves)
+    groups = coincident_groups(curves=curves)
     on_another = {name for group in groups for name in group}
     for index, (name, values) in enumerate(curves.items()):
         axis, eq20 = index // 2, index % 2 == 0
@@ -139,7 +139,7 @@ def _write_sweep(
         stiffness_axes.semilogy(
             x[finite],
             values[finite],
-            color=("tab:red", "tab:green", "tab:blue")[axis],
+            color=AXIS_COLOURS[axis],
             linestyle="-" if eq20 else "--",
             label=f"{AXES[axis].upper()}, " + ("eq. (20)" if eq20 else "eq. (19), no gravity"),
             **marker,
@@ -148,15 +148,7 @@ def _write_sweep(
     stiffness_axes.set_ylabel("end stiffness [N/m]")
     stiffness_axes.grid(True, which="both", alpha=0.3)
     stiffness_axes.legend(fontsize=7)
-    if groups:
-        stiffness_axes.text(
-            0.0,
-            -0.2,
-            coincidence_caption(groups),
-            transform=stiffness_axes.transAxes,
-            va="top",
-            fontsize=7,
-        )
+    caption_coincidences(axes=stiffness_axes, groups=groups)
     figure.suptitle(title, fontsize=10)
     png_path = save_png(figure, out_dir / f"{stem}.png")
     return StudyOutput(key=key, title=title, csv_path=csv_path, png_path=png_path, summary=summary)
@@ -182,7 +174,11 @@ def _draw_pose(axes, *, arm: Arm, theta_rad: float) -> None:
 COINCIDENT_RTOL = 0.01
 
 
-def coincident_groups(curves: dict[str, np.ndarray]) -> list[list[str]]:
+# The colours of the arm frame's X, Y and Z in every figure.
+AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
+
+
+def coincident_groups(*, curves: dict[str, np.ndarray]) -> list[list[str]]:
     """The names of the curves that lie within ``COINCIDENT_RTOL`` of another, grouped
     (in the order given); curves that lie on no other are left out."""
     names = list(curves)
@@ -205,13 +201,14 @@ def coincident_groups(curves: dict[str, np.ndarray]) -> list[list[str]]:
     return groups
 
 
-def coincidence_caption(groups: list[list[str]]) -> str:
-    """One line per group: which curves lie on one another (and carry markers)."""
+def caption_coincidences(*, axes, groups: list[list[str]]) -> None:
+    """Under ``axes``, one line per group of ``coincident_groups``: which curves lie on one
+    another (and carry markers); nothing when no curve does."""
+    if not groups:
+        return
     lines = [" = ".join(group) for group in groups]
-    return (
-        f"Within {COINCIDENT_RTOL:.0%} of each other (open markers show each curve):\n"
-        + "\n".join(lines)
-    )
+    caption = f"Within {COINCIDENT_RTOL:.0%} of each other (open markers show each curve):\n"
+    axes.text(0.0, -0.2, caption + "\n".join(lines), transform=axes.transAxes, va="top", fontsize=7)
 
 
 def _growth_text(sweep: StiffnessSweep) -> str:
@@ -366,7 +363,7 @@ def write_scaling_law(*, params: Params, out_dir: Path) -> StudyOutput:
             for axis in range(3)
             for against, slopes in (("r", law.slope_vs_radius), ("r_c", law.slope_vs_hole_radius))
         }
-        groups = coincident_groups(curves)
+        groups = coincident_groups(curves=curves)
         on_another = {name for group in groups for name in group}
         for index, (name, slopes) in enumerate(curves.items()):
             axis, against_r = index // 2, index % 2 == 0
@@ -376,7 +373,7 @@ def write_scaling_law(*, params: Params, out_dir: Path) -> StudyOutput:
                 np.degrees(law.theta_rad),
                 slopes,
                 "-o" if against_r else ":s",
-                color=("tab:red", "tab:green", "tab:blue")[axis],
+                color=AXIS_COLOURS[axis],
                 label=name,
                 **(hidden if name in on_another else {}),
             )
@@ -385,15 +382,7 @@ def write_scaling_law(*, params: Params, out_dir: Path) -> StudyOutput:
         axes.set_ylabel("log-log slope of stiffness")
         axes.set_title(f"hole inset {law.hole_inset_m * M_TO_MM:.0f} mm", fontsize=9)
         axes.grid(True, alpha=0.3)
-        if groups:
-            axes.text(
-                0.0,
-                -0.2,
-                coincidence_caption(groups),
-                transform=axes.transAxes,
-                va="top",
-                fontsize=7,
-            )
+        caption_coincidences(axes=axes, groups=groups)
     figure.axes[0].legend(fontsize=7)
     figure.suptitle(
         "Scaling law: stiffness ~ r_c^slope (the paper: ratio ~ square of the diameter ratio)",

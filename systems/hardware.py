@@ -244,11 +244,13 @@ class HardwareInterface:
     def enable_motion(self) -> None:
         """Allows motion from the next control cycle on."""
         if self.fault is not None:
-            raise HardwareError(f"cannot arm: a fault is latched ({self.fault.reason})")
+            raise HardwareError(f"cannot enable motion: a fault is latched ({self.fault.reason})")
         if self.home_qc is None:
-            raise HardwareError("cannot arm before connect()")
+            raise HardwareError("cannot enable motion before connect()")
         if self._closed or self._stopped:
-            raise HardwareError("cannot arm: the drivers were stopped; open the hardware again")
+            raise HardwareError(
+                "cannot enable motion: the drivers were stopped; open the hardware again"
+            )
         if self.motion_enabled:
             return
         measured = self.measure()

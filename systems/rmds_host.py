@@ -279,7 +279,7 @@ class RmdsHost:
             self.faults.append(Fault(time_s=now, driver=None, reason="CAN error frame"))
             return
         can_id = message.arbitration_id
-        group, number, code = id_fields(can_id)
+        group, number, code = id_fields(can_id=can_id)
         index = self._index.get((group, number))
         if message.is_extended_id or message.is_remote_frame or index is None:
             broadcast = number == 0 and group in self._groups and not message.is_extended_id

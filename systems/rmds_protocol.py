@@ -90,7 +90,7 @@ def arbitration_id(address: Address, function: Function) -> int:
     return (address.group << 8) | (address.number << 4) | int(function)
 
 
-def id_fields(can_id: int) -> tuple[int, int, int]:
+def id_fields(*, can_id: int) -> tuple[int, int, int]:
     """(group, number, function code) of an 11-bit ID, unchecked (the inverse of
     ``arbitration_id``, for a receiver that sorts every frame before decoding any)."""
     return (can_id >> 8) & 0x7, (can_id >> 4) & 0xF, can_id & 0xF
@@ -100,7 +100,7 @@ def split_id(can_id: int) -> tuple[Address, Function]:
     """(address, function) of an 11-bit ID; FrameError for one RMDS does not use."""
     if not 0 <= can_id <= 0x7FF:
         raise FrameError(f"ID 0x{can_id:X} is not an 11-bit standard ID")
-    group, number, code = id_fields(can_id)
+    group, number, code = id_fields(can_id=can_id)
     try:
         function = Function(code)
     except ValueError:

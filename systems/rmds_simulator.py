@@ -47,6 +47,7 @@ from systems.rmds_protocol import (
     Mode,
     decode,
     encode_fields,
+    id_fields,
 )
 from vdscsm_drake.cable_drive_model import CableDriveModel, quadrature_counts_per_rad
 from vdscsm_drake.errors import InputError
@@ -246,7 +247,7 @@ class SimulatedRmds:
         if message.is_error_frame or message.is_extended_id or message.is_remote_frame:
             return
         can_id = message.arbitration_id
-        group, number = (can_id >> 8) & 0x7, (can_id >> 4) & 0xF
+        group, number, _ = id_fields(can_id=can_id)
         targets = (
             [k for k, d in enumerate(self._drivers) if d.address.group == group]
             if number == 0

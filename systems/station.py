@@ -28,7 +28,7 @@ port                       size   meaning                                     ha
 The estimates come from the encoders and currents (``EncoderEstimates``; the sag of the
 springs under a load is invisible to the encoders). The prototype build
 (``prototype=True``) opens the bus of ``params.hardware.bus`` (or uses the ``interface``
-given), runs the start-up and stays disarmed until
+given), runs the start-up and keeps motion disabled until
 ``station.interface.enable_motion()``. Run it under a Simulator at real-time rate 1, and
 close it (``station.interface.close()``) on every exit path.
 

@@ -165,6 +165,19 @@ def test_a_closed_pipe_ends_quietly_with_141(argv) -> None:
     assert err == ""
 
 
+def test_a_broken_pipe_to_a_child_process_is_an_error_not_quiet(capsys, monkeypatch) -> None:
+    """Only a closed standard output ends quietly; a pipe to a child (the supervisor)
+    that breaks is a failure that is said."""
+    from vdscsm_drake.cli import model
+
+    def broken(args, params):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(model, "run_geometry", broken)
+    code, _, err = run(capsys, "geometry", "--radius-mm", "45")
+    assert code == 1 and err == "vdscsm: error: Broken pipe\n"
+
+
 # 7. grasp warns above the configured drive current limit.
 
 

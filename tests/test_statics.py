@@ -201,9 +201,7 @@ def test_eq19_stiffness_equals_the_response_to_a_perturbed_load(arm, radius_m: f
         loads=Loads(end_force_N=base),
         unstretched_lengths_m=u,
     )
-    compliance = end_compliance(
-        K_theta=terms.stiffness_N_m_per_rad, J_AE=geometric_jacobian(pose=terms.pose, arm=arm)
-    )
+    compliance = end_compliance(K_theta=terms.stiffness_N_m_per_rad, pose=terms.pose, arm=arm)
     model = directional_stiffness_N_per_m(compliance=compliance)[0]
     dF = 1e-3
     for axis in range(3):

@@ -7,7 +7,7 @@ from tests.arms import arm_with_segments
 from tests.numerics import central_difference, random_angles
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import cable_kinematics, joint_spans, tension_hessian
-from vdscsm_drake.kinematics import forward_kinematics, geometric_jacobian
+from vdscsm_drake.kinematics import forward_kinematics
 from vdscsm_drake.params import load_params
 from vdscsm_drake.statics import Loads
 from vdscsm_drake.stiffness import (
@@ -77,10 +77,9 @@ def test_end_stiffness_is_the_inverse_compliance_where_the_end_can_move(arm, rng
     q = random_angles(arm, rng, 3)
     pose = forward_kinematics(q_rad=q, arm=arm)
     C = end_compliance(
-        K_theta=joint_stiffness_eq20(q_rad=q, radius_m=0.04, arm=arm),
-        J_AE=geometric_jacobian(pose=pose, arm=arm),
+        K_theta=joint_stiffness_eq20(q_rad=q, radius_m=0.04, arm=arm), pose=pose, arm=arm
     )
-    K_r = end_stiffness(C)
+    K_r = end_stiffness(compliance=C)
     np.testing.assert_allclose(K_r @ C @ K_r, K_r, rtol=1e-6, atol=1e-6 * np.abs(K_r).max())
     np.testing.assert_allclose(C @ K_r @ C, C, rtol=1e-6, atol=1e-9 * np.abs(C).max())
     # m = 2 has 8 angles for a 6-dof end: a general pose can move in every direction.

@@ -7,7 +7,13 @@ import pytest
 
 from analysis.decoupling import cable_paths, decoupling_cases
 from analysis.spring_energy import spring_generalized_forces
-from analysis.stiffness_studies import scaling_law, stiffness_sweep, study_arm
+from analysis.stiffness_studies import (
+    COINCIDENT_RTOL,
+    coincident_groups,
+    scaling_law,
+    stiffness_sweep,
+    study_arm,
+)
 from vdscsm_drake.cables import cable_kinematics
 from vdscsm_drake.joint import span_lengths
 from vdscsm_drake.kinematics import forward_kinematics, geometric_jacobian
@@ -110,3 +116,12 @@ def test_the_scaling_law_is_in_the_hole_radius(params) -> None:
     np.testing.assert_allclose(inset.slope_vs_hole_radius[0], 2.0, atol=0.01)
     assert np.all(inset.slope_vs_radius[0] > 2.4)
     np.testing.assert_allclose(base.growth[0], (0.060 / 0.0296) ** 2, rtol=1e-3)
+
+
+def test_curves_on_one_another_are_grouped_and_the_others_left_out() -> None:
+    base = np.array([1.0, 10.0, 100.0, np.inf])
+    near = base * (1 + 0.5 * COINCIDENT_RTOL)
+    curves = {"Y": base, "Z": near, "X": base * 3, "Z2": near * (1 + 0.5 * COINCIDENT_RTOL)}
+    # Y ~ Z ~ Z2 by links (Y and Z2 differ by about the tolerance), X on none.
+    assert coincident_groups(curves=curves) == [["Y", "Z", "Z2"]]
+    assert coincident_groups(curves={"a": base, "b": base * (1 + 2 * COINCIDENT_RTOL)}) == []

@@ -65,8 +65,10 @@ def joint_stiffness_eq20(
     return cable_and_spring_stiffness(cables=kin, cable_rate_N_per_m=cable_rate, arm=arm)
 
 
-def end_compliance(*, K_theta: np.ndarray, J_AE: np.ndarray) -> np.ndarray:
-    """C = J_AE K_theta^-1 J_AE^T (N, 6, 6): end twist per end wrench, rows [w; v]."""
+def end_compliance(*, K_theta: np.ndarray, pose: ChainPose, arm: Arm) -> np.ndarray:
+    """C = J_AE K_theta^-1 J_AE^T (N, 6, 6) at ``pose``: end twist per end wrench, rows
+    [w; v], of a joint stiffness K_theta (N, 4m, 4m)."""
+    J_AE = geometric_jacobian(pose=pose, arm=arm)
     return J_AE @ np.linalg.solve(K_theta, np.swapaxes(J_AE, 1, 2))
 
 
@@ -88,7 +90,7 @@ def directional_stiffness_N_per_m(
         return np.where(rigid, np.inf, 1.0 / np.where(rigid, 1.0, along))
 
 
-def end_stiffness(compliance: np.ndarray) -> np.ndarray:
+def end_stiffness(*, compliance: np.ndarray) -> np.ndarray:
     """K_r (N, 6, 6): the pseudo-inverse of C, the stiffness on the directions the end can
     move in (the straight pose cannot move along or twist about its axis)."""
     return np.linalg.pinv(compliance, rcond=1e-10, hermitian=True)
@@ -100,8 +102,7 @@ def end_directional_stiffness_N_per_m(
     """The end's stiffness along each direction (rows of ``directions``) of a joint
     stiffness K_theta (N, 4m, 4m) at ``pose``: C = J K_theta^-1 J^T, then 1 / (d^T C_p d),
     (N, D) [N/m]."""
-    J = geometric_jacobian(pose=pose, arm=arm)
-    compliance = end_compliance(K_theta=K_theta, J_AE=J)
+    compliance = end_compliance(K_theta=K_theta, pose=pose, arm=arm)
     return directional_stiffness_N_per_m(compliance=compliance, directions=directions)
 
 
@@ -179,9 +180,8 @@ def stiffness_report(
     )
     K19 = terms.stiffness_N_m_per_rad
     K20 = joint_stiffness_eq20(q_rad=q, radius_m=radius_m, arm=arm)
-    J = geometric_jacobian(pose=terms.pose, arm=arm)
-    C20 = end_compliance(K_theta=K20, J_AE=J)
-    C19 = end_compliance(K_theta=K19, J_AE=J)
+    C20 = end_compliance(K_theta=K20, pose=terms.pose, arm=arm)
+    C19 = end_compliance(K_theta=K19, pose=terms.pose, arm=arm)
     ratio = np.abs(np.linalg.eigvals(np.linalg.solve(K20[0], K19[0] - K20[0]))).max()
     return StiffnessReport(
         q_rad=q,
@@ -190,8 +190,8 @@ def stiffness_report(
         tensions_hold_pose=bool(held),
         K_theta_eq20=K20[0],
         K_theta_eq19=K19[0],
-        end_stiffness_eq20=end_stiffness(C20)[0],
-        end_stiffness_eq19=end_stiffness(0.5 * (C19 + np.swapaxes(C19, 1, 2)))[0],
+        end_stiffness_eq20=end_stiffness(compliance=C20)[0],
+        end_stiffness_eq19=end_stiffness(compliance=0.5 * (C19 + np.swapaxes(C19, 1, 2)))[0],
         directional_eq20_N_per_m=directional_stiffness_N_per_m(compliance=C20)[0],
         directional_eq19_N_per_m=directional_stiffness_N_per_m(compliance=C19)[0],
         eq19_stable=bool(np.linalg.eigvalsh(0.5 * (K19[0] + K19[0].T))[0] > 0.0),

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import select
 import signal
 import sys
 from collections.abc import Sequence
@@ -46,7 +47,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return args.run(args, params)
             finally:
                 sys.stdout.flush()  # a reader that went away shows here, not at exit
-    except BrokenPipeError:
+    except BrokenPipeError as error:
+        if not _reader_of_stdout_gone():  # another pipe (a child process): a failure
+            print(f"vdscsm: error: {error.strerror or error}", file=sys.stderr)
+            return 1
         # Python ignores SIGPIPE, so a closed pipe is this error. End as a command that
         # SIGPIPE kills (128 + 13, what `set -o pipefail` shows), without a message: the
         # reader asked for no more. Standard output goes to /dev/null so that Python's
@@ -64,6 +68,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         code = interrupt.exit_code if isinstance(interrupt, Interrupted) else 130
         print(f"vdscsm: interrupted ({interrupt or 'SIGINT'})", file=sys.stderr)
         return code
+
+
+def _reader_of_stdout_gone() -> bool:
+    """Standard output is a pipe whose reader has closed it (poll reports an error)."""
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(event & (select.POLLERR | select.POLLHUP) for _, event in poller.poll(0))
+    except (OSError, ValueError):  # no file descriptor (a replaced sys.stdout)
+        return False
 
 
 def build_parser() -> argparse.ArgumentParser:
