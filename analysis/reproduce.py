@@ -69,13 +69,14 @@ def reproduce(
     outputs = []
     for number, study in enumerate(chosen, start=1):
         started = time.perf_counter()
-        print(
-            f"[{number}/{len(chosen)}] {study.__name__.removeprefix('write_')} ...",
-            end=" ",
-            file=progress,
-            flush=True,
-        )
-        output = study(params=params, out_dir=out_dir)
+        try:
+            _write(
+                progress, f"[{number}/{len(chosen)}] {study.__name__.removeprefix('write_')} ... "
+            )
+            output = study(params=params, out_dir=out_dir)
+        except BaseException:
+            _write(progress, "\n")  # end the line: a message may follow (Ctrl-C)
+            raise
         print(
             f"done in {time.perf_counter() - started:.1f} s: {output.png_path.name}",
             file=progress,
@@ -86,6 +87,12 @@ def reproduce(
     write_claims_csv(out_dir / CLAIMS_CSV, claims)
     write_text_atomic(out_dir / "report.md", _report(outputs, claims_markdown(claims)))
     return outputs
+
+
+def _write(stream: TextIO, text: str) -> None:
+    """One write, so that a signal cannot cut ``text`` from its end."""
+    stream.write(text)
+    stream.flush()
 
 
 def _report(outputs: list[StudyOutput], claims_table: str) -> str:

@@ -97,5 +97,5 @@ def test_ctrl_c_in_a_long_command_is_one_line_and_130(argv, started, tmp_path) -
         process.kill()
         process.wait()
     assert code == 130
-    assert rest.rstrip().endswith("vdscsm: interrupted (SIGINT)")
+    assert rest.rstrip().splitlines()[-1] == "vdscsm: interrupted (SIGINT)"  # a line of its own
     assert "Traceback" not in seen + rest

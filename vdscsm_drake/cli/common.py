@@ -120,12 +120,15 @@ class ProgressLine:
             f"{self._label}: {done:{4 + d}.{d}f} / {total:.{d}f}{self._unit}"
             f" ({100 * fraction:3.0f} %)"
         )
+        # One write per line: a signal then cannot fall between a line and its end.
         if sys.stderr.isatty():
-            print(f"\r{text}", end="\n" if finished else "", file=sys.stderr, flush=True)
             self._open = not finished
+            sys.stderr.write(f"\r{text}" + ("" if self._open else "\n"))
+            sys.stderr.flush()
         elif (tenths := 10 if finished else math.floor(10 * fraction)) > self._tenths:
             self._tenths = tenths
-            print(text, file=sys.stderr, flush=True)
+            sys.stderr.write(f"{text}\n")
+            sys.stderr.flush()
 
     def __enter__(self) -> ProgressLine:
         return self
