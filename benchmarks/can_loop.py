@@ -6,7 +6,7 @@ python-can ``virtual`` bus with the simulated drivers (the CAN issue).
   current-velocity-position frames), armed, holding the start-up pose; the simulated
   drivers are stepped between cycles by hand, outside the timing, so only the host's work
   is measured; once without logs and once logging every frame and cycle as a lab run
-  does. Target (with the next figure): p99 under 1 ms;
+  does. Targets: p99 under 0.3 ms without logs (issue 12), under 1 ms with them;
 - sustained loop: the same cycle scheduled every 2 ms (500 Hz, feedback every 2 ms) on the
   wall clock for a few seconds with the simulated drivers in their own thread, as in a dry
   run. A deadline is missed when a cycle starts more than one period late. Target: 500 Hz
@@ -43,6 +43,10 @@ FAST_START = (
     " feedback_period_ms: 2}"
 )
 LOOP_PERIOD_S = 0.002
+# p99 bounds of the host cycle [us]: without logs (issue 12); busy: logging every frame
+# and cycle, or in the sustained loop (the drivers' thread shares the core).
+CYCLE_P99_US = 300.0
+BUSY_CYCLE_P99_US = 1000.0
 
 
 def _connected(params: Params, *, log_dir: Path | None = None) -> HardwareInterface:
@@ -191,28 +195,36 @@ def run(*, quick: bool) -> list[dict]:
         else loop["median"] >= 0.99 * (1 / LOOP_PERIOD_S)
         and loop["missed_deadlines"] == 0
         and not loop["faulted"]
-        and loop_cycle["p99"] < 1000.0
+        and loop_cycle["p99"] < BUSY_CYCLE_P99_US
     )
     # systems.hardware's bounds: timeout + feedback period + control period; one control
     # period after the error frame, which the driver sends within its 1 ms tick.
     bounds_ms = {"feedback stopped": 50.0 + 10.0 + 10.0, "driver error frame": 10.0 + 1.0 + 1.0}
 
-    def cycle_figure(name: str, stats: dict) -> dict:
+    def cycle_figure(name: str, stats: dict, *, bound_us: float) -> dict:
         return figure(
             name,
             "us",
             stats,
-            target="p99 < 1000",
-            met=None if quick else stats["p99"] < 1000.0,
+            target=f"p99 < {bound_us:g}",
+            met=None if quick else stats["p99"] < bound_us,
         )
 
     return [
-        cycle_figure("CAN host time per 7-driver cycle (decode 7, check, encode+send 7)", cycle),
         cycle_figure(
-            "CAN host time per 7-driver cycle, logging frames (ASC) and state (CSV)", logged
+            "CAN host time per 7-driver cycle (decode 7, check, encode+send 7)",
+            cycle,
+            bound_us=CYCLE_P99_US,
         ),
         cycle_figure(
-            "CAN host cycle time in the sustained 500 Hz loop (drivers in a thread)", loop_cycle
+            "CAN host time per 7-driver cycle, logging frames (ASC) and state (CSV)",
+            logged,
+            bound_us=BUSY_CYCLE_P99_US,
+        ),
+        cycle_figure(
+            "CAN host cycle time in the sustained 500 Hz loop (drivers in a thread)",
+            loop_cycle,
+            bound_us=BUSY_CYCLE_P99_US,
         ),
         figure(
             f"CAN sustained loop rate, 7 drivers, missed deadlines {loop['missed_deadlines']}",

@@ -6,7 +6,9 @@
   targets that can be held: end points of stable equilibria of random spool pay-outs in
   [-4, 0] mm (a random reachable point is mostly not holdable: 3m tensions for 4m angles).
 
-Latency per target with the success rate; success is the model's verdict.
+Latency per target with the success rate; success is the model's verdict. ``solvers`` is
+the share of the targets each solver answered (the statics IK: Newton's method, SNOPT as
+the fallback).
 """
 
 from __future__ import annotations
@@ -48,11 +50,12 @@ def run(*, quick: bool) -> list[dict]:
             "statics-constrained IK, 200 g",
             lambda t: statics_ik(arm=arm, p_AE_target_m=t, radius_m=RADIUS_M, loads=LOAD),
             held,
-            50.0,
+            5.0,
         ),
     ):
-        stats, outcomes = _timed(solve, targets)
-        success = float(np.mean(outcomes))
+        stats, answers = _timed(solve, targets)
+        success = float(np.mean([answer.success for answer in answers]))
+        solvers = [answer.solver for answer in answers]
         median_ms = stats["median"] / 1e3
         results.append(
             figure(
@@ -62,17 +65,18 @@ def run(*, quick: bool) -> list[dict]:
                 target=f"median < {target_ms:g} ms, success >= 99 %",
                 met=None if quick else bool(median_ms < target_ms and success >= 0.99),
                 success_rate=success,
+                solvers={name: solvers.count(name) / len(solvers) for name in sorted(set(solvers))},
             )
         )
     return results
 
 
-def _timed(solve, targets: np.ndarray) -> tuple[dict, list[bool]]:
-    """Latency of each target's solve, and whether each succeeded."""
-    outcomes: list[bool] = []
+def _timed(solve, targets: np.ndarray) -> tuple[dict, list]:
+    """Latency of each target's solve, and each answer."""
+    answers: list = []
     remaining = iter(targets)
 
     def call() -> None:
-        outcomes.append(solve(next(remaining)).success)
+        answers.append(solve(next(remaining)))
 
-    return latency_us(call, calls=len(targets), warmup=0), outcomes
+    return latency_us(call, calls=len(targets), warmup=0), answers

@@ -238,8 +238,13 @@ def _kinematics(arm: Arm, arm_plant: ArmPlant, ets, *, quick: bool, judged: bool
     ]
     for name, peer in _peers(arm, arm_plant, ets).items():
         label = f"{name} fk+jacobian per configuration, m={m}"
-        is_target = name == "pinocchio" and m == 2
-        target = "project batched >= 2 x" if is_target else None
+        is_target = name == "pinocchio"
+        batched_at_least = 3.0 if m == 2 else 2.0
+        target = (
+            f"project batched >= {batched_at_least:g} x, one call per configuration >= 0.5 x"
+            if is_target
+            else None
+        )
         if peer is None:
             results.append(_unavailable(label, NOT_INSTALLED, target=target))
             continue
@@ -256,7 +261,9 @@ def _kinematics(arm: Arm, arm_plant: ArmPlant, ets, *, quick: bool, judged: bool
                 "configurations/s",
                 stats,
                 target=target,
-                met=bool(ratio >= 2.0) if is_target and judged else None,
+                met=bool(ratio >= batched_at_least and single["median"] >= 0.5 * stats["median"])
+                if is_target and not quick
+                else None,
                 ratio_batched=ratio,
                 ratio_single=single["median"] / stats["median"],
                 agreement=agree,
@@ -285,7 +292,7 @@ def _ik(arm: Arm, arm_plant: ArmPlant, ets, *, quick: bool, judged: bool) -> lis
         )
     ]
     label = f"robotics-toolbox ik_LM position-only, m={m}, {count} targets"
-    target = "project batched Whitney >= 1 x, 100 % solved" if m == 2 else None
+    target = "project batched Whitney >= 20 x, 100 % solved" if m == 2 else None
     if ets is None:
         results.append(_unavailable(label, NOT_INSTALLED, target=target))
     else:
@@ -298,7 +305,7 @@ def _ik(arm: Arm, arm_plant: ArmPlant, ets, *, quick: bool, judged: bool) -> lis
                 "targets/s",
                 rtb,
                 target=target,
-                met=bool(ratio >= 1.0 and np.all(success)) if judged else None,
+                met=bool(ratio >= 20.0 and np.all(success)) if judged else None,
                 ratio_batched=ratio,
                 success_rate=float(np.mean(rtb_solved)),
             )
@@ -324,10 +331,10 @@ def _ik(arm: Arm, arm_plant: ArmPlant, ets, *, quick: bool, judged: bool) -> lis
                 f"drake plain InverseKinematics from {start_name}, m={m}, {count} targets",
                 "targets/s",
                 _per_target(plain_times),
-                target="project drake_ik median time <= 1.5 x, on the targets both solve"
+                target="project drake_ik median time <= 1.0 x, on the targets both solve"
                 if is_target
                 else None,
-                met=bool(ratio is not None and ratio <= 1.5) if is_target and judged else None,
+                met=bool(ratio is not None and ratio <= 1.0) if is_target and judged else None,
                 ratio_time=ratio,
                 success_rate=float(np.mean(plain_solved)),
                 solved_by_both=int(both.sum()),

@@ -20,7 +20,7 @@ from vdscsm_drake.stiffness import directional_stiffness_eq20
 
 def run(*, quick: bool) -> list[dict]:
     results = []
-    for segments, statics_target_ms in ((2, 2.0), (6, 10.0)):
+    for segments, statics_target_ms in ((2, 0.2), (6, 1.0)):
         arm = Arm.from_params(load_params(overrides=[f"chain: {{num_segments: {segments}}}"]))
         results += _stiffness_figures(arm, quick=quick, target=segments == 2)
         results += _statics_figures(arm, quick=quick, target_ms=statics_target_ms)

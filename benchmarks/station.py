@@ -2,13 +2,13 @@
 
 Each run builds the default station (not timed), hangs ``station.payload_kg`` at the end
 of the straight arm and simulates 2 s while the controller holds it horizontal: the drop,
-the swing and the settling. m = 2 at the default radius has the target (RTF >= 20); the
-same with a 10 ms plant step shows the trade of accuracy for speed; m = 6 is measured at
-the largest radius, where the prototype's springs still hold a six-segment arm
-horizontal (at 40 mm its S-shaped bends fold). Besides the wall-clock RTF, the RTF in the
-process's CPU time is saved: on a shared VM it leaves out the time the machine ran other
-work. One more run under cProfile gives the profile: the functions that take the most
-time, as shares of the run.
+the swing and the settling. m = 2 at the default radius has the target RTF >= 60; the
+same with a 10 ms plant step shows the trade of accuracy for speed; m = 6, target
+RTF >= 30, is measured at the largest radius, where the prototype's springs still hold a
+six-segment arm horizontal (at 40 mm its S-shaped bends fold). Besides the wall-clock
+RTF, the RTF in the process's CPU time is saved: on a shared VM it leaves out the time the
+machine ran other work. One more run under cProfile gives the profile: the functions that
+take the most time, as shares of the run.
 """
 
 from __future__ import annotations
@@ -30,10 +30,11 @@ def run(*, quick: bool) -> list[dict]:
     repeats = 1 if quick else 7
     duration = 0.2 if quick else SIMULATED_S
     results = []
+    # (overrides, the target real-time factor or None)
     cases = (
-        ([], True),
-        (["station: {plant_time_step_s: 0.01}"], False),
-        (["chain: {num_segments: 6}", "unit: {radius_m: 0.06}"], False),
+        ([], 60.0),
+        (["station: {plant_time_step_s: 0.01}"], None),
+        (["chain: {num_segments: 6}", "unit: {radius_m: 0.06}"], 30.0),
     )
     for overrides, target in cases:
         params = load_params(overrides=overrides)
@@ -60,8 +61,10 @@ def run(*, quick: bool) -> list[dict]:
                 name,
                 "x real time",
                 stats,
-                target=">= 20 (m = 2)" if target else None,
-                met=stats["median"] >= 20 if target and not quick else None,
+                target=None
+                if target is None
+                else f">= {target:g} (m = {params.chain.num_segments})",
+                met=None if target is None or quick else stats["median"] >= target,
                 plant_time_step_s=params.station.plant_time_step_s,
                 control_period_s=params.station.control_period_s,
                 cpu_time_real_time_factor_median=float(np.median(cpu_factors)),

@@ -1,90 +1,208 @@
-"""``CableActuation``: elastic, pull-only cables from the spools to their anchors.
+"""``CableActuation``: the cables and the springs on the plant, one compiled call per step.
 
-Each cable's unstretched length u is its straight-pose length plus the spool's pay-out;
-its tension is T = max((E A / u) (L(q, r) - u) + c dL/dt, 0) while taut (L > u) and 0
-when slack (``statics.cable_tensions_N`` plus the damping), with L the model's cable
-length (eq. 3-5 over the joints it crosses) and c the optional cable damping. The
-generalized force on the plant is -J_Lc^T T, evaluated joint by joint in the plant's
-own joint angles q' (``cables.spans_in_joint_frames``), so no permutation is needed.
+Cables: elastic, pull-only, from the spools to their anchors. Each cable's unstretched
+length u is its straight-pose length plus the spool's pay-out; its tension is
+T = max((E A / u) (L(q, r) - u) + c dL/dt, 0) while taut (L > u) and 0 when slack, with L
+the model's cable length (eq. 3-5 over the joints it crosses) and c the optional cable
+damping. Their generalized force on the plant is -J_Lc^T T.
 
-Ports (every vector SI):
+Springs: the axial springs over the holes of group 1 at every joint (eq. 16, 22). A
+spring's length is its joint's span at the hole angle beta_{1,i} (the span cable i
+crosses too); its force is T_s = k_a (L_s - (d_A + d_B)) - preload, positive in tension,
+in tension and compression alike, and its generalized force is -J_Ls^T T_s. The bending
+force T_b is neglected (Fig. 11). The holes sit at r_c = r - inset, so they move with the
+screw (which is why the springs are not Drake ``LinearSpringDamper`` elements, whose
+attachment points are fixed).
+
+Both are ``cables.chain_forces_into``, evaluated in the plant's own joint angles q' (the
+plant's positions, joint by joint), so no permutation is needed, once per plant step into
+one cache entry that every output reads.
+
+Ports (every vector SI; spring 3 j + i for joint j and hole i):
 - input ``plant_state`` (8m): the plant's [q'; v'];
 - input ``radius`` (1) [m]: the corner-block radius r (from the screw);
 - input ``spool_payouts`` (3m) [m]: cable released from each spool;
 - output ``tensions`` (3m) [N];
-- output ``generalized_force`` (4m) [N m]: in the plant's velocity order.
+- output ``spring_lengths`` (6m) [m] and ``spring_forces`` (6m) [N];
+- output ``cable_generalized_force`` and ``spring_generalized_force`` (4m) [N m], in the
+  plant's velocity order;
+- output ``generalized_force`` (4m) [N m]: their sum, the plant's applied force.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
-
-from vdscsm_drake.arm import Arm
-from vdscsm_drake.cables import (
-    cable_lengths_from_spans,
-    spans_in_joint_frames,
-    unstretched_lengths_from_payout_m,
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    LeafSystem,
+    OutputPort,
+    ValueProducer,
 )
-from vdscsm_drake.statics import cable_tensions_N
+
+from vdscsm_drake import cables
+from vdscsm_drake.arm import Arm
+from vdscsm_drake.compiled import kernel
+
+
+@dataclass
+class _ChainForces:
+    """The cache entry: one evaluation's inputs and results (written in place)."""
+
+    unstretched_lengths: np.ndarray  # (3m,) u [m]
+    tensions: np.ndarray  # (3m,) [N]
+    cable_force: np.ndarray  # (2m, 2) -J_Lc^T T [N m]
+    spring_lengths: np.ndarray  # (6m,) [m]
+    spring_forces: np.ndarray  # (6m,) [N]
+    spring_force: np.ndarray  # (2m, 2) -J_Ls^T T_s [N m]
+    generalized_force: np.ndarray  # (4m,) the sum [N m]
+
+    @classmethod
+    def zeros(cls, arm: Arm) -> _ChainForces:
+        joints = (arm.num_joints, 2)
+        return cls(
+            unstretched_lengths=np.zeros(arm.num_cables),
+            tensions=np.zeros(arm.num_cables),
+            cable_force=np.zeros(joints),
+            spring_lengths=np.zeros(arm.num_springs),
+            spring_forces=np.zeros(arm.num_springs),
+            spring_force=np.zeros(joints),
+            generalized_force=np.zeros(arm.num_angles),
+        )
 
 
 class CableActuation(LeafSystem):
-    """Cable tensions and their generalized force on the plant (one evaluation per step)."""
+    """Cable tensions, spring forces and their generalized force on the plant (one
+    compiled evaluation per step)."""
 
     def __init__(self, *, arm: Arm, damping_N_s_per_m: float = 0.0) -> None:
         super().__init__()
-        self._arm = arm
-        self._damping = damping_N_s_per_m
-        self._crosses = arm.cable_crosses_joint[:, :, None]  # (2m, 3m, 1)
         n = arm.num_angles
+        self._check_radius = arm.unit.check_radius
+        # _forces_into's arguments after the inputs.
+        self._constants = (
+            cables.straight_cable_lengths_m(arm=arm),
+            float(arm.hole_inset_m),
+            float(damping_N_s_per_m),
+            arm.span_hole_cos,
+            arm.span_hole_sin,
+            arm.cable_crosses_joint,
+            float(arm.d_a_m),
+            float(arm.d_b_m),
+            float(arm.box_length_m),
+            float(arm.cable_axial_rigidity_N),
+            float(arm.spring_stiffness_N_per_m),
+            float(arm.spring_preload_N),
+        )
         self.plant_state = self.DeclareVectorInputPort("plant_state", 2 * n)
         self.radius = self.DeclareVectorInputPort("radius", 1)
         self.spool_payouts = self.DeclareVectorInputPort("spool_payouts", arm.num_cables)
         self._forces = self.DeclareCacheEntry(
-            "cable tensions and generalized force",
+            "cable and spring forces",
             ValueProducer(
-                allocate=lambda: AbstractValue.Make((np.zeros(arm.num_cables), np.zeros(n))),
+                allocate=lambda: AbstractValue.Make(_ChainForces.zeros(arm)),
                 calc=self._CalcForces,
             ),
             {self.all_input_ports_ticket()},
         )
-        prerequisites = {self._forces.ticket()}
-        self.tensions = self.DeclareVectorOutputPort(
-            "tensions", arm.num_cables, self._CalcTensions, prerequisites_of_calc=prerequisites
+        self.tensions = self._declare_output("tensions", arm.num_cables, "tensions")
+        self.spring_lengths = self._declare_output(
+            "spring_lengths", arm.num_springs, "spring_lengths"
         )
-        self.generalized_force = self.DeclareVectorOutputPort(
-            "generalized_force", n, self._CalcGeneralizedForce, prerequisites_of_calc=prerequisites
+        self.spring_forces = self._declare_output("spring_forces", arm.num_springs, "spring_forces")
+        self.cable_generalized_force = self._declare_output(
+            "cable_generalized_force", n, "cable_force"
+        )
+        self.spring_generalized_force = self._declare_output(
+            "spring_generalized_force", n, "spring_force"
+        )
+        self.generalized_force = self._declare_output("generalized_force", n, "generalized_force")
+
+    def _declare_output(self, name: str, size: int, field: str) -> OutputPort:
+        """An output port that copies ``field`` of the cache entry."""
+
+        def calc(context: Context, output: BasicVector) -> None:
+            output.SetFromVector(getattr(self._forces.Eval(context), field).reshape(-1))
+
+        return self.DeclareVectorOutputPort(
+            name, size, calc, prerequisites_of_calc={self._forces.ticket()}
         )
 
     def _CalcForces(self, context: Context, value: AbstractValue) -> None:
-        arm, n = self._arm, self._arm.num_angles
-        state = self.plant_state.Eval(context)
-        spans, d_phi, d_psi = spans_in_joint_frames(
-            q_prime_rad=state[:n].reshape(-1, 2).T[:, :, None],
-            radius_m=float(self.radius.Eval(context)[0]),
-            arm=arm,
-        )  # each (2m, 3m, 1)
-        crosses = self._crosses
-        lengths = cable_lengths_from_spans(spans, arm=arm)[0]
-        unstretched = unstretched_lengths_from_payout_m(
-            payout_m=self.spool_payouts.Eval(context), arm=arm
+        forces: _ChainForces = value.get_mutable_value()
+        radius = self.radius.Eval(context)[0]
+        self._check_radius(radius)
+        _forces_into(
+            self.plant_state.Eval(context),
+            radius,
+            self.spool_payouts.Eval(context),
+            *self._constants,
+            forces.unstretched_lengths,
+            forces.tensions,
+            forces.cable_force,
+            forces.spring_lengths,
+            forces.spring_forces,
+            forces.spring_force,
+            forces.generalized_force,
         )
-        tension, _ = cable_tensions_N(
-            cable_lengths_m=lengths, unstretched_lengths_m=unstretched, arm=arm
-        )
-        # dL/dq' of every span a cable crosses, (2m, 3m, 2) over [phi', psi'].
-        J = np.concatenate((d_phi, d_psi), axis=2) * crosses
-        if self._damping:
-            v_prime = state[n:].reshape(-1, 2)[:, None, :]  # (2m, 1, 2)
-            rates = (J * v_prime).sum(axis=(0, 2))
-            tension = np.where(tension > 0.0, np.maximum(tension + self._damping * rates, 0), 0)
-        # Q' = -J_Lc^T T, joint by joint: (3m,) @ (2m, 3m, 2) -> (2m, 2), in plant order.
-        value.set_value((tension, -(tension @ J).reshape(-1)))
 
-    def _CalcTensions(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._forces.Eval(context)[0])
 
-    def _CalcGeneralizedForce(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._forces.Eval(context)[1])
+@kernel
+def _forces_into(
+    plant_state,
+    radius,
+    payouts,
+    straight_lengths,
+    hole_inset,
+    damping,
+    hole_cos,
+    hole_sin,
+    crosses,
+    d_a,
+    d_b,
+    box_length,
+    axial_rigidity,
+    spring_stiffness,
+    spring_preload,
+    unstretched_lengths,
+    tensions,
+    cable_force,
+    spring_lengths,
+    spring_forces,
+    spring_force,
+    generalized_force,
+):
+    """``cables.chain_forces_into`` at the plant's [q'; v'] (8m), the radius r (holes at
+    r_c = r - inset) and the pay-outs (u = straight length + pay-out), then the sum of the
+    cables' and springs' generalized forces (4m), all written in place."""
+    joints = crosses.shape[0]
+    state = plant_state.reshape((2, joints, 2))
+    for c in range(payouts.shape[0]):
+        unstretched_lengths[c] = straight_lengths[c] + payouts[c]
+    cables.chain_forces_into(
+        state[0],
+        state[1],
+        radius - hole_inset,
+        unstretched_lengths,
+        damping,
+        hole_cos,
+        hole_sin,
+        crosses,
+        d_a,
+        d_b,
+        box_length,
+        axial_rigidity,
+        spring_stiffness,
+        spring_preload,
+        tensions,
+        cable_force,
+        spring_lengths,
+        spring_forces,
+        spring_force,
+    )
+    for j in range(joints):
+        for a in range(2):
+            generalized_force[2 * j + a] = cable_force[j, a] + spring_force[j, a]

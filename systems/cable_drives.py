@@ -10,6 +10,9 @@ is -r_s theta.
 ``motor_currents`` is the coil current, positive when the motor pulls; it leaves out the
 no-load current (35.9 mA while the motor turns), which a real driver's reading includes.
 
+The discrete state is four groups: the spool angles [rad], their speeds [rad/s], the coil
+currents [A] and the pay-outs -r_s theta [m]; the outputs are the last two, as they are.
+
 Ports:
 - input ``payout_targets`` (3m) [m]; input ``tensions`` (3m) [N] (from ``CableActuation``);
 - output ``spool_payouts`` (3m) [m]; output ``motor_currents`` (3m) [A].
@@ -18,9 +21,10 @@ Ports:
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from vdscsm_drake.cable_drive_model import CableDriveModel
+from vdscsm_drake.cable_drive_model import CableDriveModel, drive_step
+from vdscsm_drake.compiled import kernel
 
 
 class CableDrives(LeafSystem):
@@ -30,42 +34,41 @@ class CableDrives(LeafSystem):
         self, *, model: CableDriveModel, initial_payouts_m: np.ndarray, period_s: float
     ) -> None:
         super().__init__()
-        self._model = model
-        self._cables = count = len(initial_payouts_m)
-        self._period = period_s
+        count = len(initial_payouts_m)
+        self._period = float(period_s)
+        self._spool_radius = float(model.spool_radius_m)
+        self._laws = model.law_table(count)
         angle = -np.asarray(initial_payouts_m, dtype=float) / model.spool_radius_m
-        # [spool angles (reel-in positive) [rad]; speeds [rad/s]; coil currents [A]]
-        self._state = self.DeclareDiscreteState(np.concatenate([angle, np.zeros(2 * count)]))
+        angle, speed, current, payout = (
+            self.DeclareDiscreteState(value)
+            for value in (angle, np.zeros(count), np.zeros(count), -model.spool_radius_m * angle)
+        )
+        self._groups = [int(group) for group in (angle, speed, current, payout)]
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._Update)
         self.payout_targets = self.DeclareVectorInputPort("payout_targets", count)
         self.tensions = self.DeclareVectorInputPort("tensions", count)
-        ticket = {self.xd_ticket()}
-        self.spool_payouts = self.DeclareVectorOutputPort(
-            "spool_payouts", count, self._CalcPayouts, prerequisites_of_calc=ticket
-        )
-        self.motor_currents = self.DeclareVectorOutputPort(
-            "motor_currents", count, self._CalcCurrents, prerequisites_of_calc=ticket
-        )
+        self.spool_payouts = self.DeclareStateOutputPort("spool_payouts", payout)
+        self.motor_currents = self.DeclareStateOutputPort("motor_currents", current)
 
     def _Update(self, context: Context, discrete: DiscreteValues) -> None:
-        n = self._cables
-        state = context.get_discrete_state(self._state).get_value()
-        step = self._model.step(
-            angle_rad=state[:n],
-            speed_rad_per_s=state[n : 2 * n],
-            target_angle_rad=self.payout_targets.Eval(context) / -self._model.spool_radius_m,
-            tension_N=self.tensions.Eval(context),
-            period_s=self._period,
-        )
-        discrete.get_mutable_vector(self._state).SetFromVector(
-            np.concatenate([step.angle_rad, step.speed_rad_per_s, step.current_A])
+        _drives_update_into(
+            self.payout_targets.Eval(context),
+            self.tensions.Eval(context),
+            self._period,
+            self._spool_radius,
+            self._laws,
+            *[discrete.get_mutable_value(group) for group in self._groups],
         )
 
-    def _CalcPayouts(self, context: Context, output: BasicVector) -> None:
-        angle = context.get_discrete_state(self._state).get_value()[: self._cables]
-        output.SetFromVector(-self._model.spool_radius_m * angle)
 
-    def _CalcCurrents(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(
-            context.get_discrete_state(self._state).get_value()[2 * self._cables :]
+@kernel
+def _drives_update_into(
+    payout_targets, tensions, period, spool_radius, laws, angle, speed, current, payout
+):
+    """One period of every drive (``drive_step``) towards the angle -target / r_s, in
+    place: the angles, speeds and currents, and the pay-outs -r_s theta."""
+    for k in range(angle.shape[0]):
+        angle[k], speed[k], current[k] = drive_step(
+            angle[k], speed[k], payout_targets[k] / -spool_radius, tensions[k], period, laws, k
         )
+        payout[k] = -spool_radius * angle[k]

@@ -18,8 +18,9 @@ Holding: while the context's ``holding`` parameter (``set_holding``) is on, the
 controller keeps its last pay-out targets and stops the screw, so the drives hold the
 spools where they are (the eq. (23) stiffness measurement loads an arm held this way).
 
-Outputs come from the discrete state, so the controller adds no feedthrough (a command
-acts one period after the measurement it answers, as over CAN).
+Outputs are discrete state groups (the integral is a third), so the controller adds no
+feedthrough (a command acts one period after the measurement it answers, as over CAN). The
+segment loop and the pay-outs are one compiled call per period (``_segment_loop_into``).
 
 Ports:
 - input ``segment_targets`` (2m) [rad]: [phi_1, psi_1, ..., phi_m, psi_m];
@@ -31,13 +32,41 @@ Ports:
 
 from __future__ import annotations
 
-import numpy as np
-from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+import math
+from dataclasses import dataclass
 
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    DiscreteValues,
+    LeafSystem,
+    ValueProducer,
+)
+
+from systems.warm_up import warm_up
 from vdscsm_drake.arm import Arm
-from vdscsm_drake.cables import equal_bend_matrix, spool_payouts_m
+from vdscsm_drake.cables import (
+    cable_terms_into,
+    span_table_into,
+    spool_payouts_m,
+    straight_cable_lengths_m,
+)
+from vdscsm_drake.compiled import kernel
 from vdscsm_drake.params import Params
 from vdscsm_drake.screw_mechanism import ScrewMechanism
+
+
+@dataclass
+class _RodAngles:
+    """The screw's rod angles [rad] at the last radius target and measured radius [m]
+    (NaN until the first evaluation)."""
+
+    target_radius_m: float = math.nan
+    target_rad: float = math.nan
+    radius_m: float = math.nan
+    measured_rad: float = math.nan
 
 
 class ArmController(LeafSystem):
@@ -47,31 +76,62 @@ class ArmController(LeafSystem):
         super().__init__()
         arm = self._arm = Arm.from_params(params)
         self._screw = ScrewMechanism.from_params(params)
-        self._period = period_s
+        self._gear_ratio = float(self._screw.motor_gear_ratio)
         station = params.station
-        self._kp, self._ki = station.segment_kp, station.segment_ki_per_s
-        # The integral never asks for more than the joint limit on its own.
-        self._integral_limit = arm.joint_limit_rad / max(self._ki, 1e-12)
         self._pretension = station.pretension_N
         self._speed_limit = params.screw.motor.rated_speed_rad_per_s
         self._radius_gain = station.radius_gain_per_s
-        self._mean = 0.5 * equal_bend_matrix(arm=arm).T  # segment bends: the joints' mean
-        self._num_bends = bends = 2 * arm.num_segments  # [phi_s, psi_s] per segment
+        ki = station.segment_ki_per_s
+        # _segment_loop_into's arguments after the measured radius's hole radius, up to
+        # its outputs: the period, the gains and limits (the integral never asks for more
+        # than the joint limit on its own), the arm, and the pre-tension's stretch and the
+        # straight lengths (u = L / (1 + T_pre / E A), pay-out = u - straight length).
+        self._loop_constants = (
+            float(period_s),
+            float(station.segment_kp),
+            float(ki),
+            float(arm.joint_limit_rad / max(ki, 1e-12)),
+            float(arm.joint_limit_rad),
+            np.ascontiguousarray(arm.span_angle_index),
+            np.ascontiguousarray(arm.span_angle_sign),
+            arm.span_hole_cos,
+            arm.span_hole_sin,
+            arm.cable_crosses_joint,
+            float(arm.d_a_m),
+            float(arm.d_b_m),
+            float(arm.box_length_m),
+            1.0 + float(self._pretension) / arm.cable_axial_rigidity_N,
+            straight_cable_lengths_m(arm=arm),
+        )
+        bends = 2 * arm.num_segments  # [phi_s, psi_s] per segment
         initial = self.payouts_m_for(np.zeros(bends), radius_m=initial_radius_m)
-        # [integral of the segment error [rad s]; pay-out targets [m]; screw motor speed]
-        self._state = self.DeclareDiscreteState(np.concatenate([np.zeros(bends), initial, [0.0]]))
+        integral = self.DeclareDiscreteState(bends)  # of the segment error [rad s]
+        payout_targets = self.DeclareDiscreteState(initial)  # [m]
+        motor_speed = self.DeclareDiscreteState(1)  # of the screw [rad/s]
+        self._groups = [int(group) for group in (integral, payout_targets, motor_speed)]
         self._holding = self.DeclareNumericParameter(BasicVector([0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._Update)
         self.segment_targets = self.DeclareVectorInputPort("segment_targets", bends)
         self.radius_target = self.DeclareVectorInputPort("radius_target", 1)
         self.joint_state = self.DeclareVectorInputPort("joint_state", 2 * arm.num_angles)
         self.radius = self.DeclareVectorInputPort("radius", 1)
-        ticket = {self.xd_ticket()}
-        self.payout_targets = self.DeclareVectorOutputPort(
-            "payout_targets", arm.num_cables, self._CalcPayouts, prerequisites_of_calc=ticket
+        self._rod_angles = self.DeclareCacheEntry(
+            "rod angles of the radius target and of the measured radius",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(_RodAngles()), calc=self._CalcRodAngles
+            ),
+            {self.radius_target.ticket(), self.radius.ticket()},
         )
-        self.screw_motor_speed = self.DeclareVectorOutputPort(
-            "screw_motor_speed", 1, self._CalcScrewSpeed, prerequisites_of_calc=ticket
+        self.payout_targets = self.DeclareStateOutputPort("payout_targets", payout_targets)
+        self.screw_motor_speed = self.DeclareStateOutputPort("screw_motor_speed", motor_speed)
+        warm_up(
+            self,
+            inputs={
+                "segment_targets": np.zeros(bends),
+                "radius_target": [initial_radius_m],
+                "joint_state": np.zeros(2 * arm.num_angles),
+                "radius": [initial_radius_m],
+            },
         )
 
     def set_holding(self, context: Context, *, holding: bool) -> None:
@@ -87,38 +147,101 @@ class ArmController(LeafSystem):
             arm=self._arm,
         )
 
-    def _Update(self, context: Context, discrete: DiscreteValues) -> None:
-        state = context.get_discrete_state(self._state).get_value()
-        if context.get_numeric_parameter(self._holding).GetAtIndex(0):
-            held = state.copy()
-            held[-1] = 0.0
-            discrete.get_mutable_vector(self._state).SetFromVector(held)
-            return
-        bends, limit = self._num_bends, self._arm.joint_limit_rad
-        target = self.segment_targets.Eval(context)
-        error = target - self._mean @ self.joint_state.Eval(context)[: self._arm.num_angles]
-        integral = np.minimum(
-            np.maximum(state[:bends] + self._period * error, -self._integral_limit),
-            self._integral_limit,
-        )
-        command = np.minimum(
-            np.maximum(target + self._kp * error + self._ki * integral, -limit), limit
-        )
-        radius = float(self.radius.Eval(context)[0])
+    def _CalcRodAngles(self, context: Context, value: AbstractValue) -> None:
+        """Each rod angle anew only where its radius changed (it rarely does)."""
+        angles: _RodAngles = value.get_mutable_value()
         screw = self._screw
-        wanted = screw.rod_angle_for_radius_rad(radius_m=float(self.radius_target.Eval(context)[0]))
-        rod_speed = self._radius_gain * (wanted - screw.rod_angle_for_radius_rad(radius_m=radius))
-        motor_speed = min(
-            max(rod_speed * screw.motor_gear_ratio, -self._speed_limit), self._speed_limit
+        target = float(self.radius_target.Eval(context)[0])
+        if target != angles.target_radius_m:
+            angles.target_rad = float(screw.rod_angle_for_radius_rad(radius_m=target))
+            angles.target_radius_m = target
+        radius = float(self.radius.Eval(context)[0])
+        if radius != angles.radius_m:
+            angles.measured_rad = float(screw.rod_angle_for_radius_rad(radius_m=radius))
+            angles.radius_m = radius
+
+    def _Update(self, context: Context, discrete: DiscreteValues) -> None:
+        """One period: on entry ``discrete`` holds the current state, updated in place."""
+        integral, payout_targets, motor_speed = (
+            discrete.get_mutable_value(group) for group in self._groups
         )
-        discrete.get_mutable_vector(self._state).SetFromVector(
-            np.concatenate([integral, self.payouts_m_for(command, radius_m=radius), [motor_speed]])
+        if context.get_numeric_parameter(self._holding).GetAtIndex(0):
+            motor_speed[0] = 0.0
+            return
+        angles: _RodAngles = self._rod_angles.Eval(context)
+        rod_speed = self._radius_gain * (angles.target_rad - angles.measured_rad)
+        limit = self._speed_limit
+        motor_speed[0] = min(max(rod_speed * self._gear_ratio, -limit), limit)
+        _segment_loop_into(
+            self.segment_targets.Eval(context),
+            self.joint_state.Eval(context),
+            self._arm.hole_radius_m(radius_m=angles.radius_m),
+            *self._loop_constants,
+            integral,
+            payout_targets,
         )
 
-    def _CalcPayouts(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(
-            context.get_discrete_state(self._state).get_value()[self._num_bends : -1]
-        )
 
-    def _CalcScrewSpeed(self, context: Context, output: BasicVector) -> None:
-        output.SetAtIndex(0, context.get_discrete_state(self._state).get_value()[-1])
+@kernel
+def _segment_loop_into(
+    target,
+    joint_state,
+    hole_radius,
+    period,
+    kp,
+    ki,
+    integral_limit,
+    joint_limit,
+    angle_index,
+    angle_sign,
+    hole_cos,
+    hole_sin,
+    crosses,
+    d_a,
+    d_b,
+    box_length,
+    stretch,
+    straight_lengths,
+    integral,
+    payout_targets,
+):
+    """One period of the segment loop, in place: the integral (2m) and the pay-out targets
+    (3m) of the commanded bends, from the targets (2m) and the model's [q; v] (8m).
+
+    Bend b = [phi_s, psi_s][k] of segment s: measured as the mean of its two joints' angle
+    k; e = target - measured; integral <- clip(integral + h e, +-integral_limit); command =
+    clip(target + K_p e + K_i integral, +-joint_limit). The pay-outs are the cable lengths L
+    (``span_table_into``, ``cable_terms_into``) at the commanded bends, equal in both joints
+    of a segment, at hole radius r_c: L / stretch - straight length.
+    """
+    bends, joints = target.shape[0], angle_index.shape[1]
+    command = np.empty(bends)
+    for b in range(bends):
+        first = 4 * (b // 2) + b % 2  # angle k of the segment's first joint in q
+        error = target[b] - (0.5 * joint_state[first] + 0.5 * joint_state[first + 2])
+        integral[b] = min(max(integral[b] + period * error, -integral_limit), integral_limit)
+        command[b] = min(max(target[b] + kp * error + ki * integral[b], -joint_limit), joint_limit)
+    q_prime = np.empty((2, joints, 1))  # q' = sign q[index] at q = S command
+    for a in range(2):
+        for j in range(joints):
+            i = angle_index[a, j]  # angle i % 2 of joint i // 2, of segment i // 4
+            q_prime[a, j, 0] = angle_sign[a, j, 0] * command[2 * (i // 4) + i % 2]
+    cables = crosses.shape[1]
+    spans = np.empty((6, joints, cables, 1))
+    span_table_into(q_prime, np.full(1, hole_radius), hole_cos, hole_sin, d_a, d_b, spans)
+    lengths = np.empty((1, cables))
+    cable_terms_into(
+        spans[0],
+        spans[1],
+        spans[2],
+        angle_index,
+        angle_sign,
+        crosses,
+        box_length,
+        lengths,
+        np.empty((1, cables, 2 * joints)),
+        np.empty((1, 3 * joints)),
+        np.empty((1, 3 * joints, 2 * joints)),
+    )
+    for c in range(cables):
+        payout_targets[c] = lengths[0, c] / stretch - straight_lengths[c]

@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from systems.warm_up import warm_up
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cable_drive_model import CableDriveModel
 from vdscsm_drake.cables import equal_bend_matrix, joint_angles_from_payouts
@@ -56,6 +57,14 @@ class EncoderEstimates(LeafSystem):
             "cable_tensions", arm.num_cables, self._CalcTensions
         )
         self.end_position = self.DeclareVectorOutputPort("end_position", 3, self._CalcEnd)
+        warm_up(
+            self,
+            inputs={
+                "spool_payouts": np.zeros(arm.num_cables),
+                "motor_currents": np.zeros(arm.num_cables + 1),
+                "radius": [params.unit.radius_m],
+            },
+        )
 
     def _previous_q(self, context: Context) -> np.ndarray:
         return context.get_discrete_state(self._state).get_value()[: self._arm.num_angles]

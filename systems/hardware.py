@@ -51,6 +51,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import logging
+import math
 import time
 import uuid
 from collections.abc import Callable
@@ -166,21 +167,24 @@ class HardwareInterface:
         ] * cables + [round(params.screw.motor.rated_speed_rad_per_s * RAD_PER_S_TO_RPM)]
         gears = np.array(driver_gear_ratios(params))
         # Each driver's speed cap at its output [qc/s], and the screw's rod speed cap.
-        self._speed_caps_qc_per_s = (
+        self._speed_caps_qc_per_s: list[float] = (
             np.array(self._speed_limits_rpm) / RAD_PER_S_TO_RPM / gears * self._qc_per_rad
-        )
+        ).tolist()
         # The rod target moves at most at this fraction of the speed cap sent to the
         # driver, so that the motor can keep up with it (at the cap it would fall behind
         # without bound and trip the following error on a long radius change).
         self._rod_speed_cap_rad_per_s = (
             _ROD_TARGET_SPEED_FRACTION * params.screw.motor.rated_speed_rad_per_s / gears[-1]
         )
-        self._move_threshold_qc = np.full(cables + 1, _MOVE_THRESHOLD_M / self._spool_m)
-        self._move_threshold_qc *= self._qc_per_rad
+        self._move_threshold_qc: list[float] = (
+            _MOVE_THRESHOLD_M / self._spool_m * self._qc_per_rad
+        ).tolist()
         self._checked: list[Feedback | None] = [None] * (cables + 1)
         # The target sent to each driver when its checked feedback was taken [qc].
         self._checked_targets: list[float | None] = [None] * (cables + 1)
-        self._plausible_margin_qc = _PLAUSIBLE_MARGIN_M / self._spool_m * self._qc_per_rad
+        self._plausible_margin_qc: list[float] = (
+            _PLAUSIBLE_MARGIN_M / self._spool_m * self._qc_per_rad
+        ).tolist()
         self._targets_qc: np.ndarray | None = None
         # When (the host's clock) each driver's target last moved away from where it reports.
         self._away_since_s: list[float | None] = [None] * (cables + 1)
@@ -310,20 +314,25 @@ class HardwareInterface:
     def measure(self) -> Measurement:
         """The state from the latest feedback (the start-up pose before any)."""
         home, feedback = self.home_qc, self.host.feedback
-        if home is None:
-            turned = np.zeros(len(feedback))
-        else:
-            qc = np.array(
-                [h if f is None else f.position_qc for h, f in zip(home, feedback, strict=True)]
-            )
-            turned = (qc - home) / self._qc_per_rad
-        currents = np.array([0.0 if f is None else f.current_mA / A_TO_MA for f in feedback])
-        c = self._cables
-        rod = self._rod0 + float(turned[c])
-        inside = float(np.clip(rod, 0.0, self._screw.rod_angle_max_rad))
+        # Per driver in Python floats: seven values, where numpy's per-call cost would
+        # dominate; the same operations in the same order as the arrays would do them.
+        turned = (
+            [0.0] * len(feedback)
+            if home is None
+            else [
+                0.0 if f is None else (f.position_qc - h) / k
+                for h, k, f in zip(home.tolist(), self._qc_per_rad.tolist(), feedback, strict=True)
+            ]
+        )
+        currents = [0.0 if f is None else f.current_mA / A_TO_MA for f in feedback]
+        spool, c = self._spool_m, self._cables
+        initial = self.initial_payouts_m.tolist()
+        payouts = [p - spool * t for p, t in zip(initial, turned[:c], strict=True)]
+        rod = self._rod0 + turned[c]
+        inside = min(max(rod, 0.0), self._screw.rod_angle_max_rad)
         return Measurement(
-            payouts_m=self.initial_payouts_m - self._spool_m * turned[:c],
-            currents_A=currents,
+            payouts_m=np.array(payouts),
+            currents_A=np.array(currents),
             rod_angle_rad=rod,
             radius_m=float(self._screw.radius_at_rod_angle_m(rod_angle_rad=inside)),
         )
@@ -381,33 +390,34 @@ class HardwareInterface:
         """Moves the pay-out references towards the targets at the cable speed limit and
         the rod target at the commanded speed, capped at the rated speed, in the range."""
         step = self.params.hardware.cable_speed_limit_m_per_s * period_s
-        self._reference_m = self._reference_m + np.clip(
-            payout_targets_m - self._reference_m, -step, step
+        self._reference_m = self._reference_m + np.minimum(
+            np.maximum(payout_targets_m - self._reference_m, -step), step
         )
-        rod_speed = np.clip(
-            screw_speed_rad_per_s / self.params.screw.motor.gear_ratio,
-            -self._rod_speed_cap_rad_per_s,
-            self._rod_speed_cap_rad_per_s,
-        )
-        self._rod_target = float(
-            np.clip(self._rod_target + period_s * rod_speed, 0.0, self._screw.rod_angle_max_rad)
-        )
+        cap = self._rod_speed_cap_rad_per_s
+        rod_speed = min(max(screw_speed_rad_per_s / self.params.screw.motor.gear_ratio, -cap), cap)
+        rod_target = self._rod_target + period_s * rod_speed
+        self._rod_target = float(min(max(rod_target, 0.0), self._screw.rod_angle_max_rad))
         turns = np.concatenate(
             [
                 (self.initial_payouts_m - self._reference_m) / self._spool_m,
                 [self._rod_target - self._rod0],
             ]
         )
-        self._targets_qc = np.round(self.home_qc + turns * self._qc_per_rad)
+        self._targets_qc = np.rint(self.home_qc + turns * self._qc_per_rad)
 
     def _check_commands(
         self, payout_targets_m: np.ndarray, screw_speed_rad_per_s: float
     ) -> tuple[int | None, str] | None:
         """A command the interface refuses: not finite, or a pay-out outside the window."""
         targets = np.asarray(payout_targets_m, dtype=float)
+        limit = self.params.hardware.payout_limit_m
+        # The usual case in one test: every pay-out inside the window (NaN is not), and a
+        # finite screw speed.
+        inside = np.abs(targets - self.initial_payouts_m) <= limit
+        if inside.all() and math.isfinite(screw_speed_rad_per_s):
+            return None
         if not (np.isfinite(targets).all() and np.isfinite(screw_speed_rad_per_s)):
             return None, "a commanded pay-out or screw speed is not a finite number"
-        limit = self.params.hardware.payout_limit_m
         beyond = np.flatnonzero(np.abs(targets - self.initial_payouts_m) > limit)
         if beyond.size:
             k = int(beyond[0])
@@ -438,14 +448,14 @@ class HardwareInterface:
         found = self._check_motion()
         if found is not None:
             return found
-        for index, current in enumerate(measured.currents_A):
+        for index, current in enumerate(measured.currents_A.tolist()):
             if abs(current) > hardware.current_fault_A:
                 return index, (
                     f"current {current:.3f} A beyond hardware.current_fault_A ="
                     f" {hardware.current_fault_A:g} A"
                 )
         limit = hardware.payout_limit_m
-        for index, payout in enumerate(measured.payouts_m - self.initial_payouts_m):
+        for index, payout in enumerate((measured.payouts_m - self.initial_payouts_m).tolist()):
             if abs(payout) > limit + _PAYOUT_FAULT_MARGIN_M:
                 return index, (
                     f"pay-out {payout * M_TO_MM:+.1f} mm from the start-up pose, beyond"
@@ -489,7 +499,7 @@ class HardwareInterface:
         commanded to move (stale or replayed feedback)."""
         period = self.params.hardware.feedback_period_ms / 1000.0
         found = None
-        targets = self._targets_qc
+        targets = None if self._targets_qc is None else self._targets_qc.tolist()
         for index, feedback in enumerate(self.host.feedback):
             before = self._checked[index]
             if feedback is None or before is None or feedback is before:

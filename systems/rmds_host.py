@@ -46,7 +46,9 @@ from systems.rmds_protocol import (
     FrameError,
     Function,
     Mode,
-    decode,
+    arbitration_id,
+    decode_fields,
+    encode_columns,
     encode_fields,
     id_fields,
 )
@@ -112,6 +114,9 @@ class RmdsHost:
         self.bus = bus
         self.addresses = list(addresses)
         self._index = {(a.group, a.number): k for k, a in enumerate(self.addresses)}
+        self._command_ids = [
+            arbitration_id(a, Function.CURRENT_VELOCITY_POSITION) for a in self.addresses
+        ]
         self._groups = {a.group for a in self.addresses}
         self._on_frame = on_frame
         self._clock, self._sleep = clock, sleep
@@ -168,21 +173,22 @@ class RmdsHost:
         current_limits_mA: Sequence[int],
         velocity_limits_rpm: Sequence[int],
     ) -> None:
-        """One current-velocity-position frame to every driver, in address order."""
+        """One current-velocity-position frame to every driver, in address order; every
+        value is checked (``encode_columns``) before the first frame is sent."""
         count = len(self.addresses)
         if not len(positions_qc) == len(current_limits_mA) == len(velocity_limits_rpm) == count:
             raise InputError(
                 f"command: positions_qc, current_limits_mA and velocity_limits_rpm need one"
                 f" value for each of the {count} drivers"
             )
-        for index in range(count):
-            self._send(
-                index,
-                Function.CURRENT_VELOCITY_POSITION,
-                current_limit_mA=int(current_limits_mA[index]),
-                velocity_limit_rpm=int(velocity_limits_rpm[index]),
-                position_qc=int(positions_qc[index]),
-            )
+        frames = encode_columns(
+            function=Function.CURRENT_VELOCITY_POSITION,
+            current_limit_mA=[int(value) for value in current_limits_mA],
+            velocity_limit_rpm=[int(value) for value in velocity_limits_rpm],
+            position_qc=[int(value) for value in positions_qc],
+        )
+        for index, (can_id, data) in enumerate(zip(self._command_ids, frames, strict=True)):
+            self._transmit(index, Function.CURRENT_VELOCITY_POSITION, can_id, data)
 
     def stop(self, *, current_limits_mA: Sequence[int]) -> bool:
         """Holds every driver that has reported where it last was (velocity cap 0), then
@@ -293,13 +299,18 @@ class RmdsHost:
             return
         data = bytes(message.data)
         try:
-            frame = decode(can_id, data)
+            _, function, values = decode_fields(can_id=can_id, data=data)
         except FrameError as error:
             self.faults.append(Fault(time_s=now, driver=index, reason=f"corrupt frame: {error}"))
             return
-        function = frame.function
         if function is Function.FEEDBACK:
-            feedback = Feedback(**dict(frame.fields), received_s=now)
+            current_mA, velocity_rpm, position_qc = values
+            feedback = Feedback(
+                current_mA=current_mA,
+                velocity_rpm=velocity_rpm,
+                position_qc=position_qc,
+                received_s=now,
+            )
             self.feedback[index] = feedback
             anchor = self._anchor_qc[index]
             if anchor is not None and abs(feedback.position_qc - anchor) <= POSITION_NOISE_QC:
@@ -311,7 +322,7 @@ class RmdsHost:
             if reset_at is not None and now > reset_at + self.feedback_period_s / 2:
                 self._after_reset[index] += 1
         elif function is Function.ERROR:
-            code = frame.value("error")
+            code = values[0]
             name = ERROR_NAMES.get(code, "unknown error")
             self.faults.append(
                 Fault(time_s=now, driver=index, reason=f"driver error 0x{code:02X} ({name})")
@@ -352,7 +363,11 @@ class RmdsHost:
             self._send(index, function, **fields)
 
     def _send(self, index: int, function: Function, **fields: int) -> None:
-        can_id, data = encode_fields(self.addresses[index], function, **fields)
+        self._transmit(index, function, *encode_fields(self.addresses[index], function, **fields))
+
+    def _transmit(self, index: int, function: Function, can_id: int, data: bytes) -> None:
+        """Sends one encoded frame to driver ``index``, at least ``MIN_COMMAND_INTERVAL_S``
+        after the previous one, and remembers it (echoes, resets, the CAN log)."""
         wait = self._last_sent[index] + MIN_COMMAND_INTERVAL_S - self._clock()
         if wait > 0.0:
             self._sleep(wait)

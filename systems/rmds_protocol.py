@@ -6,7 +6,9 @@ group 0-7 and number 0-15 (0 broadcasts to the group), multi-byte fields big-end
 signed where marked. Every value is range-checked on encode: an out-of-range value is an
 InputError naming the field, never a silent wrap. ``decode`` turns any (ID, data) back
 into the frame it encodes, and refuses frames that are not RMDS frames with a
-``FrameError`` (a garbage frame on the bus is reported, never a crash).
+``FrameError`` (a garbage frame on the bus is reported, never a crash). The control loop's
+paths check exactly as these do: ``encode_columns`` packs the frames of one function to
+all drivers in one call, ``decode_fields`` gives a frame's values without a ``Frame``.
 
 Padding: ``encode`` always pads with 0x55, byte-exact. ``decode`` checks the ID, the
 length and every field's range, but not the padding bytes: the manual documents 0x55 for
@@ -21,6 +23,7 @@ counts (qc) and ms.
 from __future__ import annotations
 
 import struct
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -96,18 +99,25 @@ def id_fields(*, can_id: int) -> tuple[int, int, int]:
     return (can_id >> 8) & 0x7, (can_id >> 4) & 0xF, can_id & 0xF
 
 
+# Every address an 11-bit ID can name, and every function by its code: those of a
+# received frame are looked up, not built and checked again.
+_ADDRESSES = {
+    (group, number): Address(group=group, number=number)
+    for group in range(DRIVER_GROUPS)
+    for number in range(DRIVERS_PER_GROUP + 1)
+}
+_FUNCTIONS = {int(function): function for function in Function}
+
+
 def split_id(can_id: int) -> tuple[Address, Function]:
     """(address, function) of an 11-bit ID; FrameError for one RMDS does not use."""
     if not 0 <= can_id <= 0x7FF:
         raise FrameError(f"ID 0x{can_id:X} is not an 11-bit standard ID")
     group, number, code = id_fields(can_id=can_id)
-    try:
-        function = Function(code)
-    except ValueError:
-        raise FrameError(
-            f"ID 0x{can_id:03X}: function 0x{code:X} is not an RMDS function"
-        ) from None
-    return Address(group=group, number=number), function
+    function = _FUNCTIONS.get(code)
+    if function is None:
+        raise FrameError(f"ID 0x{can_id:03X}: function 0x{code:X} is not an RMDS function")
+    return _ADDRESSES[group, number], function
 
 
 @dataclass(frozen=True)
@@ -173,65 +183,88 @@ ERROR_NAMES = {ERROR_STALL: "stall protection"}
 MIN_COMMAND_INTERVAL_S = 0.001
 
 
+# The values of each struct code's type: decode checks only the fields whose range is
+# narrower (the type bounds the others).
+_TYPE_RANGES = {"B": (0, 255), "h": INT16, "i": INT32}
+
+
 @dataclass(frozen=True)
 class _Codec:
-    """A function's layout compiled into one struct for all 8 bytes, padding included."""
+    """A function's layout compiled into one struct for its 8 bytes: the struct packs zeros
+    where padding goes (``x``) and skips it on unpack; ``padding`` then sets those bytes to
+    0x55."""
 
     packer: struct.Struct
-    template: tuple[bytes | None, ...]  # padding bytes, None where a field goes
+    padding: int  # the 8 bytes as a big-endian integer: 0x55 at the padding, 0 elsewhere
+    fields: tuple[tuple[str, int, int], ...]  # (name, low, high) of each field, in order
     names: tuple[str, ...]
-    slots: tuple[int, ...]  # where each field sits among the packed values
-    ranges: tuple[tuple[int, int], ...]
+    # The fields whose range is narrower than their type's: (position, name, low, high).
+    narrower: tuple[tuple[int, str, int, int], ...]
 
 
 def _compile(layout: tuple[_Field, ...]) -> _Codec:
-    codes, template, names, slots, ranges, used = [], [], [], [], [], 0
+    codes, padding, fields, narrower = [">"], bytearray(), [], []
     for field in layout:
         if field is None:
-            codes.append("2s")
-            template.append(bytes([PAD, PAD]))
-            used += 2
+            codes.append("2x")
+            padding += bytes([PAD, PAD])
             continue
         name, code, low, high = field
-        slots.append(len(codes))
+        if (low, high) != _TYPE_RANGES[code]:
+            narrower.append((len(fields), name, low, high))
         codes.append(code)
-        template.append(None)
-        names.append(name)
-        ranges.append((low, high))
-        used += struct.calcsize(">" + code)
-    if used < DLC:
-        codes.append(f"{DLC - used}s")
-        template.append(bytes([PAD]) * (DLC - used))
+        padding += bytes(struct.calcsize(">" + code))
+        fields.append((name, low, high))
+    codes.append(f"{DLC - len(padding)}x")
+    padding += bytes([PAD]) * (DLC - len(padding))
     return _Codec(
-        packer=struct.Struct(">" + "".join(codes)),
-        template=tuple(template),
-        names=tuple(names),
-        slots=tuple(slots),
-        ranges=tuple(ranges),
+        packer=struct.Struct("".join(codes)),
+        padding=int.from_bytes(padding, "big"),
+        fields=tuple(fields),
+        names=tuple(name for name, _, _ in fields),
+        narrower=tuple(narrower),
     )
 
 
 _CODECS = {function: _compile(layout) for function, layout in _LAYOUTS.items()}
 
 
+def _checked(function: Function, name: str, low: int, high: int, value: int) -> int:
+    """``value`` of field ``name`` as an int, checked: an integer (not a bool), in range."""
+    if type(value) is int and low <= value <= high:
+        return value
+    if not isinstance(value, int) or isinstance(value, bool):
+        raise TypeError(f"{function.name}.{name} = {value!r}: expected an integer")
+    value = int(value)
+    if not low <= value <= high:
+        raise InputError(
+            f"{function.name}.{name} = {value} is out of range: must be in [{low}, {high}]"
+        )
+    return value
+
+
+def _check_names(function: Function, names: Collection[str]) -> None:
+    """TypeError unless ``names`` are exactly ``function``'s field names."""
+    expected = _CODECS[function].names
+    if len(names) != len(expected) or not all(name in names for name in expected):
+        raise TypeError(f"{function.name} takes fields {list(expected)}, got {sorted(names)}")
+
+
 def _checked_values(function: Function, fields: dict[str, int]) -> list[int]:
     """The field values in layout order, each checked (names, integers, ranges)."""
-    codec = _CODECS[function]
-    if len(fields) != len(codec.names) or not all(name in fields for name in codec.names):
-        raise TypeError(f"{function.name} takes fields {list(codec.names)}, got {sorted(fields)}")
-    values = []
-    for name, (low, high) in zip(codec.names, codec.ranges, strict=True):
-        value = fields[name]
-        if type(value) is not int:
-            if not isinstance(value, int) or isinstance(value, bool):
-                raise TypeError(f"{function.name}.{name} = {value!r}: expected an integer")
-            value = int(value)
-        if not low <= value <= high:
-            raise InputError(
-                f"{function.name}.{name} = {value} is out of range: must be in [{low}, {high}]"
-            )
-        values.append(value)
-    return values
+    _check_names(function, fields)
+    return [
+        _checked(function, name, low, high, fields[name])
+        for name, low, high in _CODECS[function].fields
+    ]
+
+
+def _pack(codec: _Codec, values: Sequence[int]) -> bytes:
+    """The 8 data bytes of a frame from its checked field values, padded with 0x55."""
+    data = codec.packer.pack(*values)
+    if not codec.padding:  # the fields fill the frame (commands, feedback)
+        return data
+    return (int.from_bytes(data, "big") | codec.padding).to_bytes(DLC, "big")
 
 
 def make_frame(address: Address, function: Function, **fields: int) -> Frame:
@@ -246,12 +279,23 @@ def make_frame(address: Address, function: Function, **fields: int) -> Frame:
 
 def encode_fields(address: Address, function: Function, **fields: int) -> tuple[int, bytes]:
     """(11-bit ID, 8 data bytes) of the frame with these fields, checked as ``make_frame``
-    checks them, in one pass (the control loop's path)."""
+    checks them, in one pass."""
+    values = _checked_values(function, fields)
+    return arbitration_id(address, function), _pack(_CODECS[function], values)
+
+
+def encode_columns(*, function: Function, **columns: Sequence[int]) -> list[bytes]:
+    """The 8 data bytes of one ``function`` frame per index of ``columns`` (a sequence of
+    values for each field, all of one length), every value checked as ``make_frame``
+    checks it before any frame is packed: a control cycle's frames to all its drivers in
+    one call (the control loop's path)."""
+    _check_names(function, columns)
     codec = _CODECS[function]
-    packed = list(codec.template)
-    for slot, value in zip(codec.slots, _checked_values(function, fields), strict=True):
-        packed[slot] = value
-    return arbitration_id(address, function), codec.packer.pack(*packed)
+    checked = [
+        [_checked(function, name, low, high, value) for value in columns[name]]
+        for name, low, high in codec.fields
+    ]
+    return [_pack(codec, values) for values in zip(*checked, strict=True)]
 
 
 def encode(frame: Frame) -> tuple[int, bytes]:
@@ -259,19 +303,26 @@ def encode(frame: Frame) -> tuple[int, bytes]:
     return encode_fields(frame.address, frame.function, **dict(frame.fields))
 
 
-def decode(can_id: int, data: bytes) -> Frame:
-    """The frame that (ID, data) encodes; FrameError if it is not a valid RMDS frame."""
+def decode_fields(*, can_id: int, data: bytes) -> tuple[Address, Function, tuple[int, ...]]:
+    """(address, function, field values in layout order) of the frame that (ID, data)
+    encodes, checked as ``decode`` checks it, without building a ``Frame`` (the control
+    loop's path)."""
     address, function = split_id(can_id)
     if len(data) != DLC:
         raise FrameError(f"ID 0x{can_id:03X}: {len(data)} data bytes, RMDS frames have {DLC}")
     codec = _CODECS[function]
-    unpacked = codec.packer.unpack(data)
-    fields = []
-    for name, slot, (low, high) in zip(codec.names, codec.slots, codec.ranges, strict=True):
-        value = unpacked[slot]
-        if not low <= value <= high:
+    values = codec.packer.unpack(data)
+    for position, name, low, high in codec.narrower:
+        if not low <= values[position] <= high:
             raise FrameError(
-                f"ID 0x{can_id:03X}: {function.name}.{name} = {value} outside [{low}, {high}]"
+                f"ID 0x{can_id:03X}: {function.name}.{name} = {values[position]} outside"
+                f" [{low}, {high}]"
             )
-        fields.append((name, value))
-    return Frame(address=address, function=function, fields=tuple(fields))
+    return address, function, values
+
+
+def decode(can_id: int, data: bytes) -> Frame:
+    """The frame that (ID, data) encodes; FrameError if it is not a valid RMDS frame."""
+    address, function, values = decode_fields(can_id=can_id, data=data)
+    names = _CODECS[function].names
+    return Frame(address=address, function=function, fields=tuple(zip(names, values, strict=True)))

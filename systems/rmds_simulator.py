@@ -148,6 +148,14 @@ class SimulatedRmds:
             self._speed_limit,
         )
         self._model = CableDriveModel(**stacked)
+        # One step now compiles the drive law (``compiled``), not in the drivers' thread.
+        self._model.step(
+            angle_rad=self._angle,
+            speed_rad_per_s=self._speed,
+            target_angle_rad=self._target,
+            tension_N=np.zeros(count),
+            period_s=self._tick,
+        )
         self._powered = np.zeros(count, dtype=bool)
         self._stalled_for_s = np.zeros(count)
         self._load = np.zeros(count)

@@ -17,7 +17,7 @@ import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from systems.hardware import HardwareInterface
 from systems.station import INPUT_PORTS, OUTPUT_PORTS, build_station
@@ -128,9 +128,16 @@ class StationSimulation:
         diagram = builder.AddSystem(self.station.diagram)
         for name in INPUT_PORTS:
             builder.ExportInput(diagram.GetInputPort(name), name)
-        self._loggers = {
-            name: LogVectorOutput(diagram.GetOutputPort(name), builder, log_period_s)
-            for name in OUTPUT_PORTS
+        # One logger of every output side by side (one publish per sample, not one each).
+        sizes = [diagram.GetOutputPort(name).size() for name in OUTPUT_PORTS]
+        outputs = builder.AddNamedSystem("logged_outputs", Multiplexer(sizes))
+        for index, name in enumerate(OUTPUT_PORTS):
+            builder.Connect(diagram.GetOutputPort(name), outputs.get_input_port(index))
+        self._logger = LogVectorOutput(outputs.get_output_port(), builder, log_period_s)
+        ends = np.cumsum(sizes)
+        self._log_rows = {
+            name: slice(end - size, end)
+            for name, size, end in zip(OUTPUT_PORTS, sizes, ends, strict=True)
         }
         self.diagram = builder.Build()
         self.simulator = Simulator(self.diagram)
@@ -244,15 +251,17 @@ class StationSimulation:
 
     def log(self) -> Log:
         """Every sample logged so far."""
-        data = {name: logger.FindLog(self.context) for name, logger in self._loggers.items()}
+        log = self._logger.FindLog(self.context)
+        samples = log.data()  # (sum of the outputs' sizes, K)
+        data = {name: samples[rows].T.copy() for name, rows in self._log_rows.items()}
         return Log(
-            time_s=data["end_position"].sample_times().copy(),
-            joint_state=data["joint_state"].data().T.copy(),
-            radius_m=data["radius_measured"].data()[0].copy(),
-            cable_tensions_N=data["cable_tensions"].data().T.copy(),
-            spool_payouts_m=data["spool_payouts_measured"].data().T.copy(),
-            motor_currents_A=data["motor_currents"].data().T.copy(),
-            end_position_m=data["end_position"].data().T.copy(),
+            time_s=log.sample_times().copy(),
+            joint_state=data["joint_state"],
+            radius_m=data["radius_measured"][:, 0],
+            cable_tensions_N=data["cable_tensions"],
+            spool_payouts_m=data["spool_payouts_measured"],
+            motor_currents_A=data["motor_currents"],
+            end_position_m=data["end_position"],
         )
 
 

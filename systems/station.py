@@ -33,7 +33,7 @@ given), runs the start-up and keeps motion disabled until
 close it (``station.interface.close()``) on every exit path.
 
 Rates: the plant steps every ``station.plant_time_step_s``, and the cables and springs
-are evaluated once per plant step, each in one vectorized evaluation; the controller, the
+are evaluated once per plant step, together in one compiled call; the controller, the
 drives and the screw run every ``station.control_period_s`` (the CAN loop). The plant step
 is checked against ``stable_time_step_s`` when the station is built.
 """
@@ -54,14 +54,13 @@ from pydrake.systems.framework import (
     LeafSystem,
     OutputPort,
 )
-from pydrake.systems.primitives import Adder, MatrixGain, Multiplexer
+from pydrake.systems.primitives import MatrixGain, Multiplexer
 
 from systems.cable_actuation import CableActuation
 from systems.cable_drives import CableDrives
 from systems.controller import ArmController
 from systems.encoder_estimates import EncoderEstimates
 from systems.hardware import ArmHardware, HardwareInterface, open_hardware
-from systems.spring_forces import SpringForces
 from systems.variable_diameter_screw import VariableDiameterScrew
 from vdscsm_drake.cable_drive_model import CableDriveModel
 from vdscsm_drake.errors import InputError
@@ -167,8 +166,6 @@ def build_station(
     cables = builder.AddNamedSystem(
         "cables", CableActuation(arm=arm, damping_N_s_per_m=station.cable_damping_N_s_per_m)
     )
-    springs = builder.AddNamedSystem("springs", SpringForces(arm=arm))
-    forces = builder.AddNamedSystem("applied_forces", Adder(2, arm.num_angles))
     currents = builder.AddNamedSystem("currents", Multiplexer([arm.num_cables, 1]))
     screw_current = builder.AddNamedSystem(
         "screw_current", _ScrewCurrent(no_load_current_A=params.screw.motor.no_load_current_A)
@@ -177,14 +174,11 @@ def build_station(
 
     state = plant.get_state_output_port()
     builder.Connect(state, to_model.get_input_port())
-    for system in (cables, springs):
-        builder.Connect(state, system.plant_state)
-        builder.Connect(screw.radius, system.radius)
+    builder.Connect(state, cables.plant_state)
+    builder.Connect(screw.radius, cables.radius)
     builder.Connect(drives.spool_payouts, cables.spool_payouts)
     builder.Connect(cables.tensions, drives.tensions)
-    builder.Connect(cables.generalized_force, forces.get_input_port(0))
-    builder.Connect(springs.generalized_force, forces.get_input_port(1))
-    builder.Connect(forces.get_output_port(), plant.get_applied_generalized_force_input_port())
+    builder.Connect(cables.generalized_force, plant.get_applied_generalized_force_input_port())
     builder.Connect(controller.payout_targets, drives.payout_targets)
     builder.Connect(controller.screw_motor_speed, screw.motor_speed_command)
     builder.Connect(to_model.get_output_port(), controller.joint_state)
@@ -282,27 +276,26 @@ class _ScrewCurrent(LeafSystem):
     def __init__(self, *, no_load_current_A: float) -> None:
         super().__init__()
         self._current = no_load_current_A
-        self.DeclareVectorInputPort("motor_speed", 1)
+        self._motor_speed = self.DeclareVectorInputPort("motor_speed", 1)
         self.DeclareVectorOutputPort("current", 1, self._Calc)
 
     def _Calc(self, context: Context, output: BasicVector) -> None:
-        speed = self.get_input_port().Eval(context)[0]
+        speed = self._motor_speed.Eval(context)[0]
         turning = abs(speed) > _SCREW_TURNING_RAD_PER_S
         output.SetAtIndex(0, float(np.sign(speed)) * self._current if turning else 0.0)
 
 
 class _EndPosition(LeafSystem):
-    """The end point p_WE from the plant's body poses: the last unit's pose applied to the
-    end frame's offset (what the model's eq. (8)-(10) gives, checked in the tests)."""
+    """The end point p_WE from the plant's body poses: the origin of the payload, which is
+    welded to the end frame (what the model's eq. (8)-(10) gives, checked in the tests)."""
 
     def __init__(self, *, arm_plant: ArmPlant) -> None:
         super().__init__()
-        end = arm_plant.end_frame()
-        self._body_index = int(end.body().index())
-        self._p_BE = end.GetFixedPoseInBodyFrame().translation()
-        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._body_index = int(arm_plant.payload.index())
+        self._body_poses = self.DeclareAbstractInputPort(
+            "body_poses", AbstractValue.Make([RigidTransform()])
+        )
         self.DeclareVectorOutputPort("end_position", 3, self._Calc)
 
     def _Calc(self, context: Context, output: BasicVector) -> None:
-        X_WB = self.get_input_port().Eval(context)[self._body_index]
-        output.SetFromVector(X_WB.multiply(self._p_BE))
+        output.SetFromVector(self._body_poses.Eval(context)[self._body_index].translation())

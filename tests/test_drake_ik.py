@@ -89,3 +89,42 @@ def test_bad_targets_are_refused(arm_plant) -> None:
         drake_ik(arm_plant=arm_plant, p_AE_target_m=np.zeros(2))
     with pytest.raises(InputError, match="tolerance_m"):
         drake_ik(arm_plant=arm_plant, p_AE_target_m=np.zeros(3), tolerance_m=0.0)
+
+
+def test_the_program_is_built_once_per_plant_and_answers_as_a_new_one(
+    arm_plant, rng, monkeypatch
+) -> None:
+    """Solving only updates the kept program's target and guess: the answers are those of
+    a program built for the target."""
+    import vdscsm_drake.drake_ik as module
+
+    arm = arm_plant.arm
+    targets = forward_kinematics(q_rad=random_angles(arm, rng, 6), arm=arm).p_AE
+    build, builds = module._build_program, []
+
+    def counted(*args, **options):
+        builds.append(options)
+        return build(*args, **options)
+
+    monkeypatch.setattr(module, "_build_program", counted)
+    module._PROGRAMS.clear()
+    kept = [drake_ik(arm_plant=arm_plant, p_AE_target_m=t) for t in targets]
+    assert builds == [{"equal_bend": False}]
+    for target, answer in zip(targets, kept, strict=True):
+        module._PROGRAMS.clear()
+        fresh = drake_ik(arm_plant=arm_plant, p_AE_target_m=target)
+        assert answer.success and fresh.success
+        np.testing.assert_allclose(answer.q_rad, fresh.q_rad, atol=1e-12)
+
+
+def test_threads_solving_on_one_plant_get_their_own_answers(arm_plant, rng) -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    arm = arm_plant.arm
+    targets = forward_kinematics(q_rad=random_angles(arm, rng, 12), arm=arm).p_AE
+    serial = [drake_ik(arm_plant=arm_plant, p_AE_target_m=t) for t in targets]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        parallel = list(pool.map(lambda t: drake_ik(arm_plant=arm_plant, p_AE_target_m=t), targets))
+    for one, other in zip(serial, parallel, strict=True):
+        assert one.success == other.success
+        np.testing.assert_allclose(one.q_rad, other.q_rad, atol=1e-12)

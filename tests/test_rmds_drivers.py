@@ -6,6 +6,7 @@ import can
 import numpy as np
 import pytest
 
+from systems.rmds_host import RmdsHost
 from systems.rmds_protocol import (
     MIN_COMMAND_INTERVAL_S,
     Address,
@@ -16,6 +17,7 @@ from systems.rmds_protocol import (
 )
 from tests.can_rig import REAL_BUS, STARTUP_WAIT_S, simulated_only
 from vdscsm_drake.cable_drive_model import CableDriveModel
+from vdscsm_drake.errors import InputError
 
 HOST_SENT = {Function.CURRENT_VELOCITY_POSITION, Function.RESET}
 
@@ -247,3 +249,43 @@ def test_a_can_error_frame_is_a_bus_fault(rig) -> None:
     finally:
         other.shutdown()
         host.bus.shutdown()
+
+
+def test_a_command_with_a_value_out_of_range_sends_no_frame() -> None:
+    """Every value of a command is checked before its first frame goes out: no driver gets
+    a frame of a command that is refused (the InputError names the field)."""
+    channel = f"command-{time.monotonic_ns()}"
+    host_bus = can.Bus(interface="virtual", channel=channel)
+    observer = can.Bus(interface="virtual", channel=channel)
+    host = RmdsHost(bus=host_bus, addresses=[Address(group=0, number=k) for k in (1, 2, 3)])
+    try:
+        refused = r"CURRENT_VELOCITY_POSITION.position_qc = 2147483648 is out of range"
+        with pytest.raises(InputError, match=refused):
+            host.command(
+                positions_qc=[0, 0, 2**31],
+                current_limits_mA=[1500] * 3,
+                velocity_limits_rpm=[3000] * 3,
+            )
+        assert observer.recv(timeout=0.01) is None
+        host.command(
+            positions_qc=np.array([1, 2, 3]),
+            current_limits_mA=[1500] * 3,
+            velocity_limits_rpm=[3000] * 3,
+        )
+        received = [observer.recv(timeout=0.1) for _ in range(3)]
+        expected = [
+            make_frame(
+                Address(group=0, number=k),
+                Function.CURRENT_VELOCITY_POSITION,
+                current_limit_mA=1500,
+                velocity_limit_rpm=3000,
+                position_qc=k,
+            )
+            for k in (1, 2, 3)
+        ]
+        assert [(m.arbitration_id, bytes(m.data)) for m in received] == [
+            encode(frame) for frame in expected
+        ]
+    finally:
+        observer.shutdown()
+        host_bus.shutdown()

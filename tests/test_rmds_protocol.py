@@ -11,7 +11,9 @@ from systems.rmds_protocol import (
     FrameError,
     Function,
     decode,
+    decode_fields,
     encode,
+    encode_columns,
     encode_fields,
     make_frame,
 )
@@ -161,3 +163,70 @@ def test_padding_is_written_0x55_and_not_checked_on_decode() -> None:
     assert data == bytes([0x01]) + b"\x55" * 7
     frame = decode(can_id, bytes([0x01]) + b"\x00" * 7)
     assert frame.function is Function.ERROR and frame.value("error") == 1
+
+
+def test_encode_columns_packs_the_frames_encode_fields_packs(rng) -> None:
+    """The control loop's batch: one frame per index, byte for byte ``encode_fields``'s."""
+    for function, layout in _LAYOUTS.items():
+        fields = [f for f in layout if f is not None]
+        if not fields:
+            continue
+        columns = {
+            name: [int(v) for v in rng.integers(low, high, size=7, endpoint=True)]
+            for name, _, low, high in fields
+        }
+        frames = encode_columns(function=function, **columns)
+        for index, data in enumerate(frames):
+            row = {name: values[index] for name, values in columns.items()}
+            assert data == encode_fields(DRIVER, function, **row)[1]
+    golden = encode_columns(
+        function=Function.CURRENT_VELOCITY_POSITION,
+        current_limit_mA=[1500],
+        velocity_limit_rpm=[10800],
+        position_qc=[-253952],
+    )
+    assert golden == [bytes.fromhex("05DC2A30FFFC2000")]
+
+
+def test_encode_columns_checks_every_value_before_packing_any() -> None:
+    with pytest.raises(InputError, match=r"CURRENT_VELOCITY_POSITION.velocity_limit_rpm = -1"):
+        encode_columns(
+            function=Function.CURRENT_VELOCITY_POSITION,
+            current_limit_mA=[1500, 1500],
+            velocity_limit_rpm=[100, -1],
+            position_qc=[0, 0],
+        )
+    with pytest.raises(TypeError, match=r"position_qc = 1.5: expected an integer"):
+        encode_columns(
+            function=Function.CURRENT_VELOCITY_POSITION,
+            current_limit_mA=[1500],
+            velocity_limit_rpm=[100],
+            position_qc=[1.5],
+        )
+    with pytest.raises(TypeError, match=r"CURRENT_VELOCITY_POSITION takes fields"):
+        encode_columns(function=Function.CURRENT_VELOCITY_POSITION, current_limit_mA=[1500])
+    with pytest.raises(ValueError):  # columns of different lengths
+        encode_columns(
+            function=Function.CURRENT_VELOCITY_POSITION,
+            current_limit_mA=[1500, 1500],
+            velocity_limit_rpm=[100],
+            position_qc=[0, 0],
+        )
+
+
+def test_decode_fields_is_decode_without_the_frame(rng) -> None:
+    for function, layout in _LAYOUTS.items():
+        fields = {
+            name: int(rng.integers(low, high, endpoint=True))
+            for name, _, low, high in (f for f in layout if f is not None)
+        }
+        address = Address(group=int(rng.integers(0, 8)), number=int(rng.integers(0, 16)))
+        can_id, data = encode_fields(address, function, **fields)
+        frame = decode(can_id, data)
+        assert decode_fields(can_id=can_id, data=data) == (
+            frame.address,
+            frame.function,
+            tuple(value for _, value in frame.fields),
+        )
+    with pytest.raises(FrameError, match=r"MODE_SELECT.mode = 9 outside \[1, 8\]"):
+        decode_fields(can_id=0x011, data=bytes([9] + [0x55] * 7))

@@ -11,7 +11,6 @@ from pydrake.systems.analysis import Simulator
 from analysis.load_tests import STIFFNESS_MASS_KG, STIFFNESS_RADII_M, run_load_case
 from systems.cable_actuation import CableActuation
 from systems.simulation import StationSimulation, run_scenario
-from systems.spring_forces import SpringForces
 from systems.station import build_station
 from systems.variable_diameter_screw import VariableDiameterScrew
 from tests.numerics import random_angles
@@ -75,39 +74,36 @@ def test_a_slack_cable_carries_no_tension_and_a_taut_one_is_elastic(arm) -> None
     # Every cable released: no tension, no force.
     system.spool_payouts.FixValue(context, np.full(arm.num_cables, 1.0))
     np.testing.assert_array_equal(system.tensions.Eval(context), 0.0)
-    np.testing.assert_array_equal(system.generalized_force.Eval(context), 0.0)
+    np.testing.assert_array_equal(system.cable_generalized_force.Eval(context), 0.0)
 
 
 def test_cable_and_spring_generalized_forces_are_minus_J_transpose_T(params, rng) -> None:
-    """In the plant's order and signs: Q' = P Q with Q = -J_Lc^T T_c (and -J_Ls^T T_s)."""
+    """In the plant's order and signs: Q' = P Q with Q = -J_Lc^T T_c and -J_Ls^T T_s; the
+    plant gets their sum."""
     station = build_station(params)
     arm_plant = station.arm_plant
     arm, P = arm_plant.arm, arm_plant.model_to_plant
-    cables, springs = CableActuation(arm=arm), SpringForces(arm=arm)
+    system = CableActuation(arm=arm)
+    context = system.CreateDefaultContext()
     radius = 0.045
+    system.radius.FixValue(context, [radius])
     for q in random_angles(arm, rng, 3) * 0.3:
-        state = np.concatenate([P @ q, np.zeros(arm.num_angles)])
+        system.plant_state.FixValue(context, np.concatenate([P @ q, np.zeros(arm.num_angles)]))
         kin = cable_kinematics(q_rad=q, radius_m=radius, arm=arm)
         payouts = kin.cable_lengths_m[0] - straight_cable_lengths_m(arm=arm) - 5e-4  # all taut
-        context = cables.CreateDefaultContext()
-        cables.plant_state.FixValue(context, state)
-        cables.radius.FixValue(context, [radius])
-        cables.spool_payouts.FixValue(context, payouts)
-        T = cables.tensions.Eval(context)
+        system.spool_payouts.FixValue(context, payouts)
+        T = system.tensions.Eval(context)
         assert np.all(T > 0.0)
+        cable_force = system.cable_generalized_force.Eval(context)
+        np.testing.assert_allclose(cable_force, P @ (-kin.J_Lc[0].T @ T), rtol=1e-10, atol=1e-12)
+        forces = system.spring_forces.Eval(context)
+        np.testing.assert_allclose(system.spring_lengths.Eval(context), kin.spring_lengths_m[0])
+        spring_force = system.spring_generalized_force.Eval(context)
         np.testing.assert_allclose(
-            cables.generalized_force.Eval(context), P @ (-kin.J_Lc[0].T @ T), rtol=1e-10, atol=1e-12
+            spring_force, P @ (-kin.J_Ls[0].T @ forces), rtol=1e-10, atol=1e-12
         )
-        context = springs.CreateDefaultContext()
-        springs.plant_state.FixValue(context, state)
-        springs.radius.FixValue(context, [radius])
-        forces = springs.spring_forces.Eval(context)
-        np.testing.assert_allclose(springs.spring_lengths.Eval(context), kin.spring_lengths_m[0])
-        np.testing.assert_allclose(
-            springs.generalized_force.Eval(context),
-            P @ (-kin.J_Ls[0].T @ forces),
-            rtol=1e-10,
-            atol=1e-12,
+        np.testing.assert_array_equal(
+            system.generalized_force.Eval(context), cable_force + spring_force
         )
 
 

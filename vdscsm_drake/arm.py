@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -18,6 +20,29 @@ from vdscsm_drake.joint import (
 from vdscsm_drake.kinematics import DHTable, dh_table
 from vdscsm_drake.params import Params
 from vdscsm_drake.variable_diameter_unit import VariableDiameterUnit
+
+
+class ArmConstants(NamedTuple):
+    """What the compiled kernels take of an ``Arm`` (``Arm.constants``), in SI units: the
+    D-H table (``DHTable``), the span layout of every joint and the members' laws."""
+
+    angle_index: np.ndarray
+    link_constants: np.ndarray
+    row_of_angle: np.ndarray
+    span_angle_index: np.ndarray
+    span_angle_sign: np.ndarray
+    span_hole_cos: np.ndarray
+    span_hole_sin: np.ndarray
+    cable_crosses_joint: np.ndarray
+    d_a_m: float
+    d_b_m: float
+    box_length_m: float
+    hole_inset_m: float
+    cable_axial_rigidity_N: float
+    spring_stiffness_N_per_m: float
+    spring_preload_N: float
+    unit_mass_kg: float
+    com_fraction: float
 
 
 @dataclass(frozen=True)
@@ -95,6 +120,33 @@ class Arm:
             unit_mass_kg=params.unit.mass_kg,
             com_fraction=params.unit.com_fraction,
             cable_tension_limit_N=cable_tension_limit_N(params),
+        )
+
+    @functools.cached_property
+    def constants(self) -> tuple:
+        """The arm as the compiled kernels take it: the fields of ``ArmConstants`` as a
+        plain tuple (numba passes a plain tuple several times faster than a named one; a
+        kernel names the fields with ``ArmConstants(*fields)``)."""
+        return tuple(
+            ArmConstants(
+                angle_index=self.dh.angle_index,
+                link_constants=self.dh.link_constants,
+                row_of_angle=self.dh.row_of_angle,
+                span_angle_index=np.ascontiguousarray(self.span_angle_index),
+                span_angle_sign=np.ascontiguousarray(self.span_angle_sign),
+                span_hole_cos=self.span_hole_cos,
+                span_hole_sin=self.span_hole_sin,
+                cable_crosses_joint=self.cable_crosses_joint,
+                d_a_m=float(self.d_a_m),
+                d_b_m=float(self.d_b_m),
+                box_length_m=float(self.box_length_m),
+                hole_inset_m=float(self.hole_inset_m),
+                cable_axial_rigidity_N=float(self.cable_axial_rigidity_N),
+                spring_stiffness_N_per_m=float(self.spring_stiffness_N_per_m),
+                spring_preload_N=float(self.spring_preload_N),
+                unit_mass_kg=float(self.unit_mass_kg),
+                com_fraction=float(self.com_fraction),
+            )
         )
 
     @property

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vdscsm_drake.compiled import kernel
 from vdscsm_drake.params import MotorParams, Params
 
 
@@ -32,6 +33,18 @@ class DriveStep:
     angle_rad: np.ndarray
     speed_rad_per_s: np.ndarray
     current_A: np.ndarray
+
+
+# The fields of ``CableDriveModel`` that ``drive_step`` takes, in its order.
+DRIVE_LAWS = (
+    "inertia_kg_m2",
+    "stiffness_N_m_per_rad",
+    "damping_N_m_s_per_rad",
+    "spool_radius_m",
+    "torque_per_amp_N_m_per_A",
+    "current_limit_A",
+    "speed_limit_rad_per_s",
+)
 
 
 @dataclass(frozen=True)
@@ -90,6 +103,13 @@ class CableDriveModel:
             self.spool_radius_m
         )
 
+    def law_table(self, count: int) -> np.ndarray:
+        """The laws of ``count`` drives as ``drive_step`` takes them: the rows of
+        ``DRIVE_LAWS``, each broadcast to (count,)."""
+        return np.array(
+            [np.broadcast_to(getattr(self, name), (count,)) for name in DRIVE_LAWS], dtype=float
+        )
+
     def step(
         self,
         *,
@@ -99,23 +119,46 @@ class CableDriveModel:
         tension_N: np.ndarray,
         period_s: float,
     ) -> DriveStep:
-        """One period h of the loop for every drive (arrays of one shape)."""
-        h, J = period_s, self.inertia_kg_m2
-        K, D = self.stiffness_N_m_per_rad, self.damping_N_m_s_per_rad
-        load = tension_N * self.spool_radius_m
-        error = target_angle_rad - angle_rad
-        speed = (speed_rad_per_s + h / J * (K * error - load)) / (1.0 + h * D / J + h * h * K / J)
-        limit = self.speed_limit_rad_per_s
-        capped = np.minimum(np.maximum(speed, -limit), limit)
-        torque = np.where(
-            capped == speed,
-            K * (error - h * speed) - D * speed,
-            J / h * (capped - speed_rad_per_s) + load,
+        """One period h of the loop for every drive (arrays of one shape; ``drive_step``)."""
+        inputs = np.broadcast_arrays(angle_rad, speed_rad_per_s, target_angle_rad, tension_N)
+        shape = inputs[0].shape
+        flat = [np.array(x, dtype=float).ravel() for x in inputs]
+        out = np.empty((3, flat[0].size))
+        _drive_steps_into(*flat, float(period_s), self.law_table(flat[0].size), out)
+        angle, speed, current = (row.reshape(shape) for row in out)
+        return DriveStep(angle_rad=angle, speed_rad_per_s=speed, current_A=current)
+
+
+@kernel
+def drive_step(angle, speed, target_angle, tension, period, laws, k):
+    """One period h of drive k's loop (``CableDriveModel``), its laws column k of
+    ``laws`` (``CableDriveModel.law_table``): backward Euler of J omega' = tau - T r_s with
+    tau = K (theta_target - theta) - D omega, then the speed cap (the current becomes what
+    holds the capped speed) and the current cap (the speed becomes what that current
+    gives). Returns the angle [rad], speed [rad/s] and coil current [A] after the period.
+    """
+    h, J, K, D = period, laws[0, k], laws[1, k], laws[2, k]
+    per_amp, i_max, limit = laws[4, k], laws[5, k], laws[6, k]
+    load = tension * laws[3, k]
+    error = target_angle - angle
+    free = (speed + h / J * (K * error - load)) / (1.0 + h * D / J + h * h * K / J)
+    capped = min(max(free, -limit), limit)
+    if capped == free:
+        torque = K * (error - h * free) - D * free
+    else:
+        torque = J / h * (capped - speed) + load
+    current = min(max(torque / per_amp, -i_max), i_max)
+    speed = speed + h / J * (per_amp * current - load)
+    return angle + h * speed, speed, current
+
+
+@kernel
+def _drive_steps_into(angle, speed, target_angle, tension, period, laws, out):
+    """``drive_step`` of every drive k into out[:, k] (angle, speed, current)."""
+    for k in range(angle.shape[0]):
+        out[0, k], out[1, k], out[2, k] = drive_step(
+            angle[k], speed[k], target_angle[k], tension[k], period, laws, k
         )
-        per_amp, i_max = self.torque_per_amp_N_m_per_A, self.current_limit_A
-        current = np.minimum(np.maximum(torque / per_amp, -i_max), i_max)
-        speed = speed_rad_per_s + h / J * (per_amp * current - load)
-        return DriveStep(angle_rad=angle_rad + h * speed, speed_rad_per_s=speed, current_A=current)
 
 
 def quadrature_counts_per_rad(*, counts_per_turn: int, gear_ratio: float) -> float:

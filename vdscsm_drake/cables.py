@@ -20,8 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vdscsm_drake.arm import Arm
-from vdscsm_drake.joint import PseudoInverseSolution, solve_by_pseudo_inverse, span_lengths_at_hole
+from vdscsm_drake.arm import Arm, ArmConstants
+from vdscsm_drake.compiled import kernel
+from vdscsm_drake.joint import STATIONARY_STEP, pseudo_inverse_step, span_at_hole
 
 
 @dataclass(frozen=True)
@@ -41,10 +42,7 @@ def joint_spans(
     arm: Arm,
     second_derivatives: bool = False,
 ) -> tuple[np.ndarray, ...]:
-    """Spans of every joint at every cable hole angle, eq. (3)-(6).
-
-    Each joint is evaluated in its own eq. (2) frame (see ``joint``): with angles
-    q' = (phi', psi') = ``arm.span_angle_sign`` * q[``arm.span_angle_index``].
+    """Spans of every joint at every cable hole angle, eq. (3)-(6) (``cable_kinematics_into``).
 
     Args:
         q_rad: (N, 4m) joint angles.
@@ -53,92 +51,153 @@ def joint_spans(
     Returns:
         lengths (2m, 3m, N) [m] and their derivatives with respect to phi'_j and psi'_j,
         each (2m, 3m, N) [m/rad]; with ``second_derivatives`` also d2/dphi'2,
-        d2/dphi'dpsi' and d2/dpsi'2 [m/rad^2]. The layout is configuration-last, so that
-        every operation runs over long contiguous rows.
+        d2/dphi'dpsi' and d2/dpsi'2 [m/rad^2].
     """
-    q_prime = arm.span_angle_sign * q_rad.T[arm.span_angle_index]  # (2, 2m, N)
-    return spans_in_joint_frames(
-        q_prime_rad=q_prime, radius_m=radius_m, arm=arm, second_derivatives=second_derivatives
+    q = np.ascontiguousarray(q_rad, dtype=float)
+    buffers = cable_kinematics_buffers(count=q.shape[0], arm=arm)
+    cable_kinematics_into(
+        q, hole_radii_m(radius_m=radius_m, count=q.shape[0], arm=arm), arm.constants, *buffers
     )
+    spans = buffers[0]
+    return tuple(spans) if second_derivatives else tuple(spans[:3])
 
 
-def spans_in_joint_frames(
-    *,
-    q_prime_rad: np.ndarray,
-    radius_m: np.ndarray | float,
-    arm: Arm,
-    holes: slice = slice(None),
-    second_derivatives: bool = False,
-) -> tuple[np.ndarray, ...]:
-    """``joint_spans`` from the joints' own angles q' (2, 2m, N), the Drake plant's
-    positions, for the hole columns ``holes`` (all 3m by default; springs use the first 3)."""
-    sin, cos = np.sin(q_prime_rad)[:, :, None, :], np.cos(q_prime_rad)[:, :, None, :]
+def hole_radii_m(*, radius_m: np.ndarray | float, count: int, arm: Arm) -> np.ndarray:
+    """r_c = r - hole inset of every configuration, (count,) [m], for r a scalar or
+    (count,) inside the operating range (checked)."""
     arm.unit.check_radius(radius_m)
-    hole_radius = arm.hole_radius_m(radius_m=radius_m)
-    return span_lengths_at_hole(
-        sin_phi=sin[0],
-        cos_phi=cos[0],
-        sin_psi=sin[1],
-        cos_psi=cos[1],
-        hole_x_m=arm.span_hole_cos[:, holes, None] * hole_radius,
-        hole_y_m=arm.span_hole_sin[:, holes, None] * hole_radius,
-        d_a_m=arm.d_a_m,
-        d_b_m=arm.d_b_m,
-        second_derivatives=second_derivatives,
+    if isinstance(radius_m, float | int):
+        hole_radius = np.empty(count)
+        hole_radius.fill(radius_m - arm.hole_inset_m)
+        return hole_radius
+    return np.ascontiguousarray(
+        np.broadcast_to(arm.hole_radius_m(radius_m=np.asarray(radius_m, float)), (count,))
     )
+
+
+def cable_kinematics_buffers(*, count: int, arm: Arm) -> tuple[np.ndarray, ...]:
+    """Empty (spans, L_c, J_Lc, L_s, J_Ls) for ``cable_kinematics_into`` at ``count``
+    configurations."""
+    joints, cables, angles = arm.num_joints, arm.num_cables, arm.num_angles
+    return (
+        np.empty((6, joints, cables, count)),
+        np.empty((count, cables)),
+        np.empty((count, cables, angles)),
+        np.empty((count, 3 * joints)),
+        np.empty((count, 3 * joints, angles)),
+    )
+
+
+@kernel
+def cable_kinematics_into(q_rad, hole_radius, arm_fields, spans, L_c, J_Lc, L_s, J_Ls):
+    """The spans (``span_table_into``, in the joints' own angles q' = ``span_angle_sign`` *
+    q[``span_angle_index``], each joint in its eq. (2) frame, see ``joint``) and L_c, J_Lc,
+    L_s, J_Ls (``cable_terms_into``) at configurations q (N, 4m) with hole radii r_c (N,),
+    written into the arrays of ``cable_kinematics_buffers``."""
+    arm = ArmConstants(*arm_fields)
+    n = q_rad.shape[0]
+    joints = arm.cable_crosses_joint.shape[0]
+    q_prime = np.empty((2, joints, n))
+    for a in range(2):
+        for j in range(joints):
+            for i in range(n):
+                q_prime[a, j, i] = (
+                    arm.span_angle_sign[a, j, 0] * q_rad[i, arm.span_angle_index[a, j]]
+                )
+    span_table_into(
+        q_prime, hole_radius, arm.span_hole_cos, arm.span_hole_sin, arm.d_a_m, arm.d_b_m, spans
+    )
+    cable_terms_into(
+        spans[0],
+        spans[1],
+        spans[2],
+        arm.span_angle_index,
+        arm.span_angle_sign,
+        arm.cable_crosses_joint,
+        arm.box_length_m,
+        L_c,
+        J_Lc,
+        L_s,
+        J_Ls,
+    )
+
+
+@kernel
+def span_table_into(q_prime, hole_radius, hole_cos, hole_sin, d_a, d_b, out):
+    """eq. (3)-(6) of every joint j at every hole column h for every configuration n:
+    out[:, j, h, n] = ``span_at_hole`` at the joint's own angles q'[:, j, n] and the hole
+    at r_c [cos, sin] of beta'_{j,h} (``Arm.span_hole_cos``, ``span_hole_sin``)."""
+    for n in range(q_prime.shape[2]):
+        for j in range(q_prime.shape[1]):
+            sf, cf = np.sin(q_prime[0, j, n]), np.cos(q_prime[0, j, n])
+            ss, cs = np.sin(q_prime[1, j, n]), np.cos(q_prime[1, j, n])
+            for h in range(hole_cos.shape[1]):
+                terms = span_at_hole(
+                    sf,
+                    cf,
+                    ss,
+                    cs,
+                    hole_cos[j, h] * hole_radius[n],
+                    hole_sin[j, h] * hole_radius[n],
+                    d_a,
+                    d_b,
+                )
+                for t in range(6):
+                    out[t, j, h, n] = terms[t]
 
 
 def cable_kinematics(
     *, q_rad: np.ndarray, radius_m: np.ndarray | float, arm: Arm
 ) -> CableKinematics:
-    """L_c, J_Lc (3m x 4m), L_s and J_Ls (6m x 4m) at the given joint angles and radius.
+    """L_c, J_Lc (3m x 4m), L_s and J_Ls (6m x 4m) at the given joint angles and radius
+    (``cable_kinematics_into``).
 
     q is (4m,) or (N, 4m); the results always carry the batch axis (N = 1 for one q).
     """
-    q = arm.check_angles(q_rad).reshape(-1, arm.num_angles)
-    return assemble_cable_kinematics(*joint_spans(q_rad=q, radius_m=radius_m, arm=arm), arm=arm)
+    q = np.ascontiguousarray(arm.check_angles(q_rad)).reshape(-1, arm.num_angles)
+    hole_radius = hole_radii_m(radius_m=radius_m, count=q.shape[0], arm=arm)
+    buffers = cable_kinematics_buffers(count=q.shape[0], arm=arm)
+    cable_kinematics_into(q, hole_radius, arm.constants, *buffers)
+    _, L_c, J_Lc, L_s, J_Ls = buffers
+    return CableKinematics(cable_lengths_m=L_c, J_Lc=J_Lc, spring_lengths_m=L_s, J_Ls=J_Ls)
 
 
 def cable_lengths_m(*, q_rad: np.ndarray, radius_m: float, arm: Arm) -> np.ndarray:
     """L_c alone (N, 3m) [m]: the box length plus the spans of the joints each cable
     crosses, eq. (3)-(5); what a controller needs without the Jacobians."""
     q = arm.check_angles(q_rad).reshape(-1, arm.num_angles)
-    return cable_lengths_from_spans(joint_spans(q_rad=q, radius_m=radius_m, arm=arm)[0], arm=arm)
+    return cable_kinematics(q_rad=q, radius_m=radius_m, arm=arm).cable_lengths_m
 
 
-def cable_lengths_from_spans(spans: np.ndarray, *, arm: Arm) -> np.ndarray:
-    """(N, 3m) cable lengths from the spans (2m, 3m, N) of ``joint_spans`` or
-    ``spans_in_joint_frames``: the box length plus the spans of the joints each crosses."""
-    return arm.box_length_m + (spans * arm.cable_crosses_joint[:, :, None]).sum(axis=0).T
+@kernel
+def cable_terms_into(
+    spans, d_phi, d_psi, angle_index, angle_sign, crosses, box_length, L_c, J_Lc, L_s, J_Ls
+):
+    """L_c, J_Lc, L_s and J_Ls of configuration n from the joint spans (2m, 3m, N) and
+    their derivatives in the joints' own angles.
 
-
-def assemble_cable_kinematics(
-    spans: np.ndarray, d_phi_prime: np.ndarray, d_psi_prime: np.ndarray, *, arm: Arm
-) -> CableKinematics:
-    """Cable and spring lengths and Jacobians from the output of ``joint_spans``."""
-    joints, cables, n = spans.shape
-    crosses = arm.cable_crosses_joint[:, :, None]  # (2m, 3m, 1)
-    cable_lengths = cable_lengths_from_spans(spans, arm=arm)
-    # q'_j = (q[phi_index_j], sign_j q[psi_index_j]), so dL/dq[phi_index_j] = dL/dphi'_j and
-    # dL/dq[psi_index_j] = sign_j dL/dpsi'_j. A cable feels only the joints it crosses.
-    phi_index, psi_index = arm.span_angle_index
-    d_psi = d_psi_prime * arm.span_angle_sign[1, :, :, None]
-    J_Lc = np.empty((n, cables, 2 * joints))
-    J_Lc[:, :, phi_index] = (d_phi_prime * crosses).T
-    J_Lc[:, :, psi_index] = (d_psi * crosses).T
-    # Springs sit at the holes of group 1 (the first three hole angles) of every joint;
-    # spring 3j + i depends on joint j only, so J_Ls is block-diagonal.
-    spring_lengths = spans[:, :3].transpose(2, 0, 1).reshape(n, 3 * joints)
-    J_Ls = np.zeros((n, joints, 3, 2 * joints))
-    joint = np.arange(joints)
-    J_Ls[:, joint, :, phi_index] = d_phi_prime[:, :3].transpose(0, 2, 1)
-    J_Ls[:, joint, :, psi_index] = d_psi[:, :3].transpose(0, 2, 1)
-    return CableKinematics(
-        cable_lengths_m=cable_lengths,
-        J_Lc=J_Lc,
-        spring_lengths_m=spring_lengths,
-        J_Ls=J_Ls.reshape(n, 3 * joints, 2 * joints),
-    )
+    A cable's length is the box length plus the spans of the joints it crosses
+    (``crosses``); q'_j = (q[phi_index_j], sign_j q[psi_index_j]), so dL/dq[phi_index_j] =
+    dL/dphi'_j and dL/dq[psi_index_j] = sign_j dL/dpsi'_j. Spring 3j + i sits at hole i of
+    group 1 of joint j and depends on that joint only (J_Ls is block-diagonal).
+    """
+    joints, cables = spans.shape[0], spans.shape[1]
+    for n in range(spans.shape[2]):
+        J_Lc[n] = 0.0
+        J_Ls[n] = 0.0
+        for c in range(cables):
+            length = box_length
+            for j in range(joints):
+                if crosses[j, c] != 0.0:
+                    length += spans[j, c, n]
+                    J_Lc[n, c, angle_index[0, j]] = d_phi[j, c, n]
+                    J_Lc[n, c, angle_index[1, j]] = angle_sign[1, j, 0] * d_psi[j, c, n]
+            L_c[n, c] = length
+        for j in range(joints):
+            for i in range(3):
+                L_s[n, 3 * j + i] = spans[j, i, n]
+                J_Ls[n, 3 * j + i, angle_index[0, j]] = d_phi[j, i, n]
+                J_Ls[n, 3 * j + i, angle_index[1, j]] = angle_sign[1, j, 0] * d_psi[j, i, n]
 
 
 def tension_hessian(
@@ -148,31 +207,142 @@ def tension_hessian(
     spring_tensions_N: np.ndarray,
     arm: Arm,
 ) -> np.ndarray:
-    """H_Lc^T T_c + H_Ls^T T_s of eq. (19): sum_c T_c d2L_c/dq2 + sum_s T_s d2L_s/dq2.
+    """H_Lc^T T_c + H_Ls^T T_s of eq. (19): sum_c T_c d2L_c/dq2 + sum_s T_s d2L_s/dq2
+    (``tension_hessian_into``).
 
     Args:
         span_second_derivatives: the last three outputs of ``joint_spans`` with
             ``second_derivatives=True``, each (2m, 3m, N).
         cable_tensions_N: (N, 3m); spring_tensions_N: (N, 6m).
     Returns:
-        (N, 4m, 4m) [N m/rad^2 = N m]. Every length is a sum of spans, each of which depends
-        on one joint, so the result is block-diagonal with a 2 x 2 block per joint.
+        (N, 4m, 4m) [N m/rad^2 = N m].
     """
-    joints = arm.num_joints
-    n = cable_tensions_N.shape[0]
-    # The tension pulling on each span: the cables that cross the joint, plus the spring
-    # that sits over hole i of group 1 (the same hole angle as cable i).
-    weight = arm.cable_crosses_joint[:, :, None] * cable_tensions_N.T[None, :, :]
-    weight[:, :3] += spring_tensions_N.reshape(n, joints, 3).transpose(1, 2, 0)
-    d2_phi, d2_cross, d2_psi = ((weight * d2).sum(axis=1) for d2 in span_second_derivatives)
-    phi_index, psi_index = arm.span_angle_index
-    psi_sign = arm.span_angle_sign[1, :, 0]
-    hessian = np.zeros((n, 2 * joints, 2 * joints))
-    hessian[:, phi_index, phi_index] = d2_phi.T
-    hessian[:, phi_index, psi_index] = (psi_sign[:, None] * d2_cross).T
-    hessian[:, psi_index, phi_index] = (psi_sign[:, None] * d2_cross).T
-    hessian[:, psi_index, psi_index] = d2_psi.T  # sign^2 = 1
+    d2_phi, d2_cross, d2_psi = (np.ascontiguousarray(d2) for d2 in span_second_derivatives)
+    n = d2_phi.shape[2]
+    hessian = np.empty((n, arm.num_angles, arm.num_angles))
+    tension_hessian_into(
+        d2_phi,
+        d2_cross,
+        d2_psi,
+        np.ascontiguousarray(np.broadcast_to(cable_tensions_N, (n, arm.num_cables)), float),
+        np.ascontiguousarray(np.broadcast_to(spring_tensions_N, (n, arm.num_springs)), float),
+        arm.span_angle_index,
+        arm.span_angle_sign,
+        arm.cable_crosses_joint,
+        hessian,
+    )
     return hessian
+
+
+@kernel
+def tension_hessian_into(
+    d2_phi, d2_cross, d2_psi, cable_tensions, spring_tensions, angle_index, angle_sign, crosses, out
+):
+    """out[n] = sum_c T_c d2L_c/dq2 + sum_s T_s d2L_s/dq2 for configuration n. Every length
+    is a sum of spans, each of which depends on one joint, so the result is block-diagonal
+    with a 2 x 2 block per joint; the tension pulling on a span is that of the cables that
+    cross the joint, plus the spring over hole i of group 1 (the hole angle of cable i)."""
+    joints, cables = d2_phi.shape[0], d2_phi.shape[1]
+    for n in range(d2_phi.shape[2]):
+        out[n] = 0.0
+        for j in range(joints):
+            a, b, sign = angle_index[0, j], angle_index[1, j], angle_sign[1, j, 0]
+            h_aa = h_ab = h_bb = 0.0
+            for c in range(cables):
+                weight = crosses[j, c] * cable_tensions[n, c]
+                if c < 3:
+                    weight += spring_tensions[n, 3 * j + c]
+                h_aa += weight * d2_phi[j, c, n]
+                h_ab += weight * d2_cross[j, c, n]
+                h_bb += weight * d2_psi[j, c, n]
+            out[n, a, a] = h_aa
+            out[n, a, b] = out[n, b, a] = sign * h_ab
+            out[n, b, b] = h_bb  # sign^2 = 1
+
+
+@kernel
+def cable_tension(length, unstretched_length, axial_rigidity, pull_only):
+    """An elastic cable of unstretched length u stretched to L: T = (E A / u) (L - u) and
+    dT/dL = E A / u, both 0 where it is slack (L <= u) if it only pulls [N, N/m]."""
+    rate = axial_rigidity / unstretched_length
+    stretch = length - unstretched_length
+    if pull_only and stretch <= 0.0:
+        return 0.0, 0.0
+    return rate * stretch, rate
+
+
+@kernel
+def spring_tension(length, stiffness, free_length, preload):
+    """eq. (16), axial part: T_a = k_a (L_s - (d_A + d_B)) - preload, positive in tension,
+    for a spring whose free length between the units is the joint pitch [N]."""
+    return stiffness * (length - free_length) - preload
+
+
+@kernel
+def chain_forces_into(
+    q_prime,
+    v_prime,
+    hole_radius,
+    unstretched_lengths,
+    cable_damping,
+    hole_cos,
+    hole_sin,
+    crosses,
+    d_a,
+    d_b,
+    box_length,
+    axial_rigidity,
+    spring_stiffness,
+    spring_preload,
+    tensions,
+    cable_force,
+    spring_lengths,
+    spring_forces,
+    spring_force,
+):
+    """One evaluation of every cable and spring on the Drake plant, in its joint angles q'
+    (2m, 2) and rates v' (2m, 2) (the plant's positions and velocities, joint by joint).
+
+    Cable c: its length L (box plus the spans it crosses, eq. 3-5) and ``cable_tension``
+    at its unstretched length u, plus the damping c dL/dt while taut, never pushing:
+    T = max(T_elastic + c dL/dt, 0) where T_elastic > 0, else 0. Spring 3j + i: joint j's
+    span at hole i of group 1 and ``spring_tension``. Writes the tensions (3m,) [N], the
+    cables' generalized force -J_Lc^T T (2m, 2) [N m], the spring lengths and forces
+    (6m,) [m, N] and the springs' generalized force -J_Ls^T T_s (2m, 2) [N m].
+    """
+    joints, cables = crosses.shape[0], crosses.shape[1]
+    terms = np.empty((joints, cables, 3))
+    for j in range(joints):
+        sf, cf = np.sin(q_prime[j, 0]), np.cos(q_prime[j, 0])
+        ss, cs = np.sin(q_prime[j, 1]), np.cos(q_prime[j, 1])
+        for h in range(cables):
+            length, d_phi, d_psi, _, _, _ = span_at_hole(
+                sf, cf, ss, cs, hole_cos[j, h] * hole_radius, hole_sin[j, h] * hole_radius, d_a, d_b
+            )
+            terms[j, h, 0], terms[j, h, 1], terms[j, h, 2] = length, d_phi, d_psi
+    cable_force[:] = 0.0
+    for c in range(cables):
+        length, rate_of_length = box_length, 0.0
+        for j in range(joints):
+            if crosses[j, c] != 0.0:
+                length += terms[j, c, 0]
+                rate_of_length += terms[j, c, 1] * v_prime[j, 0] + terms[j, c, 2] * v_prime[j, 1]
+        tension, _ = cable_tension(length, unstretched_lengths[c], axial_rigidity, True)
+        if tension > 0.0:
+            tension = max(tension + cable_damping * rate_of_length, 0.0)
+        tensions[c] = tension
+        for j in range(joints):
+            if crosses[j, c] != 0.0:
+                cable_force[j, 0] -= tension * terms[j, c, 1]
+                cable_force[j, 1] -= tension * terms[j, c, 2]
+    pitch = d_a + d_b
+    for j in range(joints):
+        spring_force[j, 0] = spring_force[j, 1] = 0.0
+        for i in range(3):
+            force = spring_tension(terms[j, i, 0], spring_stiffness, pitch, spring_preload)
+            spring_lengths[3 * j + i], spring_forces[3 * j + i] = terms[j, i, 0], force
+            spring_force[j, 0] -= force * terms[j, i, 1]
+            spring_force[j, 1] -= force * terms[j, i, 2]
 
 
 def straight_cable_lengths_m(*, arm: Arm) -> np.ndarray:
@@ -250,28 +420,63 @@ def joint_angles_from_cable_lengths(
     set of lengths that no such pose produces is reported with ``converged = False`` and
     its residual.
     """
-    lengths2 = np.asarray(cable_lengths_m, dtype=float).reshape(-1, arm.num_cables)
+    lengths = np.ascontiguousarray(
+        np.asarray(cable_lengths_m, dtype=float).reshape(-1, arm.num_cables)
+    )
     S = equal_bend_matrix(arm=arm)
-    start = np.zeros((lengths2.shape[0], 2 * arm.num_segments))
+    start = np.zeros((lengths.shape[0], 2 * arm.num_segments))
     if segment_bends_start_rad is not None:
         start[:] = segment_bends_start_rad
-
-    def residual_and_jacobian(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        kin = cable_kinematics(q_rad=x @ S.T, radius_m=radius_m, arm=arm)
-        return lengths2 - kin.cable_lengths_m, kin.J_Lc @ S
-
-    solution: PseudoInverseSolution = solve_by_pseudo_inverse(
-        residual_and_jacobian,
-        x_initial=start,
-        tolerance=tolerance_m,
-        max_iterations=max_iterations,
+    data = (
+        lengths,
+        hole_radii_m(radius_m=radius_m, count=lengths.shape[0], arm=arm),
+        arm.constants,
+        S,
+    )
+    x, iterations, residual = _segment_bends_from_lengths(
+        data, start, float(tolerance_m), int(max_iterations)
     )
     return CableInverse(
-        q_rad=solution.x @ S.T,
-        iterations=solution.iterations,
-        residual_m=solution.residual,
-        converged=solution.converged,
+        q_rad=x @ S.T, iterations=iterations, residual_m=residual, converged=residual < tolerance_m
     )
+
+
+@kernel
+def _segment_bends_from_lengths(data, x_start, tolerance, max_iterations):
+    """The chain-level eq. (7) for every problem i: ``joint.pseudo_inverse_step`` until the
+    cable-length error is below tolerance or the step vanishes (a least-squares point that
+    no step improves). Returns x (N, 2m), the iterations (N,) and the error norms (N,)."""
+    n = x_start.shape[0]
+    x, iterations, residual = x_start.copy(), np.zeros(n, dtype=np.int64), np.empty(n)
+    for i in range(n):
+        for _ in range(max_iterations + 1):
+            error, jacobian = _cable_length_residual(x[i], data, i)
+            residual[i] = np.sqrt(np.dot(error, error))
+            if residual[i] < tolerance or iterations[i] == max_iterations:
+                break
+            iterations[i] += 1
+            if pseudo_inverse_step(x[i], error, jacobian) <= STATIONARY_STEP:
+                error, jacobian = _cable_length_residual(x[i], data, i)
+                residual[i] = np.sqrt(np.dot(error, error))
+                break
+    return x, iterations, residual
+
+
+@kernel
+def _cable_length_residual(x, data, i):
+    """The chain-level eq. (7) for problem i: (L_i - L_c(S x), J_Lc S) at the equal-bend
+    pose q = S x."""
+    lengths, hole_radius, arm_fields, S = data
+    q = (S @ x).reshape(1, -1)
+    joints, cables = S.shape[0] // 2, lengths.shape[1]
+    spans, L_c = np.empty((6, joints, cables, 1)), np.empty((1, cables))
+    J_Lc, L_s, J_Ls = (
+        np.empty((1, cables, 2 * joints)),
+        np.empty((1, 3 * joints)),
+        np.empty((1, 3 * joints, 2 * joints)),
+    )
+    cable_kinematics_into(q, hole_radius[i : i + 1], arm_fields, spans, L_c, J_Lc, L_s, J_Ls)
+    return lengths[i] - L_c[0], J_Lc[0] @ S
 
 
 def spool_payouts_m(

@@ -13,6 +13,13 @@ onto equal bends when they are asked for. The arc start spares most targets Whit
 solve (docs/performance.md has the times); a target that cannot be reached
 costs both solves.
 
+The program is built once per plant (and per ``equal_bend``) and kept: a solve only sets
+the position constraint's bounds to the target and the cost's coefficients to the guess,
+then calls the solver Drake chose for the program (SNOPT from the drake wheel). That
+makes ``drake_ik`` faster than Drake's plain ``InverseKinematics`` built per target
+(``benchmarks/peers.py``). The kept programs are updated in place, one solve at a time
+per plant (a lock), so concurrent callers on one plant wait for each other.
+
 Every result is checked again with the model, and success is the model's verdict: the
 residual ||p_AE(q) - target|| from ``kinematics.forward_kinematics`` below
 ``tolerance_m``, the joint limits, and the equal bends if asked for. The solver's own
@@ -23,11 +30,20 @@ is still a solution of the IK problem; an infeasible target meets no constraint 
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.multibody.inverse_kinematics import InverseKinematics
-from pydrake.solvers import SnoptSolver, Solve
+from pydrake.multibody.inverse_kinematics import InverseKinematics, PositionConstraint
+from pydrake.solvers import (
+    Binding,
+    ChooseBestSolver,
+    MakeSolver,
+    MathematicalProgram,
+    QuadraticCost,
+    SnoptSolver,
+    SolverInterface,
+)
 
 from vdscsm_drake.cables import equal_bend_matrix
 from vdscsm_drake.errors import InputError, check_in_range
@@ -91,30 +107,52 @@ def drake_ik(
     return _solve_from(arm_plant, target, guess, equal_bend=equal_bend, tolerance_m=tolerance_m)
 
 
-def _solve_from(
-    arm_plant: ArmPlant,
-    target: np.ndarray,
-    guess: np.ndarray,
-    *,
-    equal_bend: bool,
-    tolerance_m: float,
-) -> DrakeIkResult:
-    """The program solved from ``guess`` (model order), verified with the model."""
+@dataclass(frozen=True)
+class _Program:
+    """One plant's IK program, built once: the position constraint (its bounds set to each
+    target), the joint-limit box, the equal bends if asked for and the cost to the guess
+    (its coefficients set to each guess), with the solver Drake chose for it."""
+
+    ik: InverseKinematics  # keeps the program's plant context alive
+    program: MathematicalProgram  # its decision variables are the plant's positions q'
+    position: Binding[PositionConstraint]
+    guess_cost: Binding[QuadraticCost]
+    guess_hessian: np.ndarray  # of the cost, 2 w I
+    solver: SolverInterface
+    lock: threading.Lock  # the program is updated per solve: one solve at a time
+
+
+# Programs by (plant, equal_bend); an entry holds its plant, so an id is not reused while
+# it is here. Bounded: the oldest go first.
+_PROGRAMS: dict[tuple[int, bool], _Program] = {}
+_PROGRAMS_KEPT = 8
+_PROGRAMS_LOCK = threading.Lock()
+
+
+def _program(arm_plant: ArmPlant, *, equal_bend: bool) -> _Program:
+    """The cached program of ``arm_plant``, built at its first use."""
+    key = (id(arm_plant.plant), equal_bend)
+    with _PROGRAMS_LOCK:
+        if key not in _PROGRAMS:
+            _PROGRAMS[key] = _build_program(arm_plant, equal_bend=equal_bend)
+            while len(_PROGRAMS) > _PROGRAMS_KEPT:
+                _PROGRAMS.pop(next(iter(_PROGRAMS)))
+        return _PROGRAMS[key]
+
+
+def _build_program(arm_plant: ArmPlant, *, equal_bend: bool) -> _Program:
+    """The program of the module docstring with a placeholder target and guess."""
     arm, plant = arm_plant.arm, arm_plant.plant
     P = arm_plant.model_to_plant
-    S = equal_bend_matrix(arm=arm)
-    if equal_bend:
-        guess = S @ np.linalg.lstsq(S, guess, rcond=None)[0]
     limit = np.full(arm.num_angles, arm.joint_limit_rad)
-
     ik = InverseKinematics(plant, with_joint_limits=False)
     q_vars, program = ik.q(), ik.get_mutable_prog()
-    ik.AddPositionConstraint(
+    position = ik.AddPositionConstraint(
         frameB=arm_plant.end_frame(),
         p_BQ=np.zeros(3),
         frameA=plant.world_frame(),
-        p_AQ_lower=target,
-        p_AQ_upper=target,
+        p_AQ_lower=np.zeros(3),
+        p_AQ_upper=np.zeros(3),
     )
     program.AddBoundingBoxConstraint(-limit, limit, q_vars)  # |q'| = |q| under P
     if equal_bend:
@@ -127,13 +165,49 @@ def _solve_from(
         program.AddLinearEqualityConstraint(
             differences @ P.T, np.zeros(2 * arm.num_segments), q_vars
         )
-    guess_plant = P @ guess
     # SNOPT's default feasibility tolerance (1e-6, relative) is the size of the accepted
     # residual; tighten it so that the solver meets the target well inside tolerance_m.
     program.SetSolverOption(SnoptSolver().solver_id(), "Major feasibility tolerance", 1e-10)
-    program.AddQuadraticErrorCost(_GUESS_WEIGHT * np.eye(arm.num_angles), guess_plant, q_vars)
-    result = Solve(program, guess_plant)
-    q = P.T @ result.GetSolution(q_vars)
+    weight = _GUESS_WEIGHT * np.eye(arm.num_angles)
+    guess_cost = program.AddQuadraticErrorCost(weight, np.zeros(arm.num_angles), q_vars)
+    return _Program(
+        ik=ik,
+        program=program,
+        position=position,
+        guess_cost=guess_cost,
+        guess_hessian=2.0 * weight,
+        solver=MakeSolver(ChooseBestSolver(program)),
+        lock=threading.Lock(),
+    )
+
+
+def _solve_from(
+    arm_plant: ArmPlant,
+    target: np.ndarray,
+    guess: np.ndarray,
+    *,
+    equal_bend: bool,
+    tolerance_m: float,
+) -> DrakeIkResult:
+    """The program solved from ``guess`` (model order), verified with the model."""
+    arm = arm_plant.arm
+    P = arm_plant.model_to_plant
+    if equal_bend:
+        S = equal_bend_matrix(arm=arm)
+        guess = S @ np.linalg.lstsq(S, guess, rcond=None)[0]
+    guess_plant = P @ guess
+    program = _program(arm_plant, equal_bend=equal_bend)
+    with program.lock:
+        program.position.evaluator().set_bounds(target, target)
+        # ||q' - g||^2 w = q'^T (2 w I) q' / 2 - 2 w g . q' + w g . g
+        program.guess_cost.evaluator().UpdateCoefficients(
+            program.guess_hessian,
+            -2.0 * _GUESS_WEIGHT * guess_plant,
+            _GUESS_WEIGHT * float(guess_plant @ guess_plant),
+            is_convex=True,
+        )
+        result = program.solver.Solve(program.program, guess_plant)
+        q = P.T @ result.get_x_val()
     residual = float(np.linalg.norm(forward_kinematics(q_rad=q, arm=arm).p_AE[0] - target))
     within = bool(np.all(np.abs(q) <= arm.joint_limit_rad + 1e-9))
     bends_equal = not equal_bend or bool(np.allclose(S @ np.linalg.pinv(S) @ q, q, atol=1e-9))

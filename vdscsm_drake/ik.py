@@ -17,6 +17,11 @@ inside that sphere that no start solves is reported as not converged, with the c
 pose found over all starts; that is not a proof that it is unreachable (most of the
 sphere lies outside the joint-limited workspace), and it is never a success. Failed
 targets are retried from random starts inside the limits (seeded, so repeatable).
+
+The iteration is one compiled kernel (``whitney_starts_into``) that loops over the
+targets, one target at a time, on the forward kinematics and Jacobian kernels of
+``kinematics``; ``whitney_ik`` checks the input, draws the starts and calls it once per
+round of starts.
 """
 
 from __future__ import annotations
@@ -26,12 +31,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from vdscsm_drake.arm import Arm
+from vdscsm_drake.compiled import kernel
 from vdscsm_drake.errors import InputError, check_in_range
-from vdscsm_drake.kinematics import forward_kinematics, geometric_jacobian
+from vdscsm_drake.kinematics import chain_jacobian_into, chain_poses_into
 
 STATUS_SOLVED = "solved"
 STATUS_BEYOND_REACH = "beyond_reach"
 STATUS_NOT_CONVERGED = "not_converged"
+# The kernel's status codes, indices into _STATUS_OF_CODE.
+_SOLVED, _NOT_CONVERGED, _BEYOND_REACH = 0, 1, 2
+_STATUS_OF_CODE = np.array([STATUS_SOLVED, STATUS_NOT_CONVERGED, STATUS_BEYOND_REACH])
 
 
 @dataclass(frozen=True)
@@ -44,14 +53,6 @@ class IkResult:
     iterations: np.ndarray  # damped least-squares iterations over all starts
     residual_m: np.ndarray  # ||p_AE(q) - target|| [m]
     orientation_residual_rad: np.ndarray  # angle of R_AE(q)^T R_target, 0 without one [rad]
-
-
-@dataclass(frozen=True)
-class _Problem:
-    p_target: np.ndarray  # (N, 3)
-    R_target: np.ndarray | None  # (N, 3, 3)
-    orientation_weight_m_per_rad: float
-    limit: float
 
 
 def whitney_ik(
@@ -68,7 +69,7 @@ def whitney_ik(
     seed: int = 0,
 ) -> IkResult:
     """Joint angles that put the end point at ``p_AE_target_m`` (and optionally the end
-    frame at ``R_AE_target``).
+    frame at ``R_AE_target``), by the damped eq. (12) iteration (``whitney_starts_into``).
 
     Args:
         arm: the arm.
@@ -95,13 +96,15 @@ def whitney_ik(
     for name, value, low in (("max_iterations", max_iterations, 1), ("restarts", restarts, 0)):
         if not isinstance(value, int | np.integer) or value < low:
             raise InputError(f"{name} = {value!r}: expected an integer >= {low}")
+    targets = np.ascontiguousarray(targets)
     n = targets.shape[0]
-    R_target = None
-    if R_AE_target is not None:
-        R_target = np.broadcast_to(np.asarray(R_AE_target, dtype=float), (n, 3, 3))
+    # No rows: no orientation target (the kernel then iterates on the position alone).
+    R_target = (
+        np.empty((0, 3, 3))
+        if R_AE_target is None
+        else np.ascontiguousarray(np.broadcast_to(np.asarray(R_AE_target, dtype=float), (n, 3, 3)))
+    )
     limit = arm.joint_limit_rad
-    problem = _Problem(targets, R_target, orientation_weight_m_per_rad, limit)
-
     if q_initial_rad is None:
         q_start = arc_start_rad(p_AE_targets_m=targets, arm=arm)
     else:
@@ -115,53 +118,50 @@ def whitney_ik(
             hint="chain.joint_limit_rad",
         )
         q_start = np.array(np.broadcast_to(q_given, (n, arm.num_angles)))
-    beyond = np.linalg.norm(targets, axis=1) > arm.arm_length_m * (1.0 + 1e-12)
-    # Over all starts, keep the solved pose or else the one closest to the target, with
-    # its error from forward kinematics (beyond-reach targets keep their start).
+    # Over all starts, the kernel keeps the solved pose or else the one closest to the
+    # target, with its errors from forward kinematics (beyond-reach targets keep their
+    # start, evaluated without iterating).
     q = q_start.copy()
-    error = np.full((n, 6 if R_target is not None else 3), np.inf)
-    iterations = np.zeros(n, dtype=int)
-    solved = beyond.copy()  # nothing to iterate for targets beyond reach
+    cost = np.full(n, np.inf)
+    residual = np.empty(n)
+    orientation_residual = np.zeros(n)
+    iterations = np.zeros(n, dtype=np.int64)
+    code = np.empty(n, dtype=np.int8)
+    todo, start = np.arange(n), q_start
     rng = None
     for attempt in range(restarts + 1):
-        todo = np.flatnonzero(~solved)
-        if todo.size == 0:
-            break
-        if attempt == 0:
-            start = q_start[todo]
-        else:
-            rng = rng or np.random.default_rng(seed)
+        if attempt > 0:
+            todo = np.flatnonzero(code == _NOT_CONVERGED)
+            if rng is None:
+                rng = np.random.default_rng(seed)
             start = rng.uniform(-limit, limit, (todo.size, arm.num_angles))
-        q_end, used, ok, error_end = _damped_least_squares(
+        unsolved = whitney_starts_into(
             start,
-            _subset(problem, todo),
-            arm,
-            tolerance_m,
-            orientation_tolerance_rad,
-            max_iterations,
+            todo,
+            targets,
+            R_target,
+            arm.arm_length_m * (1.0 + 1e-12),
+            float(orientation_weight_m_per_rad),
+            float(limit),
+            float(tolerance_m),
+            float(orientation_tolerance_rad),
+            int(max_iterations),
+            arm.dh.angle_index,
+            arm.dh.link_constants,
+            arm.dh.row_of_angle,
+            q,
+            cost,
+            residual,
+            orientation_residual,
+            iterations,
+            code,
         )
-        keep = ok | (_squared_norm(error_end) < _squared_norm(error[todo]))
-        q[todo[keep]], error[todo[keep]] = q_end[keep], error_end[keep]
-        iterations[todo] += used
-        solved[todo] = ok
-    if beyond.any():
-        error[beyond] = _evaluate(q[beyond], _subset(problem, beyond), arm)[0]
-    residual = np.sqrt(_squared_norm(error[:, -3:]))
-    orientation_residual = (
-        np.zeros(n)
-        if R_target is None
-        else np.sqrt(_squared_norm(error[:, :3])) / orientation_weight_m_per_rad
-    )
-    success = ~beyond & (residual < tolerance_m)
-    if R_target is not None:
-        success &= orientation_residual < orientation_tolerance_rad
-    status = np.where(
-        success, STATUS_SOLVED, np.where(beyond, STATUS_BEYOND_REACH, STATUS_NOT_CONVERGED)
-    )
+        if unsolved == 0:
+            break
     return IkResult(
         q_rad=q,
-        success=success,
-        status=status,
+        success=code == _SOLVED,
+        status=_STATUS_OF_CODE[code],
         iterations=iterations,
         residual_m=residual,
         orientation_residual_rad=orientation_residual,
@@ -170,172 +170,255 @@ def whitney_ik(
 
 def arc_start_rad(*, p_AE_targets_m: np.ndarray, arm: Arm) -> np.ndarray:
     """Equal small bends at every joint, in the plane that holds the arm axis and the target:
-    q (N, 4m) [rad] for targets p_AE (N, 3) [m] in the arm frame.
+    q (N, 4m) [rad] for targets p_AE (N, 3) [m] in the arm frame (``arc_start_into``).
 
     The chain then lies near a circular arc whose chord points at the target, i.e. whose
     total bend is twice the target's angle from the arm axis, spread over the 2m joints and
     the end link. Positive pitch moves the end towards -Z and positive yaw towards +Y. This
     start saves about two iterations over the straight pose.
     """
-    targets = np.asarray(p_AE_targets_m, dtype=float).reshape(-1, 3)
-    lateral = np.hypot(targets[:, 1], targets[:, 2])
-    bend = np.minimum(
-        2.0 * np.arctan2(lateral, targets[:, 0]) / (arm.num_joints + 1), arm.joint_limit_rad
-    )
-    scale = bend / np.maximum(lateral, 1e-12)
+    targets = np.ascontiguousarray(np.asarray(p_AE_targets_m, dtype=float).reshape(-1, 3))
     q = np.empty((targets.shape[0], arm.num_angles))
-    q[:, 0::2] = (-scale * targets[:, 2])[:, None]
-    q[:, 1::2] = (scale * targets[:, 1])[:, None]
+    arc_start_into(targets, arm.num_joints, arm.joint_limit_rad, q)
     return q
 
 
-def _subset(problem: _Problem, index: np.ndarray) -> _Problem:
-    return _Problem(
-        problem.p_target[index],
-        None if problem.R_target is None else problem.R_target[index],
-        problem.orientation_weight_m_per_rad,
-        problem.limit,
-    )
+@kernel
+def arc_start_into(p_targets, num_joints, limit, q_out):
+    """``arc_start_rad`` of targets p_targets (N, 3) into q_out (N, 4m): a bend of
+    min(2 atan2(lateral, x) / (2m + 1), limit) per joint, split into pitch and yaw in
+    proportion to the target's -z and y."""
+    for n in range(p_targets.shape[0]):
+        x, y, z = p_targets[n, 0], p_targets[n, 1], p_targets[n, 2]
+        lateral = np.hypot(y, z)
+        bend = min(2.0 * np.arctan2(lateral, x) / (num_joints + 1), limit)
+        scale = bend / max(lateral, 1e-12)
+        for k in range(0, q_out.shape[1], 2):
+            q_out[n, k] = -scale * z
+            q_out[n, k + 1] = scale * y
 
 
-def _errors(pose, problem: _Problem) -> tuple[np.ndarray, np.ndarray | None]:
-    """Position error target - p_AE (N, 3) and, with an orientation target, the rotation
-    error log(R_target R_AE^T) (N, 3)."""
-    position_error = problem.p_target - pose.p_AE
-    if problem.R_target is None:
-        return position_error, None
-    return position_error, _rotation_log(problem.R_target @ np.swapaxes(pose.R_AE, -1, -2))
+@kernel
+def whitney_starts_into(
+    starts,
+    todo,
+    p_target,
+    R_target,
+    reach_m,
+    weight,
+    limit,
+    tolerance_m,
+    orientation_tolerance_rad,
+    max_iterations,
+    angle_index,
+    link_constants,
+    row_of_angle,
+    q,
+    cost,
+    residual_m,
+    orientation_residual_rad,
+    iterations,
+    status,
+):
+    """One round of starts: the damped eq. (12) iteration for target ``todo[i]`` from
+    ``starts[i]`` (4m,), for every i.
 
+    Per start, with the stacked error e (``_error_and_jacobian_into``) and cost e^T e:
+    stop when e is inside both tolerances, when mu_scale > 1e12 (the damping has run away:
+    a local minimum) or after ``max_iterations`` steps (none for a target farther than
+    ``reach_m`` from the first joint); otherwise zero the Jacobian columns of the angles at
+    a limit that J^T e pushes outward, solve (J J^T + mu I) x = e with
+    mu = mu_scale (cost + 1e-9) (the damping grows with the squared error, Sugihara's rule,
+    and with refused steps), clip q + J^T x to the limits and take it if it lowers the cost
+    (mu_scale x 0.3, down to 1e-6) or refuse it (mu_scale x 10).
 
-def _rotation_log(R: np.ndarray) -> np.ndarray:
-    """The rotation vector (axis times angle) of each R in a batch (N, 3, 3) -> (N, 3)."""
-    skew = np.stack(
-        [R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1
-    )
-    cos_angle = np.clip(0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0), -1.0, 1.0)
-    angle = np.arccos(cos_angle)
-    sin_angle = np.sin(angle)
-    scale = np.where(sin_angle > 1e-9, angle / np.where(sin_angle > 1e-9, sin_angle, 1.0), 1.0)
-    return 0.5 * scale[:, None] * skew
-
-
-@dataclass
-class _WorkingSet:
-    """The targets still being iterated, compacted as others converge."""
-
-    index: np.ndarray  # positions of these targets in the caller's arrays
-    problem: _Problem
-    q: np.ndarray
-    error: np.ndarray  # stacked error, (n, 3) or (n, 6)
-    J: np.ndarray  # stacked Jacobian, (n, 3 or 6, 4m)
-    cost: np.ndarray  # squared norm of the error
-    mu_scale: np.ndarray  # Levenberg-Marquardt multiplier of the damping
-    used: np.ndarray  # iterations so far
-
-    def keep(self, mask: np.ndarray) -> None:
-        self.index, self.q, self.error, self.J = (
-            self.index[mask],
-            self.q[mask],
-            self.error[mask],
-            self.J[mask],
-        )
-        self.cost, self.mu_scale, self.used = self.cost[mask], self.mu_scale[mask], self.used[mask]
-        self.problem = _subset(self.problem, mask)
-
-
-def _evaluate(q: np.ndarray, problem: _Problem, arm: Arm) -> tuple[np.ndarray, np.ndarray]:
-    """Stacked error [w * rotation error; position error] and Jacobian [w * J_w; J_v]."""
-    pose = forward_kinematics(q_rad=q, arm=arm)
-    J = geometric_jacobian(pose=pose, arm=arm)
-    position_error, rotation_error = _errors(pose, problem)
-    if rotation_error is None:
-        return position_error, J[:, 3:, :]
-    w = problem.orientation_weight_m_per_rad
-    return np.concatenate([w * rotation_error, position_error], axis=1), np.concatenate(
-        [w * J[:, :3, :], J[:, 3:, :]], axis=1
-    )
-
-
-def _damped_least_squares(
-    q: np.ndarray,
-    problem: _Problem,
-    arm: Arm,
-    tolerance_m: float,
-    orientation_tolerance_rad: float,
-    max_iterations: int,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Runs the damped eq. (12) iteration from q.
-
-    Returns the final q, the iterations used, whether each target was solved, and the final
-    stacked error (forward kinematics of that q against the target; see ``_evaluate``).
+    Updates the caller's arrays at the target's index: ``iterations`` += the steps,
+    ``status`` = _SOLVED, _NOT_CONVERGED or _BEYOND_REACH, and, if the start converged or
+    its cost is below ``cost``, the pose ``q``, its ``cost``, ``residual_m`` and
+    ``orientation_residual_rad``. ``R_target`` (N, 3, 3) holds the orientation targets, or
+    no rows for position alone. Returns how many of these targets are within reach and
+    not converged.
     """
-    n = q.shape[0]
-    q_out = q.copy()
-    used_out = np.zeros(n, dtype=int)
-    solved_out = np.zeros(n, dtype=bool)
-    error, J = _evaluate(q, problem, arm)
-    error_out = np.empty_like(error)
-    work = _WorkingSet(
-        index=np.arange(n),
-        problem=problem,
-        q=q.copy(),
-        error=error,
-        J=J,
-        cost=_squared_norm(error),
-        mu_scale=np.ones(n),
-        used=np.zeros(n, dtype=int),
-    )
-    eye = np.eye(error.shape[1])
-    limit = problem.limit
-    for _ in range(max_iterations + 1):
-        solved = _converged(work.error, work.problem, tolerance_m, orientation_tolerance_rad)
-        # A start whose damping has run away is stuck in a local minimum: give it up.
-        finished = solved | (work.mu_scale > 1e12) | (work.used >= max_iterations)
-        if finished.any():
-            done = work.index[finished]
-            q_out[done], used_out[done], solved_out[done], error_out[done] = (
-                work.q[finished],
-                work.used[finished],
-                solved[finished],
-                work.error[finished],
-            )
-            if finished.all():
-                break
-            work.keep(~finished)
-        Jf = work.J
-        at_limit = np.abs(work.q) >= limit
-        if at_limit.any():  # freeze the angles that the step would push further out
-            gradient = (work.error[:, None, :] @ work.J)[:, 0]  # J^T e
-            Jf = Jf * ~(at_limit & (gradient * work.q > 0))[:, None, :]
-        # Damping grows with the squared error (Sugihara's rule) and with refused steps.
-        mu = work.mu_scale * (work.cost + 1e-9)
-        A = Jf @ np.swapaxes(Jf, 1, 2) + mu[:, None, None] * eye
-        step = (np.linalg.solve(A, work.error[..., None]).transpose(0, 2, 1) @ Jf)[:, 0]
-        q_trial = np.clip(work.q + step, -limit, limit)
-        error_trial, J_trial = _evaluate(q_trial, work.problem, arm)
-        cost_trial = _squared_norm(error_trial)
-        accept = cost_trial < work.cost
-        work.q = np.where(accept[:, None], q_trial, work.q)
-        work.error = np.where(accept[:, None], error_trial, work.error)
-        work.J = np.where(accept[:, None, None], J_trial, work.J)
-        work.cost = np.where(accept, cost_trial, work.cost)
-        work.mu_scale = np.where(
-            accept, np.maximum(work.mu_scale * 0.3, 1e-6), work.mu_scale * 10.0
+    angles = starts.shape[1]
+    rows = 6 if R_target.shape[0] > 0 else 3
+    X = np.empty((angles + 1, 1, 4, 4))
+    q_now, q_trial = np.empty((1, angles)), np.empty((1, angles))
+    e_now, e_trial = np.empty(rows), np.empty(rows)
+    J_now, J_trial = np.empty((1, 6, angles)), np.empty((1, 6, angles))
+    # The stacked Jacobian [w J_w; J_v] (or J_v) with the frozen angles' columns zeroed.
+    J_free = np.empty((rows, angles))
+    row_weight = np.ones(rows)
+    row_weight[: rows - 3] = weight
+    A = np.empty((rows, rows))
+    x = np.empty(rows)
+    unsolved = 0
+    for i in range(todo.size):
+        t = todo[i]
+        p = p_target[t]
+        reachable = np.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]) <= reach_m
+        budget = max_iterations if reachable else 0
+        q_now[0] = starts[i]
+        cost_now = _error_and_jacobian_into(
+            q_now,
+            t,
+            p_target,
+            R_target,
+            weight,
+            angle_index,
+            link_constants,
+            row_of_angle,
+            X,
+            J_now,
+            e_now,
         )
-        work.used += 1
-    return q_out, used_out, solved_out, error_out
+        mu_scale = 1.0
+        used = 0
+        while True:
+            converged = _converged(e_now, weight, tolerance_m, orientation_tolerance_rad)
+            if converged or mu_scale > 1e12 or used >= budget:
+                break
+            for k in range(angles):
+                for r in range(rows):
+                    J_free[r, k] = row_weight[r] * J_now[0, 6 - rows + r, k]
+                if abs(q_now[0, k]) >= limit:  # J^T e pushing further out: frozen
+                    gradient = 0.0
+                    for r in range(rows):
+                        gradient += J_free[r, k] * e_now[r]
+                    if gradient * q_now[0, k] > 0.0:
+                        J_free[:, k] = 0.0
+            mu = mu_scale * (cost_now + 1e-9)
+            for r in range(rows):
+                for s in range(r + 1):
+                    total = 0.0
+                    for k in range(angles):
+                        total += J_free[r, k] * J_free[s, k]
+                    A[r, s] = total
+                A[r, r] += mu
+            cost_trial = np.inf  # a refused step, unless the solve and the trial succeed
+            if _cholesky_solve_into(A, e_now, x):
+                for k in range(angles):
+                    step = 0.0
+                    for r in range(rows):
+                        step += J_free[r, k] * x[r]
+                    q_trial[0, k] = min(max(q_now[0, k] + step, -limit), limit)
+                cost_trial = _error_and_jacobian_into(
+                    q_trial,
+                    t,
+                    p_target,
+                    R_target,
+                    weight,
+                    angle_index,
+                    link_constants,
+                    row_of_angle,
+                    X,
+                    J_trial,
+                    e_trial,
+                )
+            if cost_trial < cost_now:
+                q_now, q_trial = q_trial, q_now
+                e_now, e_trial = e_trial, e_now
+                J_now, J_trial = J_trial, J_now
+                cost_now = cost_trial
+                mu_scale = max(mu_scale * 0.3, 1e-6)
+            else:
+                mu_scale *= 10.0
+            used += 1
+        iterations[t] += used
+        if not reachable:
+            status[t] = _BEYOND_REACH
+        elif converged:
+            status[t] = _SOLVED
+        else:
+            status[t] = _NOT_CONVERGED
+            unsolved += 1
+        if converged or cost_now < cost[t]:
+            q[t] = q_now[0]
+            cost[t] = cost_now
+            residual_m[t] = np.sqrt(
+                e_now[rows - 3] ** 2 + e_now[rows - 2] ** 2 + e_now[rows - 1] ** 2
+            )
+            if rows == 6:
+                orientation_residual_rad[t] = (
+                    np.sqrt(e_now[0] ** 2 + e_now[1] ** 2 + e_now[2] ** 2) / weight
+                )
+    return unsolved
 
 
-def _converged(
-    error: np.ndarray, problem: _Problem, tolerance_m: float, orientation_tolerance_rad: float
-) -> np.ndarray:
-    """Whether the stacked error is inside both tolerances."""
-    inside = _squared_norm(error[:, -3:]) < tolerance_m**2
-    if problem.R_target is None:
-        return inside
-    rotation = error[:, :3] / problem.orientation_weight_m_per_rad
-    return inside & (_squared_norm(rotation) < orientation_tolerance_rad**2)
+@kernel
+def _error_and_jacobian_into(
+    q_row, t, p_target, R_target, weight, angle_index, link_constants, row_of_angle, X, J, error
+):
+    """Forward kinematics (eq. 9-10) of q_row (1, 4m) into the buffer X, the Jacobian
+    J_AE (eq. 11) into J (1, 6, 4m), and the stacked error of target t into ``error``:
+    [w log(R_target R_AE^T); p_target - p_AE], or the position error alone when it has 3
+    rows. Returns the cost e^T e."""
+    chain_poses_into(q_row, angle_index, link_constants, X)
+    chain_jacobian_into(X, row_of_angle, J)
+    end = X[X.shape[0] - 1, 0]
+    rows = error.size
+    for r in range(3):
+        error[rows - 3 + r] = p_target[t, r] - end[r, 3]
+    if rows == 6:
+        # R_AE = R_AD_end R_DE: its columns are x_D, z_D and -y_D of the last D-H frame.
+        goal = R_target[t]
+        R = np.empty((3, 3))
+        for r in range(3):
+            for c in range(3):
+                R[r, c] = goal[r, 0] * end[c, 0] + goal[r, 1] * end[c, 2] - goal[r, 2] * end[c, 1]
+        # The rotation vector (axis times angle) of R.
+        cos_angle = min(max(0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0), -1.0), 1.0)
+        angle = np.arccos(cos_angle)
+        sin_angle = np.sin(angle)
+        scale = 0.5 * weight * (angle / sin_angle if sin_angle > 1e-9 else 1.0)
+        error[0] = scale * (R[2, 1] - R[1, 2])
+        error[1] = scale * (R[0, 2] - R[2, 0])
+        error[2] = scale * (R[1, 0] - R[0, 1])
+    total = 0.0
+    for r in range(rows):
+        total += error[r] * error[r]
+    return total
 
 
-def _squared_norm(rows: np.ndarray) -> np.ndarray:
-    return (rows * rows).sum(axis=1)
+@kernel
+def _converged(error, weight, tolerance_m, orientation_tolerance_rad):
+    """Whether the stacked error (see ``_error_and_jacobian_into``) is inside both
+    tolerances."""
+    rows = error.size
+    position = error[rows - 3] ** 2 + error[rows - 2] ** 2 + error[rows - 1] ** 2
+    if position >= tolerance_m**2:
+        return False
+    if rows == 3:
+        return True
+    rotation = (error[0] / weight) ** 2 + (error[1] / weight) ** 2 + (error[2] / weight) ** 2
+    return rotation < orientation_tolerance_rad**2
+
+
+@kernel
+def _cholesky_solve_into(A, b, x):
+    """x = A^-1 b for a symmetric positive definite A, of which the lower triangle is
+    read and overwritten by its Cholesky factor L (A = L L^T). Returns False, leaving x
+    unset, if a pivot is not positive (A is not positive definite in floating point)."""
+    n = b.size
+    for j in range(n):
+        pivot = A[j, j]
+        for k in range(j):
+            pivot -= A[j, k] * A[j, k]
+        if not pivot > 0.0:
+            return False
+        A[j, j] = np.sqrt(pivot)
+        for i in range(j + 1, n):
+            total = A[i, j]
+            for k in range(j):
+                total -= A[i, k] * A[j, k]
+            A[i, j] = total / A[j, j]
+    for i in range(n):  # L y = b
+        total = b[i]
+        for k in range(i):
+            total -= A[i, k] * x[k]
+        x[i] = total / A[i, i]
+    for i in range(n - 1, -1, -1):  # L^T x = y
+        total = x[i]
+        for k in range(i + 1, n):
+            total -= A[k, i] * x[k]
+        x[i] = total / A[i, i]
+    return True

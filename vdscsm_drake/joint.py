@@ -18,10 +18,11 @@ All functions broadcast over leading array axes.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
+from vdscsm_drake.compiled import kernel
 
 
 # Every second joint (0-based odd index) has its cross turned by 90 deg about the arm axis,
@@ -123,20 +124,10 @@ def span_lengths(
     return lengths, derivatives @ ORTHOGONAL_ANGLE_MAP if yaw_first else derivatives
 
 
-def span_lengths_at_hole(
-    *,
-    sin_phi: np.ndarray,
-    cos_phi: np.ndarray,
-    sin_psi: np.ndarray,
-    cos_psi: np.ndarray,
-    hole_x_m: np.ndarray,
-    hole_y_m: np.ndarray,
-    d_a_m: float,
-    d_b_m: float,
-    second_derivatives: bool = False,
-) -> tuple[np.ndarray, ...]:
-    """eq. (3) and its derivatives for a hole at [x, y, 0] of an eq. (2) (pitch-first) joint,
-    given the sines and cosines of the joint angles.
+@kernel
+def span_at_hole(sin_phi, cos_phi, sin_psi, cos_psi, hole_x, hole_y, d_a, d_b):
+    """eq. (3) and its first and second derivatives for a hole at [x, y, 0] of an eq. (2)
+    (pitch-first) joint, given the sines and cosines of the joint angles.
 
     With Delta = ^1B - ^1A = X_H1H2 [x, y, 0, 1] - [x, y, 0, 1] from eq. (2), and
     u = d_B cos(psi) - x sin(psi), w = x cos(psi) + d_B sin(psi):
@@ -151,27 +142,59 @@ def span_lengths_at_hole(
     Delta_phipsi = [0, cos(phi) w, sin(phi) w], Delta_psipsi = [-w, sin(phi) u, -cos(phi) u],
     each second derivative is l_ab = (Delta_a . Delta_b + Delta . Delta_ab - l_a l_b) / l.
 
-    Returns (l, dl/dphi, dl/dpsi) [m, m/rad, m/rad], and with ``second_derivatives`` also
-    (d2l/dphi2, d2l/dphi dpsi, d2l/dpsi2) [m/rad^2]; all broadcast over the inputs.
+    Returns (l, dl/dphi, dl/dpsi, d2l/dphi2, d2l/dphi dpsi, d2l/dpsi2) [m, m/rad, m/rad^2].
     """
-    sf, cf, ss, cs = sin_phi, cos_phi, sin_psi, cos_psi
-    x, y = hole_x_m, hole_y_m
-    u = d_b_m * cs - x * ss
-    w = x * cs + d_b_m * ss
+    sf, cf, ss, cs, x, y = sin_phi, cos_phi, sin_psi, cos_psi, hole_x, hole_y
+    u = d_b * cs - x * ss
+    w = x * cs + d_b * ss
     dx = w - x
     dy = y * (cf - 1.0) - sf * u
-    dz = cf * u + y * sf + d_a_m
-    lengths = np.sqrt(dx * dx + dy * dy + dz * dz)
-    inverse = 1.0 / lengths
-    dl_dphi = (d_a_m * dy + y * dz) * inverse
+    dz = cf * u + y * sf + d_a
+    length = np.sqrt(dx * dx + dy * dy + dz * dz)
+    inverse = 1.0 / length
+    dl_dphi = (d_a * dy + y * dz) * inverse
     dl_dpsi = (u * dx + w * (sf * dy - cf * dz)) * inverse
-    if not second_derivatives:
-        return lengths, dl_dphi, dl_dpsi
-    dz_a, dy_y = dz - d_a_m, dy + y
+    dz_a, dy_y = dz - d_a, dy + y
     d2l_dphi2 = (dz_a * dz_a + dy_y * dy_y - dy * dy_y - dz * dz_a - dl_dphi * dl_dphi) * inverse
     d2l_dphi_dpsi = (w * (dy * cf + dz * sf - dz_a * sf - dy_y * cf) - dl_dphi * dl_dpsi) * inverse
     d2l_dpsi2 = (u * u + w * w - w * dx + u * (sf * dy - cf * dz) - dl_dpsi * dl_dpsi) * inverse
-    return lengths, dl_dphi, dl_dpsi, d2l_dphi2, d2l_dphi_dpsi, d2l_dpsi2
+    return length, dl_dphi, dl_dpsi, d2l_dphi2, d2l_dphi_dpsi, d2l_dpsi2
+
+
+@kernel
+def _spans_at_holes(sin_phi, cos_phi, sin_psi, cos_psi, hole_x, hole_y, d_a, d_b, out):
+    for k in range(sin_phi.size):
+        terms = span_at_hole(
+            sin_phi[k], cos_phi[k], sin_psi[k], cos_psi[k], hole_x[k], hole_y[k], d_a, d_b
+        )
+        for t in range(6):
+            out[t, k] = terms[t]
+
+
+def span_lengths_at_hole(
+    *,
+    sin_phi: np.ndarray,
+    cos_phi: np.ndarray,
+    sin_psi: np.ndarray,
+    cos_psi: np.ndarray,
+    hole_x_m: np.ndarray,
+    hole_y_m: np.ndarray,
+    d_a_m: float,
+    d_b_m: float,
+    second_derivatives: bool = False,
+) -> tuple[np.ndarray, ...]:
+    """eq. (3) and its derivatives (``span_at_hole``) over arrays that broadcast together.
+
+    Returns (l, dl/dphi, dl/dpsi) [m, m/rad, m/rad], and with ``second_derivatives`` also
+    (d2l/dphi2, d2l/dphi dpsi, d2l/dpsi2) [m/rad^2], each of the broadcast shape.
+    """
+    inputs = np.broadcast_arrays(sin_phi, cos_phi, sin_psi, cos_psi, hole_x_m, hole_y_m)
+    shape = inputs[0].shape
+    flat = [np.array(x, dtype=float).ravel() for x in inputs]
+    out = np.empty((6, flat[0].size))
+    _spans_at_holes(*flat, float(d_a_m), float(d_b_m), out)
+    terms = tuple(row.reshape(shape) for row in out)
+    return terms if second_derivatives else terms[:3]
 
 
 def joint_torques_N_m(*, J_d: np.ndarray, tensions_N: np.ndarray) -> np.ndarray:
@@ -191,7 +214,7 @@ def hole_group_angles(first_hole_angle_rad: float) -> np.ndarray:
 
 
 # A step this small (in the unknowns' unit, rad here) means the iteration has stopped moving.
-_STATIONARY_STEP = 1e-13
+STATIONARY_STEP = 1e-13
 
 
 @dataclass(frozen=True)
@@ -204,40 +227,53 @@ class PseudoInverseSolution:
     converged: np.ndarray  # residual < tolerance, (...)
 
 
-def solve_by_pseudo_inverse(
-    residual_and_jacobian: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
-    *,
-    x_initial: np.ndarray,
-    tolerance: float,
-    max_iterations: int,
-) -> PseudoInverseSolution:
-    """The iteration of eq. (7): x <- x + J^+ (target - f(x)) until the error is below tolerance.
+@kernel
+def pseudo_inverse_step(x, error, jacobian):
+    """One step of the eq. (7) iteration in place, x <- x + J^+ e; returns |step|."""
+    step = np.linalg.pinv(jacobian) @ error
+    x += step
+    return np.sqrt(np.dot(step, step))
 
-    ``residual_and_jacobian(x)`` returns (target - f(x), df/dx) with shapes (..., k) and
-    (..., k, n). Each problem of the batch stops on its own once its error is below
-    ``tolerance`` or its step has vanished; a problem whose error stays above ``tolerance``
-    (an unattainable or inconsistent target) is reported with ``converged = False`` and its
-    least-squares x, never silently.
-    """
-    x = np.array(x_initial, dtype=float)
-    batch_shape = x.shape[:-1]
-    iterations = np.zeros(batch_shape, dtype=int)
-    error, jacobian = residual_and_jacobian(x)
-    residual = np.linalg.norm(error, axis=-1)
-    active = residual >= tolerance
-    for _ in range(max_iterations):
-        if not np.any(active):
-            break
-        step = np.einsum("...ij,...j->...i", np.linalg.pinv(jacobian), error)
-        x = np.where(active[..., None], x + step, x)
-        iterations = iterations + active
-        error, jacobian = residual_and_jacobian(x)
-        residual = np.linalg.norm(error, axis=-1)
-        # Done when inside tolerance, or at a least-squares point that no step improves.
-        active &= (residual >= tolerance) & (np.linalg.norm(step, axis=-1) > _STATIONARY_STEP)
-    return PseudoInverseSolution(
-        x=x, iterations=iterations, residual=residual, converged=residual < tolerance
-    )
+
+@kernel
+def _span_residual(angles, data, i):
+    """eq. (7) at one joint: (spans_i - l(angles), J_d) for problem i, with the joint's
+    angles mapped into its eq. (2) frame (``angle_map``, ``ORTHOGONAL_ANGLE_MAP`` for a
+    yaw-first joint) and back for the derivatives."""
+    spans, hole_cos, hole_sin, hole_radius, d_a, d_b, angle_map = data
+    phi = angle_map[0, 0] * angles[0] + angle_map[0, 1] * angles[1]
+    psi = angle_map[1, 0] * angles[0] + angle_map[1, 1] * angles[1]
+    sf, cf, ss, cs = np.sin(phi), np.cos(phi), np.sin(psi), np.cos(psi)
+    error, jacobian = np.empty(3), np.empty((3, 2))
+    for h in range(3):
+        length, d_phi, d_psi, _, _, _ = span_at_hole(
+            sf, cf, ss, cs, hole_cos[h] * hole_radius[i], hole_sin[h] * hole_radius[i], d_a, d_b
+        )
+        error[h] = spans[i, h] - length
+        jacobian[h, 0] = d_phi * angle_map[0, 0] + d_psi * angle_map[1, 0]
+        jacobian[h, 1] = d_phi * angle_map[0, 1] + d_psi * angle_map[1, 1]
+    return error, jacobian
+
+
+@kernel
+def _joint_angles_from_spans(data, x_start, tolerance, max_iterations):
+    """eq. (7) for every joint i of the batch: ``pseudo_inverse_step`` until the span error
+    is below tolerance or the step vanishes (a least-squares point that no step
+    improves). Returns x (N, 2), the iterations (N,) and the error norms (N,)."""
+    n = x_start.shape[0]
+    x, iterations, residual = x_start.copy(), np.zeros(n, dtype=np.int64), np.empty(n)
+    for i in range(n):
+        for _ in range(max_iterations + 1):
+            error, jacobian = _span_residual(x[i], data, i)
+            residual[i] = np.sqrt(np.dot(error, error))
+            if residual[i] < tolerance or iterations[i] == max_iterations:
+                break
+            iterations[i] += 1
+            if pseudo_inverse_step(x[i], error, jacobian) <= STATIONARY_STEP:
+                error, jacobian = _span_residual(x[i], data, i)
+                residual[i] = np.sqrt(np.dot(error, error))
+                break
+    return x, iterations, residual
 
 
 def joint_angles_from_spans(
@@ -251,32 +287,39 @@ def joint_angles_from_spans(
     tolerance_m: float = 1e-12,
     max_iterations: int = 50,
 ) -> PseudoInverseSolution:
-    """eq. (7): the joint angles [phi, psi] (x, shape (..., 2)) whose spans are ``spans_m``.
+    """eq. (7): the joint angles [phi, psi] (x, shape (..., 2)) whose spans are ``spans_m``
+    (``pseudo_inverse_iterations``).
 
     Args:
         spans_m: (..., 3) the three span lengths of the joint [m].
         hole_angles_rad: (3,) the hole angles of those spans [rad].
         hole_radius_m: r_c, scalar or broadcastable to the batch [m].
-    Iterates from the straight pose with the pseudo-inverse of J_d.
+    Iterates from the straight pose with the pseudo-inverse of J_d. A problem whose error
+    stays above ``tolerance_m`` (an unattainable or inconsistent target) is reported with
+    ``converged = False`` and its least-squares x, never silently.
     """
     spans = np.asarray(spans_m, dtype=float)
-    radius = np.asarray(hole_radius_m, dtype=float)[..., None]
-
-    def residual_and_jacobian(angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        lengths, jacobian = span_lengths(
-            phi_rad=angles[..., 0:1],
-            psi_rad=angles[..., 1:2],
-            hole_angle_rad=hole_angles_rad,
-            hole_radius_m=radius,
-            d_a_m=d_a_m,
-            d_b_m=d_b_m,
-            yaw_first=yaw_first,
-        )
-        return spans - lengths, jacobian
-
-    return solve_by_pseudo_inverse(
-        residual_and_jacobian,
-        x_initial=np.zeros((*spans.shape[:-1], 2)),
-        tolerance=tolerance_m,
-        max_iterations=max_iterations,
+    batch = spans.shape[:-1]
+    flat = np.ascontiguousarray(spans.reshape(-1, 3))
+    radius = np.ascontiguousarray(np.broadcast_to(hole_radius_m, batch).reshape(-1), dtype=float)
+    beta = np.asarray(hole_angles_rad, dtype=float) + (
+        ORTHOGONAL_HOLE_OFFSET_RAD if yaw_first else 0.0
+    )
+    data = (
+        flat,
+        np.cos(beta),
+        np.sin(beta),
+        radius,
+        float(d_a_m),
+        float(d_b_m),
+        ORTHOGONAL_ANGLE_MAP if yaw_first else np.eye(2),
+    )
+    x, iterations, residual = _joint_angles_from_spans(
+        data, np.zeros((flat.shape[0], 2)), float(tolerance_m), int(max_iterations)
+    )
+    return PseudoInverseSolution(
+        x=x.reshape(*batch, 2),
+        iterations=iterations.reshape(batch),
+        residual=residual.reshape(batch),
+        converged=residual.reshape(batch) < tolerance_m,
     )

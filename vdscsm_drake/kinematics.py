@@ -21,12 +21,12 @@ shape.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from vdscsm_drake.compiled import kernel
 from vdscsm_drake.joint import is_yaw_first, universal_joint_transform
 
 if TYPE_CHECKING:
@@ -38,34 +38,38 @@ X_AD0 = np.array(
 )
 
 
+@kernel
+def dh_link_into(theta, a, cos_alpha, sin_alpha, d, out):
+    """eq. (8): writes the D-H transform ^{i}T_{i+1} of one row into ``out`` (4, 4).
+
+    [[c, -lambda s, mu s, a c], [s, lambda c, -mu c, a s], [0, mu, lambda, d], [0, 0, 0, 1]]
+    with s, c of theta and mu = sin(alpha), lambda = cos(alpha).
+    """
+    s, c = np.sin(theta), np.cos(theta)
+    out[0, 0], out[0, 1], out[0, 2], out[0, 3] = c, -cos_alpha * s, sin_alpha * s, a * c
+    out[1, 0], out[1, 1], out[1, 2], out[1, 3] = s, cos_alpha * c, -sin_alpha * c, a * s
+    out[2, 0], out[2, 1], out[2, 2], out[2, 3] = 0.0, sin_alpha, cos_alpha, d
+    out[3, 0], out[3, 1], out[3, 2], out[3, 3] = 0.0, 0.0, 0.0, 1.0
+
+
+@kernel
+def _dh_links(theta, a, cos_alpha, sin_alpha, d, out):
+    for k in range(theta.size):
+        dh_link_into(theta[k], a[k], cos_alpha[k], sin_alpha[k], d[k], out[k])
+
+
 def dh_link_transform(
     *, theta_rad: np.ndarray, a_m: np.ndarray, alpha_rad: np.ndarray, d_m: np.ndarray
 ) -> np.ndarray:
-    """eq. (8): the D-H transform ^{i}T_{i+1}, shape (*theta.shape, 4, 4).
-
-    [[c, -lambda s, mu s, a c], [s, lambda c, -mu c, a s], [0, mu, lambda, d], [0, 0, 0, 1]]
-    with s, c of theta and mu = sin(alpha), lambda = cos(alpha); a, alpha and d broadcast
-    to the shape of theta.
-    """
-    theta = np.asarray(theta_rad, dtype=float)
-    s, c = np.sin(theta), np.cos(theta)
-    mu, lam = np.sin(alpha_rad), np.cos(alpha_rad)
-    T = np.empty((*theta.shape, 4, 4))  # every entry is written below
-    T[..., 0, 0] = c
-    T[..., 0, 1] = -lam * s
-    T[..., 0, 2] = mu * s
-    T[..., 0, 3] = a_m * c
-    T[..., 1, 0] = s
-    T[..., 1, 1] = lam * c
-    T[..., 1, 2] = -mu * c
-    T[..., 1, 3] = a_m * s
-    T[..., 2, 0] = 0.0
-    T[..., 2, 1] = mu
-    T[..., 2, 2] = lam
-    T[..., 2, 3] = d_m
-    T[..., 3, :3] = 0.0
-    T[..., 3, 3] = 1.0
-    return T
+    """eq. (8) (``dh_link_into``) for arrays: ^{i}T_{i+1}, shape (*theta.shape, 4, 4), with
+    a, alpha and d broadcast to the shape of theta."""
+    theta, a, alpha, d = (
+        np.array(x, dtype=float).ravel()
+        for x in np.broadcast_arrays(theta_rad, a_m, alpha_rad, d_m)
+    )
+    T = np.empty((theta.size, 4, 4))
+    _dh_links(theta, a, np.cos(alpha), np.sin(alpha), d, T)
+    return T.reshape(*np.shape(theta_rad), 4, 4)
 
 
 @dataclass(frozen=True)
@@ -77,9 +81,9 @@ class DHTable:
     d_m: np.ndarray  # (4m,) offsets d_i [m]
     angle_index: np.ndarray  # (4m,) theta_i = q[angle_index[i]]
     row_of_angle: np.ndarray  # (4m,) the inverse permutation: q_k = theta[row_of_angle[k]]
-    # eq. (8) is affine in (cos theta, sin theta): vec(T_i) = [cos, sin, 1] @ link_basis[i],
-    # with link_basis (4m, 3, 16) taken from eq. (8) itself at theta = 0, pi/2 and pi.
-    link_basis: np.ndarray
+    # (4m, 4) the constants of eq. (8) per row, [a_i, cos(alpha_i), sin(alpha_i), d_i], as
+    # the kernels take them.
+    link_constants: np.ndarray
 
 
 def dh_table(*, num_segments: int, joint_pitch_m: float) -> DHTable:
@@ -88,31 +92,29 @@ def dh_table(*, num_segments: int, joint_pitch_m: float) -> DHTable:
     Rows alternate (a = 0, alpha = +90 or -90 deg): the proximal shaft of a joint, and
     (a = j, alpha = 0): its distal shaft and the link to the next joint centre. alpha is
     +90 deg at rows 1, 5, 9, ... and -90 deg at rows 3, 7, 11, ... as in the paper's table.
+    The cosines of +-90 deg are taken as exactly 0, as the table means them.
     """
     rows = 4 * num_segments
     index = np.arange(rows)
     first_of_joint = index % 2 == 0
     a = np.where(first_of_joint, 0.0, joint_pitch_m)
-    alpha = np.where(first_of_joint, np.where(index % 4 == 0, 0.5 * np.pi, -0.5 * np.pi), 0.0)
+    quarter_sign = np.where(index % 4 == 0, 1.0, -1.0)
+    alpha = np.where(first_of_joint, quarter_sign * 0.5 * np.pi, 0.0)
     d = np.zeros(rows)
     joint = index // 2
     # The proximal shaft's row turns pitch (q[2 joint]) unless the joint is yaw-first.
     pitch_row = first_of_joint != is_yaw_first(joint)
     angle_index = np.where(pitch_row, 2 * joint, 2 * joint + 1)
-
-    def link_at(theta: float) -> np.ndarray:
-        T = dh_link_transform(theta_rad=np.full(rows, theta), a_m=a, alpha_rad=alpha, d_m=d)
-        return T.reshape(rows, 16)
-
-    at_zero, at_quarter, at_half = link_at(0.0), link_at(0.5 * np.pi), link_at(np.pi)
-    constant = 0.5 * (at_zero + at_half)
     return DHTable(
         a_m=a,
         alpha_rad=alpha,
         d_m=d,
         angle_index=angle_index,
         row_of_angle=np.argsort(angle_index),
-        link_basis=np.stack([at_zero - constant, at_quarter - constant, constant], axis=1),
+        link_constants=np.stack(
+            [a, np.where(first_of_joint, 0.0, 1.0), np.where(first_of_joint, quarter_sign, 0.0), d],
+            axis=1,
+        ),
     )
 
 
@@ -121,8 +123,8 @@ class ChainPose:
     """Forward kinematics of every D-H frame and of the end, for N configurations.
 
     ``X_AD_rows[i]`` is the pose X_ADi of D-H frame D_i for every configuration; this
-    frame-first layout keeps each matrix product on contiguous memory, and the properties
-    present the usual configuration-first views without copying.
+    frame-first layout keeps each configuration's chain on contiguous memory per frame,
+    and the properties present the usual configuration-first views without copying.
     """
 
     X_AD_rows: np.ndarray  # (4m+1, N, 4, 4)
@@ -157,36 +159,70 @@ class ChainPose:
         return self.X_AD_rows[0:-1:2, :, :3, 3].transpose(1, 0, 2)
 
 
+@kernel
+def chain_poses_into(q_rad, angle_index, link_constants, X_out):
+    """eq. (9)-(10): X_out[i, n] = X_AD0 ^0T_1 ... ^{i-1}T_i for configuration q_rad[n],
+    X_out (4m+1, N, 4, 4); the last frame is T_end in the arm frame A. ``link_constants``
+    is ``DHTable.link_constants``."""
+    link = np.empty((4, 4))
+    for n in range(q_rad.shape[0]):
+        X_out[0, n] = X_AD0
+        for i in range(angle_index.size):
+            a, cos_alpha, sin_alpha, d = link_constants[i]
+            dh_link_into(q_rad[n, angle_index[i]], a, cos_alpha, sin_alpha, d, link)
+            before, after = X_out[i, n], X_out[i + 1, n]
+            for r in range(3):
+                for c in range(4):
+                    after[r, c] = (
+                        before[r, 0] * link[0, c]
+                        + before[r, 1] * link[1, c]
+                        + before[r, 2] * link[2, c]
+                    )
+                after[r, 3] += before[r, 3]
+            after[3, 0], after[3, 1], after[3, 2], after[3, 3] = 0.0, 0.0, 0.0, 1.0
+
+
 def forward_kinematics(*, q_rad: np.ndarray, arm: Arm) -> ChainPose:
-    """eq. (9)-(10): T_end = ^0T_1 ^1T_2 ... ^{4m-1}T_{4m} in the arm frame A.
+    """eq. (9)-(10): T_end = ^0T_1 ^1T_2 ... ^{4m-1}T_{4m} in the arm frame A
+    (``chain_poses_into``).
 
     q is (4m,) or (N, 4m); the pose is always batched (N = 1 for one configuration).
     """
-    q = arm.check_angles(q_rad)
-    table = arm.dh
-    theta = q.reshape(-1, q.shape[-1]).T[table.angle_index]  # (4m, N), contiguous
-    basis = np.stack([np.cos(theta), np.sin(theta), np.ones_like(theta)], axis=-1)
-    links = (basis @ table.link_basis).reshape(*theta.shape, 4, 4)  # eq. (8) for every row
-    rows, n = theta.shape
-    X = np.empty((rows + 1, n, 4, 4))
-    X[0] = X_AD0
-    for i in range(rows):
-        np.matmul(X[i], links[i], out=X[i + 1])
+    q = np.ascontiguousarray(arm.check_angles(q_rad)).reshape(-1, arm.num_angles)
+    X = np.empty((arm.num_angles + 1, q.shape[0], 4, 4))
+    chain_poses_into(q, arm.dh.angle_index, arm.dh.link_constants, X)
     return ChainPose(X_AD_rows=X)
 
 
+@kernel
+def chain_jacobian_into(X_AD_rows, row_of_angle, J_out):
+    """eq. (11): J_out[n] = J_AE (6, 4m) of configuration n, from the chain poses X_AD_rows
+    (4m+1, N, 4, 4). Column q_k is [z; z x (p_AE - o)] for the D-H axis z through o that
+    q_k turns about (row ``row_of_angle[k]``)."""
+    last = X_AD_rows.shape[0] - 1
+    for n in range(X_AD_rows.shape[1]):
+        end = X_AD_rows[last, n]
+        for k in range(row_of_angle.size):
+            frame = X_AD_rows[row_of_angle[k], n]
+            zx, zy, zz = frame[0, 2], frame[1, 2], frame[2, 2]
+            rx, ry, rz = end[0, 3] - frame[0, 3], end[1, 3] - frame[1, 3], end[2, 3] - frame[2, 3]
+            J_out[n, 0, k], J_out[n, 1, k], J_out[n, 2, k] = zx, zy, zz
+            J_out[n, 3, k] = zy * rz - zz * ry
+            J_out[n, 4, k] = zz * rx - zx * rz
+            J_out[n, 5, k] = zx * ry - zy * rx
+
+
 def geometric_jacobian(*, pose: ChainPose, arm: Arm) -> np.ndarray:
-    """eq. (11): J_AE (N, 6, 4m), the end's spatial velocity in A, V_AE = J_AE q_dot.
+    """eq. (11): J_AE (N, 6, 4m), the end's spatial velocity in A, V_AE = J_AE q_dot
+    (``chain_jacobian_into``).
 
     Rows are [w_AE; v_AE] (Drake's order): angular velocity of E, then the velocity of the
-    end point, both expressed in A. Column q_k is [z; z x (p_AE - o)] for the D-H axis z
-    through o that q_k turns about.
+    end point, both expressed in A.
     """
     X = pose.X_AD_rows
-    z = X[:-1, :, :3, 2]  # (4m, N, 3): the axis of D-H row i
-    lever = X[-1, :, :3, 3] - X[:-1, :, :3, 3]
-    J_rows = np.concatenate([z, _cross(z, lever)], axis=2)  # (4m, N, 6)
-    return J_rows[arm.dh.row_of_angle].transpose(1, 2, 0)
+    J = np.empty((X.shape[1], 6, arm.num_angles))
+    chain_jacobian_into(X, arm.dh.row_of_angle, J)
+    return J
 
 
 # X_DE: the end frame E is the last D-H frame D_4m turned by +90 deg about its x axis.
@@ -222,95 +258,89 @@ def hole_frames_by_eq2(*, q_rad: np.ndarray, arm: Arm) -> np.ndarray:
 
 def unit_centres_of_mass(*, pose: ChainPose, arm: Arm) -> tuple[np.ndarray, np.ndarray]:
     """Centres of mass of units 1 ... 2m: the D-H frames that carry them and their positions
-    in A, (N, 2m, 3) [m].
+    in A, (N, 2m, 3) [m] (``unit_centres_into``)."""
+    X = pose.X_AD_rows
+    centres = np.empty((X.shape[1], arm.num_joints, 3))
+    unit_centres_into(X, arm.com_fraction, arm.joint_pitch_m, centres)
+    return 2 * np.arange(1, arm.num_joints + 1), centres
 
-    Unit k lies between joint centres k and k + 1, along the x axis of D-H frame D_{2k}
-    (whose origin is joint centre k + 1); its centre of mass is ``arm.com_fraction`` of the
-    pitch from joint centre k.
+
+@kernel
+def unit_centres_into(X_AD_rows, com_fraction, joint_pitch, out):
+    """out[n, k] = the centre of mass of unit k + 1 in A [m]. Unit k lies between joint
+    centres k and k + 1, along the x axis of D-H frame D_{2k} (whose origin is joint
+    centre k + 1); its centre of mass is ``com_fraction`` of the pitch from joint centre k.
     """
-    rows = 2 * np.arange(1, arm.num_joints + 1)
-    X = pose.X_AD_rows[rows]  # (2m, N, 4, 4)
-    back = (1.0 - arm.com_fraction) * arm.joint_pitch_m
-    return rows, (X[..., :3, 3] - back * X[..., :3, 0]).transpose(1, 0, 2)
+    back = (1.0 - com_fraction) * joint_pitch
+    for n in range(out.shape[0]):
+        for k in range(out.shape[1]):
+            frame = X_AD_rows[2 * (k + 1), n]
+            for axis in range(3):
+                out[n, k, axis] = frame[axis, 3] - back * frame[axis, 0]
 
 
-def external_load_terms(
-    *,
-    pose: ChainPose,
-    arm: Arm,
-    frame_rows: np.ndarray,
-    points_A_m: np.ndarray,
-    forces_A_N: np.ndarray,
-    end_torque_A_N_m: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
+@kernel
+def point_load_terms_into(X_AD_rows, frame_rows, points, forces, torque, row_of_angle, Q, K):
     """Generalized forces of constant forces at points on the chain (eq. 14 and 17: J^T F)
-    and their stiffness K = -dQ/dq (the H_H G and H_X F_e terms of eq. 19).
+    and their stiffness K = -dQ/dq (the H_H G and H_X F_e terms of eq. 19): Q[n] (4m,)
+    [N m] and K[n] (4m, 4m) [N m/rad] in the order of q, for configuration n.
 
-    Args:
-        frame_rows: (P,) the D-H frame D_i that carries each point.
-        points_A_m: (N, P, 3) the points in A [m].
-        forces_A_N: (N, P, 3) or broadcastable, the force on each point, in A [N].
-        end_torque_A_N_m: optional (3,) constant torque on the end frame, in A [N m].
+    Args: the chain poses X_AD_rows (4m+1, N, 4, 4); frame_rows (P,), the D-H frame D_i
+    that carries each point; points and forces (N, P, 3) in A [m, N]; a constant torque
+    (3,) on the end frame, in A [N m].
 
-    For a force f at point p carried past the D-H axis z_b through o_b, with r = p - o_b,
-    Q_b = f . (z_b x r), and d2p/dtheta_a dtheta_b = z_a x (z_b x r) for a <= b, so
+    For a force f at point p carried past the D-H axis z_b through o_b (b < the row of p's
+    frame), with r = p - o_b, Q_b = f . (z_b x r), and d2p/dtheta_a dtheta_b =
+    z_a x (z_b x r) for a <= b, so
 
         -K_ab = z_a . V_b,   V_b = sum_p (z_b x r) x f = sum_p r (z_b . f) - z_b (r . f),
 
     with K symmetric. A constant torque M on the end frame gives Q_b = z_b . M and
     dQ_b/dtheta_a = (z_a x z_b) . M for a < b, which is not symmetric: such a torque has no
-    potential.
-
-    Returns Q (N, 4m) [N m] and K (N, 4m, 4m) [N m/rad], in the order of q.
+    potential. Rows b are D-H rows; ``row_of_angle`` puts them in the order of q.
     """
-    X = pose.X_AD_rows
-    z = X[:-1, :, :3, 2].transpose(1, 0, 2)  # (N, R, 3): axis of D-H row b
-    o = X[:-1, :, :3, 3].transpose(1, 0, 2)  # (N, R, 3): a point on that axis
-    rows = z.shape[1]
-    forces = np.broadcast_to(forces_A_N, points_A_m.shape)[:, :, None, :]  # (N, P, 1, 3)
-    carried = _carried(rows, tuple(int(row) for row in frame_rows))  # (P, R, 1)
-    lever = (points_A_m[:, :, None, :] - o[:, None, :, :]) * carried  # (N, P, R, 3)
-    z_p = z[:, None, :, :]
-    Q = (_cross(z_p, lever) * forces).sum(axis=(1, 3))
-    V = (lever * (z_p * forces).sum(axis=3, keepdims=True)).sum(axis=1) - z * (
-        (lever * forces).sum(axis=(1, 3))
-    )[:, :, None]
-    G = z @ V.transpose(0, 2, 1)  # G[a, b] = sum_p f . d2p/dtheta_a dtheta_b (a <= b)
-    upper = _upper_triangle(rows)
-    K = -np.where(upper, G, np.swapaxes(G, 1, 2))
-    if end_torque_A_N_m is not None:
-        torque = np.asarray(end_torque_A_N_m, dtype=float)
-        Q = Q + z @ torque
-        G_torque = z @ (z @ _skew(torque)).transpose(0, 2, 1)  # z_a . (z_b x M)
-        K = K - np.where(upper, 0.0, np.swapaxes(G_torque, 1, 2))  # K[b, a], a < b
-    order = arm.dh.row_of_angle
-    return Q[:, order], K[:, order][:, :, order]
-
-
-@functools.cache
-def _carried(rows: int, frame_rows: tuple[int, ...]) -> np.ndarray:
-    """(P, R, 1): 1.0 where D-H row b moves point p (b < the row of p's frame), else 0.0."""
-    carried = (np.arange(rows)[None, :] < np.array(frame_rows)[:, None]).astype(float)[:, :, None]
-    carried.flags.writeable = False
-    return carried
-
-
-@functools.cache
-def _upper_triangle(size: int) -> np.ndarray:
-    """Boolean (size, size) mask of the upper triangle with its diagonal."""
-    mask = np.triu(np.ones((size, size), dtype=bool))
-    mask.flags.writeable = False
-    return mask
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    """[v]x with a @ [v]x = a x v for row vectors a."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
-_NEXT, _AFTER_NEXT = np.array([1, 2, 0]), np.array([2, 0, 1])
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b over the last axis, broadcasting (np.cross costs several times more here)."""
-    return a[..., _NEXT] * b[..., _AFTER_NEXT] - a[..., _AFTER_NEXT] * b[..., _NEXT]
+    rows = row_of_angle.size
+    V = np.empty((rows, 3))
+    Q_rows = np.empty(rows)
+    for n in range(points.shape[0]):
+        for b in range(rows):
+            frame = X_AD_rows[b, n]
+            zx, zy, zz = frame[0, 2], frame[1, 2], frame[2, 2]
+            ox, oy, oz = frame[0, 3], frame[1, 3], frame[2, 3]
+            q_b = zx * torque[0] + zy * torque[1] + zz * torque[2]
+            vx = vy = vz = 0.0
+            for p in range(frame_rows.size):
+                if b >= frame_rows[p]:
+                    continue
+                fx, fy, fz = forces[n, p, 0], forces[n, p, 1], forces[n, p, 2]
+                rx, ry, rz = points[n, p, 0] - ox, points[n, p, 1] - oy, points[n, p, 2] - oz
+                q_b += (
+                    fx * (zy * rz - zz * ry) + fy * (zz * rx - zx * rz) + fz * (zx * ry - zy * rx)
+                )
+                z_f = zx * fx + zy * fy + zz * fz
+                r_f = rx * fx + ry * fy + rz * fz
+                vx += rx * z_f - zx * r_f
+                vy += ry * z_f - zy * r_f
+                vz += rz * z_f - zz * r_f
+            Q_rows[b] = q_b
+            V[b, 0], V[b, 1], V[b, 2] = vx, vy, vz
+        for i in range(rows):
+            a = row_of_angle[i]
+            Q[n, i] = Q_rows[a]
+            z_a = X_AD_rows[a, n]
+            for j in range(rows):
+                b = row_of_angle[j]
+                low, high = (a, b) if a <= b else (b, a)
+                z_low = X_AD_rows[low, n]
+                k_ab = -(
+                    z_low[0, 2] * V[high, 0] + z_low[1, 2] * V[high, 1] + z_low[2, 2] * V[high, 2]
+                )
+                if a > b:  # the torque's non-symmetric part, K[a, b] for b < a
+                    z_b = X_AD_rows[b, n]
+                    # z_b . (z_a x M)
+                    k_ab -= (
+                        z_b[0, 2] * (z_a[1, 2] * torque[2] - z_a[2, 2] * torque[1])
+                        + z_b[1, 2] * (z_a[2, 2] * torque[0] - z_a[0, 2] * torque[2])
+                        + z_b[2, 2] * (z_a[0, 2] * torque[1] - z_a[1, 2] * torque[0])
+                    )
+                K[n, i, j] = k_ab

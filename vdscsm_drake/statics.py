@@ -25,20 +25,23 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import lsq_linear
 
-from vdscsm_drake.arm import Arm
+from vdscsm_drake.arm import Arm, ArmConstants
 from vdscsm_drake.cables import (
     CableKinematics,
-    assemble_cable_kinematics,
+    cable_kinematics_into,
+    cable_tension,
+    hole_radii_m,
     joint_angles_from_cable_lengths,
-    joint_spans,
-    tension_hessian,
+    spring_tension,
+    tension_hessian_into,
 )
+from vdscsm_drake.compiled import kernel
 from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.kinematics import (
     ChainPose,
-    external_load_terms,
-    forward_kinematics,
-    unit_centres_of_mass,
+    chain_poses_into,
+    point_load_terms_into,
+    unit_centres_into,
 )
 
 STANDARD_GRAVITY_M_PER_S2 = 9.80665
@@ -82,17 +85,37 @@ def cable_tensions_N(
     arm: Arm,
     pull_only: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Elastic cable tensions T = (E A / u) (L - u), zero where slack; and dT/dL (N/m)."""
-    rate = arm.cable_axial_rigidity_N / unstretched_lengths_m
-    stretch = cable_lengths_m - unstretched_lengths_m
-    taut = stretch > 0.0 if pull_only else np.ones_like(stretch, dtype=bool)
-    return np.where(taut, rate * stretch, 0.0), np.where(taut, rate, 0.0)
+    """Elastic cable tensions T = (E A / u) (L - u), zero where slack, and dT/dL (N/m)
+    (``cables.cable_tension``), over arrays of the same shape."""
+    lengths, unstretched = np.broadcast_arrays(
+        np.asarray(cable_lengths_m, dtype=float), np.asarray(unstretched_lengths_m, dtype=float)
+    )
+    tensions, rates = np.empty(lengths.shape), np.empty(lengths.shape)
+    _cable_tensions_into(
+        lengths.ravel(),
+        unstretched.ravel(),
+        arm.cable_axial_rigidity_N,
+        pull_only,
+        tensions.reshape(-1),
+        rates.reshape(-1),
+    )
+    return tensions, rates
+
+
+@kernel
+def _cable_tensions_into(lengths, unstretched, axial_rigidity, pull_only, tensions, rates):
+    for k in range(lengths.size):
+        tensions[k], rates[k] = cable_tension(lengths[k], unstretched[k], axial_rigidity, pull_only)
 
 
 def spring_tensions_N(*, spring_lengths_m: np.ndarray, arm: Arm) -> np.ndarray:
-    """Axial spring forces T_a = k_a (L_s - (d_A + d_B)) - preload, positive in tension."""
-    return (
-        arm.spring_stiffness_N_per_m * (spring_lengths_m - arm.joint_pitch_m) - arm.spring_preload_N
+    """Axial spring forces T_a = k_a (L_s - (d_A + d_B)) - preload, positive in tension
+    (``cables.spring_tension``)."""
+    return spring_tension(
+        np.asarray(spring_lengths_m, dtype=float),
+        arm.spring_stiffness_N_per_m,
+        arm.joint_pitch_m,
+        arm.spring_preload_N,
     )
 
 
@@ -126,67 +149,144 @@ def statics_terms(
     cable_tensions: np.ndarray | None = None,
     pull_only: bool = True,
 ) -> StaticsTerms:
-    """Q(q) and K(q) with elastic cables (``unstretched_lengths_m``) or with given tensions.
+    """Q(q) and K(q) with elastic cables (``unstretched_lengths_m``) or with given tensions
+    (``statics_terms_kernel``).
 
     With given ``cable_tensions`` (N, 3m) the cables are held at those tensions and their
     stiffness is E A / L_c(q), as eq. (20) takes it; with unstretched lengths u the tensions
     follow from the stretch and the stiffness is E A / u for taut cables, 0 for slack ones.
     """
-    q = arm.check_angles(q_rad).reshape(-1, arm.num_angles)
+    q = np.ascontiguousarray(arm.check_angles(q_rad)).reshape(-1, arm.num_angles)
     if (unstretched_lengths_m is None) == (cable_tensions is None):
         raise TypeError("give exactly one of unstretched_lengths_m and cable_tensions")
-    pose = forward_kinematics(q_rad=q, arm=arm)
-    spans = joint_spans(q_rad=q, radius_m=radius_m, arm=arm, second_derivatives=True)
-    kin = assemble_cable_kinematics(*spans[:3], arm=arm)
-    if unstretched_lengths_m is not None:
-        u = np.broadcast_to(unstretched_lengths_m, kin.cable_lengths_m.shape)
-        tensions, rate = cable_tensions_N(
-            cable_lengths_m=kin.cable_lengths_m,
-            unstretched_lengths_m=u,
-            arm=arm,
-            pull_only=pull_only,
+    n = q.shape[0]
+    elastic = unstretched_lengths_m is not None
+    given = unstretched_lengths_m if elastic else cable_tensions
+    values = np.ascontiguousarray(np.broadcast_to(given, (n, arm.num_cables)), dtype=float)
+    hole_radius = hole_radii_m(radius_m=radius_m, count=n, arm=arm)
+    (X, L_c, J_Lc, L_s, J_Ls, tensions, springs, Q, K, load_Q, energy, rate, stretch) = (
+        statics_terms_kernel(
+            q,
+            hole_radius,
+            values,
+            elastic,
+            pull_only,
+            arm.constants,
+            loads.gravity_m_per_s2,
+            loads.end_force_N,
+            loads.end_torque_N_m,
         )
-        full_rate, stretch = arm.cable_axial_rigidity_N / u, kin.cable_lengths_m - u
-    else:
-        tensions = np.broadcast_to(
-            np.asarray(cable_tensions, dtype=float), kin.cable_lengths_m.shape
-        )
-        rate = full_rate = arm.cable_axial_rigidity_N / kin.cable_lengths_m
-        stretch = np.full_like(rate, np.nan)
-    springs = spring_tensions_N(spring_lengths_m=kin.spring_lengths_m, arm=arm)
-    load_force, load_stiffness, load_work = load_terms(pose=pose, arm=arm, loads=loads)
-    spring_extension = kin.spring_lengths_m - arm.joint_pitch_m
-    energy = (
-        (0.5 * arm.spring_stiffness_N_per_m * spring_extension - arm.spring_preload_N)
-        * spring_extension
-    ).sum(axis=1) - load_work
-    if unstretched_lengths_m is None:
-        energy = np.full_like(energy, np.nan)
-    else:
-        energy = energy + 0.5 * (tensions * tensions / np.where(rate > 0.0, rate, 1.0)).sum(axis=1)
-    J_Lc_T, J_Ls_T = np.swapaxes(kin.J_Lc, 1, 2), np.swapaxes(kin.J_Ls, 1, 2)
-    Q = load_force - (J_Lc_T @ tensions[:, :, None] + J_Ls_T @ springs[:, :, None])[:, :, 0]
-    K = (
-        cable_and_spring_stiffness(cables=kin, cable_rate_N_per_m=rate, arm=arm)
-        + tension_hessian(
-            span_second_derivatives=spans[3:],
-            cable_tensions_N=tensions,
-            spring_tensions_N=springs,
-            arm=arm,
-        )
-        + load_stiffness
     )
     return StaticsTerms(
-        pose=pose,
-        cables=kin,
+        pose=ChainPose(X_AD_rows=X),
+        cables=CableKinematics(cable_lengths_m=L_c, J_Lc=J_Lc, spring_lengths_m=L_s, J_Ls=J_Ls),
         cable_tensions_N=tensions,
         spring_tensions_N=springs,
         generalized_force_N_m=Q,
         stiffness_N_m_per_rad=K,
-        load_generalized_force_N_m=load_force,
+        load_generalized_force_N_m=load_Q,
         potential_energy_J=energy,
-        cable_rate_N_per_m=full_rate,
+        cable_rate_N_per_m=rate,
         cable_stretch_m=stretch,
+    )
+
+
+@kernel
+def statics_terms_kernel(
+    q, hole_radius, cable_values, elastic, pull_only, arm_fields, gravity, end_force, end_torque
+):
+    """Everything of ``StaticsTerms`` at the configurations q (N, 4m), with corner-block
+    hole radii r_c (N,), for the arm ``arm_fields`` (``Arm.constants``) and loads in A:
+    eq. (9)-(10) for the chain, eq. (3)-(6) for the spans, then, by virtual work (eq. 15-18),
+
+        Q = J_X^T F_e + sum_k J_k^T m_k g - J_Lc^T T_c - J_Ls^T T_s,
+        K = -dQ/dq = J_Lc^T K_c J_Lc + J_Ls^T K_s J_Ls + H_Lc^T T_c + H_Ls^T T_s + K_loads,
+
+    the matrix inside eq. (19). ``cable_values`` (N, 3m) are the unstretched lengths u
+    (``elastic``: T from the stretch by ``cables.cable_tension``, rate E A / u for a taut
+    cable) or the tensions (rate E A / L_c, no stretch).
+
+    Returns (X_AD_rows, L_c, J_Lc, L_s, J_Ls, T_c, T_s, Q, K, Q_loads, U, rate, stretch)
+    with U the potential energy of cables, springs, gravity and the end force [J] (NaN with
+    given tensions) and rate the E A / u (or E A / L_c) of every cable were it taut.
+    """
+    arm = ArmConstants(*arm_fields)
+    n, angles = q.shape
+    joints, cables = arm.cable_crosses_joint.shape
+    springs = 3 * joints
+    X = np.empty((angles + 1, n, 4, 4))
+    chain_poses_into(q, arm.angle_index, arm.link_constants, X)
+    spans, L_c = np.empty((6, joints, cables, n)), np.empty((n, cables))
+    J_Lc, L_s, J_Ls = (
+        np.empty((n, cables, angles)),
+        np.empty((n, springs)),
+        np.empty((n, springs, angles)),
+    )
+    cable_kinematics_into(q, hole_radius, arm_fields, spans, L_c, J_Lc, L_s, J_Ls)
+    tensions, rate = np.empty((n, cables)), np.empty((n, cables))
+    full_rate, stretch = np.empty((n, cables)), np.empty((n, cables))
+    energy = np.zeros(n)
+    rigidity = arm.cable_axial_rigidity_N
+    for i in range(n):
+        for c in range(cables):
+            if elastic:
+                u = cable_values[i, c]
+                tensions[i, c], rate[i, c] = cable_tension(L_c[i, c], u, rigidity, pull_only)
+                full_rate[i, c], stretch[i, c] = rigidity / u, L_c[i, c] - u
+                if rate[i, c] > 0.0:
+                    energy[i] += 0.5 * tensions[i, c] * tensions[i, c] / rate[i, c]
+            else:
+                tensions[i, c] = cable_values[i, c]
+                rate[i, c] = full_rate[i, c] = rigidity / L_c[i, c]
+                stretch[i, c] = np.nan
+        if not elastic:
+            energy[i] = np.nan
+    pitch = arm.d_a_m + arm.d_b_m
+    k_a = arm.spring_stiffness_N_per_m
+    spring_forces = spring_tension(L_s, k_a, pitch, arm.spring_preload_N)
+    load_Q, load_K, work = load_terms_kernel(X, arm_fields, gravity, end_force, end_torque)
+    Q = load_Q.copy()
+    K = cable_and_spring_stiffness_kernel(J_Lc, rate, J_Ls, k_a)
+    hessian = np.empty((n, angles, angles))
+    tension_hessian_into(
+        spans[3],
+        spans[4],
+        spans[5],
+        tensions,
+        spring_forces,
+        arm.span_angle_index,
+        arm.span_angle_sign,
+        arm.cable_crosses_joint,
+        hessian,
+    )
+    for i in range(n):
+        for s in range(springs):
+            extension = L_s[i, s] - pitch
+            energy[i] += (0.5 * k_a * extension - arm.spring_preload_N) * extension
+        energy[i] -= work[i]
+        for k in range(angles):
+            pulled = 0.0
+            for c in range(cables):
+                pulled += J_Lc[i, c, k] * tensions[i, c]
+            for s in range(springs):
+                pulled += J_Ls[i, s, k] * spring_forces[i, s]
+            Q[i, k] -= pulled
+            for m in range(angles):
+                K[i, k, m] += hessian[i, k, m] + load_K[i, k, m]
+    return (
+        X,
+        L_c,
+        J_Lc,
+        L_s,
+        J_Ls,
+        tensions,
+        spring_forces,
+        Q,
+        K,
+        load_Q,
+        energy,
+        full_rate,
+        stretch,
     )
 
 
@@ -195,11 +295,36 @@ def cable_and_spring_stiffness(
 ) -> np.ndarray:
     """The two terms of eq. (20), J_Lc^T K_c J_Lc + J_Ls^T K_s J_Ls (N, 4m, 4m) [N m/rad]:
     every cable of axial rate K_c (N, 3m) [N/m] and every spring (eq. 22, K_s = k_a I)
-    along its length, at the pose of ``cables``."""
-    J_Lc_T, J_Ls_T = np.swapaxes(cables.J_Lc, 1, 2), np.swapaxes(cables.J_Ls, 1, 2)
-    return (J_Lc_T * cable_rate_N_per_m[:, None, :]) @ cables.J_Lc + (
-        arm.spring_stiffness_N_per_m * (J_Ls_T @ cables.J_Ls)
+    along its length, at the pose of ``cables`` (``cable_and_spring_stiffness_kernel``)."""
+    rate = np.broadcast_to(cable_rate_N_per_m, cables.cable_lengths_m.shape)
+    return cable_and_spring_stiffness_kernel(
+        np.ascontiguousarray(cables.J_Lc),
+        np.ascontiguousarray(rate, dtype=float),
+        np.ascontiguousarray(cables.J_Ls),
+        float(arm.spring_stiffness_N_per_m),
     )
+
+
+@kernel
+def cable_and_spring_stiffness_kernel(J_Lc, cable_rate, J_Ls, spring_rate):
+    """eq. (20) with eq. (22): J_Lc^T diag(K_c) J_Lc + k_a J_Ls^T J_Ls for every
+    configuration of the batch (N, 4m, 4m)."""
+    n, cables, angles = J_Lc.shape
+    K = np.zeros((n, angles, angles))
+    for i in range(n):
+        for c in range(cables):
+            for a in range(angles):
+                weighted = cable_rate[i, c] * J_Lc[i, c, a]
+                if weighted != 0.0:
+                    for b in range(angles):
+                        K[i, a, b] += weighted * J_Lc[i, c, b]
+        for s in range(J_Ls.shape[1]):
+            for a in range(angles):
+                weighted = spring_rate * J_Ls[i, s, a]
+                if weighted != 0.0:
+                    for b in range(angles):
+                        K[i, a, b] += weighted * J_Ls[i, s, b]
+    return K
 
 
 def load_terms(
@@ -207,21 +332,42 @@ def load_terms(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Generalized force of gravity and the end wrench (N, 4m), its stiffness -dQ/dq
     (N, 4m, 4m), and the work potential sum f . p of gravity and the end force (N,) [J]
-    (the end torque has none)."""
-    rows, centres = unit_centres_of_mass(pose=pose, arm=arm)
-    weight = arm.unit_mass_kg * loads.gravity_m_per_s2
-    forces = np.concatenate([np.broadcast_to(weight, (rows.size, 3)), loads.end_force_N[None]])
-    points = np.concatenate([centres, pose.p_AE[:, None, :]], axis=1)
-    torque = loads.end_torque_N_m if np.any(loads.end_torque_N_m) else None
-    Q, K = external_load_terms(
-        pose=pose,
-        arm=arm,
-        frame_rows=np.append(rows, arm.dh.a_m.size),
-        points_A_m=points,
-        forces_A_N=forces,
-        end_torque_A_N_m=torque,
+    (the end torque has none) (``load_terms_kernel``)."""
+    return load_terms_kernel(
+        pose.X_AD_rows,
+        arm.constants,
+        loads.gravity_m_per_s2,
+        loads.end_force_N,
+        loads.end_torque_N_m,
     )
-    return Q, K, (points * forces).sum(axis=(1, 2))
+
+
+@kernel
+def load_terms_kernel(X_AD_rows, arm_fields, gravity, end_force, end_torque):
+    """``load_terms`` at the chain poses X_AD_rows: the weight m g of every unit at its
+    centre of mass (``kinematics.unit_centres_into``) and the end force at the end point,
+    by ``kinematics.point_load_terms_into``."""
+    arm = ArmConstants(*arm_fields)
+    angles, n = X_AD_rows.shape[0] - 1, X_AD_rows.shape[1]
+    units = angles // 2
+    frame_rows = np.empty(units + 1, dtype=np.int64)
+    points = np.empty((n, units + 1, 3))
+    forces = np.empty((n, units + 1, 3))
+    unit_centres_into(X_AD_rows, arm.com_fraction, arm.d_a_m + arm.d_b_m, points[:, :units])
+    work = np.zeros(n)
+    for k in range(units + 1):
+        frame_rows[k] = 2 * (k + 1) if k < units else angles
+        for i in range(n):
+            for axis in range(3):
+                if k == units:
+                    points[i, k, axis] = X_AD_rows[angles, i, axis, 3]
+                    forces[i, k, axis] = end_force[axis]
+                else:
+                    forces[i, k, axis] = arm.unit_mass_kg * gravity[axis]
+                work[i] += points[i, k, axis] * forces[i, k, axis]
+    Q, K = np.empty((n, angles)), np.empty((n, angles, angles))
+    point_load_terms_into(X_AD_rows, frame_rows, points, forces, end_torque, arm.row_of_angle, Q, K)
+    return Q, K, work
 
 
 @dataclass(frozen=True)
@@ -252,9 +398,10 @@ def forward_statics(
     max_iterations: int = 100,
     pull_only: bool = True,
 ) -> Equilibrium:
-    """The equilibrium angles and tensions for given unstretched cable lengths and loads.
+    """The equilibrium angles and tensions for given unstretched cable lengths and loads
+    (``forward_statics_kernel``).
 
-    A Newton method on Q(q) = 0 that predicts which cables go slack (``_newton_step``) and
+    A Newton method on Q(q) = 0 that predicts which cables go slack (``newton_step``) and
     takes a step only if it lowers the potential energy enough (Armijo; the residual near
     the solution or with a non-conservative end torque), halving it otherwise, so that it
     converges to a stable equilibrium. The start is one linear eq. (7) step from the
@@ -282,66 +429,18 @@ def forward_statics(
         q = np.clip(step.q_rad, -arm.joint_limit_rad, arm.joint_limit_rad)
     else:
         q = np.array(np.broadcast_to(arm.check_angles(q_initial_rad), (n, arm.num_angles)))
-
-    def evaluate(angles: np.ndarray, lengths: np.ndarray) -> StaticsTerms:
-        return statics_terms(
-            q_rad=angles,
-            radius_m=radius_m,
-            arm=arm,
-            loads=loads,
-            unstretched_lengths_m=lengths,
-            pull_only=pull_only,
-        )
-
-    conservative = not np.any(loads.end_torque_N_m)
-    terms = evaluate(q, u)
-    Q, K = terms.generalized_force_N_m.copy(), terms.stiffness_N_m_per_rad.copy()
-    energy = terms.potential_energy_J.copy()
-    tensions, springs = terms.cable_tensions_N.copy(), terms.spring_tensions_N.copy()
-    J_Lc, rate = terms.cables.J_Lc.copy(), terms.cable_rate_N_per_m.copy()
-    stretch, p_AE = terms.cable_stretch_m.copy(), terms.pose.p_AE.copy()
-    fraction = np.ones(n)  # of the Newton step, halved on every refused trial
-    iterations = np.zeros(n, dtype=int)
-    for _ in range(max_iterations):
-        residual = np.abs(Q).max(axis=1)
-        active = np.flatnonzero((residual >= tolerance_N_m) & (fraction > 1e-10))
-        if active.size == 0:
-            break
-        step = _newton_step(
-            K=K[active],
-            Q=Q[active],
-            J_Lc=J_Lc[active],
-            rate=rate[active],
-            stretch=stretch[active],
-            pull_only=pull_only,
-            prefer_plain=fraction[active] < 0.5,
-        )
-        step *= fraction[active][:, None]
-        trial = evaluate(q[active] + step, u[active])
-        trial_Q = trial.generalized_force_N_m
-        trial_residual = np.abs(trial_Q).max(axis=1)
-        # Far from the solution the energy must fall by a fair share of what the step
-        # promises (Armijo); close to it, where energy differences drown in round-off, or
-        # with a torque that has no potential, the residual must fall.
-        promised = np.maximum(np.einsum("ni,ni->n", Q[active], step), 0.0)
-        by_energy = trial.potential_energy_J <= energy[active] - 1e-4 * promised
-        by_residual = trial_residual < residual[active]
-        # "Close": the energy the step promises is near round-off of the energy itself.
-        close = promised < 1e-9 * (np.abs(energy[active]) + 1e-3)
-        better = np.where(close | (not conservative), by_residual, by_energy)
-        taken = active[better]
-        q[taken] += step[better]
-        Q[taken], K[taken] = trial_Q[better], trial.stiffness_N_m_per_rad[better]
-        energy[taken] = trial.potential_energy_J[better]
-        tensions[taken], springs[taken] = (
-            trial.cable_tensions_N[better],
-            trial.spring_tensions_N[better],
-        )
-        J_Lc[taken], rate[taken] = trial.cables.J_Lc[better], trial.cable_rate_N_per_m[better]
-        stretch[taken], p_AE[taken] = trial.cable_stretch_m[better], trial.pose.p_AE[better]
-        fraction[active] = np.where(better, 1.0, 0.5 * fraction[active])
-        iterations[active] += 1
-    residual = np.abs(Q).max(axis=1)
+    q, tensions, springs, p_AE, residual, iterations, K, stretch = forward_statics_kernel(
+        np.ascontiguousarray(q),
+        np.ascontiguousarray(u),
+        float(arm.hole_radius_m(radius_m=radius_m)),
+        arm.constants,
+        loads.gravity_m_per_s2,
+        loads.end_force_N,
+        loads.end_torque_N_m,
+        float(tolerance_N_m),
+        int(max_iterations),
+        bool(pull_only),
+    )
     K_symmetric = 0.5 * (K + np.swapaxes(K, 1, 2))
     return Equilibrium(
         q_rad=q,
@@ -358,78 +457,172 @@ def forward_statics(
     )
 
 
+@kernel
+def forward_statics_kernel(
+    q_start,
+    unstretched,
+    hole_radius,
+    arm_fields,
+    gravity,
+    end_force,
+    end_torque,
+    tolerance,
+    max_iterations,
+    pull_only,
+):
+    """Forward statics of every problem i: Newton on Q(q) = 0 from q_start[i] with the
+    unstretched lengths unstretched[i] (see ``forward_statics``).
+
+    A step (``newton_step``, scaled by the current fraction) is taken if it lowers the
+    potential energy by at least 1e-4 of what it promises (Q . dq), or, close to the
+    solution (the promise below round-off of the energy) or with a non-conservative end
+    torque, if it lowers the residual max |Q|; otherwise the fraction is halved. A problem
+    stops when its residual is below ``tolerance`` or the fraction below 1e-10.
+
+    Returns (q, T_c, T_s, p_AE, residual, iterations, K, stretch) per problem.
+    """
+    n, angles = q_start.shape
+    cables = unstretched.shape[1]
+    springs = 3 * ArmConstants(*arm_fields).cable_crosses_joint.shape[0]
+    conservative = not (end_torque[0] != 0.0 or end_torque[1] != 0.0 or end_torque[2] != 0.0)
+    radius = np.full(1, hole_radius)
+    q_out, K_out = np.empty((n, angles)), np.empty((n, angles, angles))
+    tensions_out, springs_out = np.empty((n, cables)), np.empty((n, springs))
+    stretch_out, p_out = np.empty((n, cables)), np.empty((n, 3))
+    residual_out, iterations_out = np.empty(n), np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        q = q_start[i : i + 1].copy()
+        u = unstretched[i : i + 1]
+        terms = statics_terms_kernel(
+            q, radius, u, True, pull_only, arm_fields, gravity, end_force, end_torque
+        )
+        fraction = 1.0
+        for _ in range(max_iterations):
+            Q, energy = terms[7][0], terms[10][0]
+            residual = np.abs(Q).max()
+            if residual < tolerance or fraction <= 1e-10:
+                break
+            step = fraction * newton_step(
+                terms[8][0], Q, terms[2][0], terms[11][0], terms[12][0], pull_only, fraction < 0.5
+            )
+            trial_q = q + step
+            trial = statics_terms_kernel(
+                trial_q, radius, u, True, pull_only, arm_fields, gravity, end_force, end_torque
+            )
+            promised = max(np.dot(Q, step), 0.0)
+            close = promised < 1e-9 * (abs(energy) + 1e-3)
+            if close or not conservative:
+                better = np.abs(trial[7][0]).max() < residual
+            else:
+                better = trial[10][0] <= energy - 1e-4 * promised
+            if better:
+                q, terms, fraction = trial_q, trial, 1.0
+            else:
+                fraction *= 0.5
+            iterations_out[i] += 1
+        q_out[i], K_out[i] = q[0], terms[8][0]
+        tensions_out[i], springs_out[i] = terms[5][0], terms[6][0]
+        stretch_out[i], residual_out[i] = terms[12][0], np.abs(terms[7][0]).max()
+        p_out[i] = terms[0][angles, 0, :3, 3]
+    return q_out, tensions_out, springs_out, p_out, residual_out, iterations_out, K_out, stretch_out
+
+
 # The largest change of any angle in one Newton step [rad]; longer steps are shortened.
 _MAX_STEP_RAD = 0.2
 
 
-def _newton_step(
-    *,
-    K: np.ndarray,
-    Q: np.ndarray,
-    J_Lc: np.ndarray,
-    rate: np.ndarray,
-    stretch: np.ndarray,
-    pull_only: bool,
-    prefer_plain: np.ndarray,
-) -> np.ndarray:
+@kernel
+def newton_step(K, Q, J_Lc, rate, stretch, pull_only, prefer_plain):
     """A Newton step for Q(q + dq) = 0 that predicts which cables go slack or taut.
 
     Linearising each cable's stretch, T_c(dq) = rate_c max(stretch_c + J_c dq, 0), the step
     solves Q - K_rest dq - J_Lc^T (T(dq) - T) = 0 with the set of taut cables updated until
-    it no longer changes (a semi-smooth Newton step), so that a load that slackens cables
+    it no longer changes or returns to a set tried before (a semi-smooth Newton step, which
+    can cycle between sets), so that a load that slackens cables
     is taken in one step instead of many refused ones. The symmetric part of the matrix is
-    inverted with the absolute values of its eigenvalues (floored at 1e-6 of the largest),
-    so that a saddle never turns the step uphill; near a stable equilibrium this is the
-    plain Newton step K^-1 Q.
+    inverted with the absolute values of its eigenvalues (``saddle_free_solve``), so that
+    a saddle never turns the step uphill; near a stable equilibrium this is the plain
+    Newton step K^-1 Q. Where the predicted set makes the step point uphill in energy, or
+    ``prefer_plain`` (after refused steps), the plain step is taken. No angle changes by
+    more than _MAX_STEP_RAD.
     """
-    taut = stretch > 0.0 if pull_only else np.ones_like(stretch, dtype=bool)
-    plain = _saddle_free_solve(K, Q)  # with the cables that are taut now: always downhill
-    if not pull_only:
-        return _shorten(plain)
-    J_T = np.swapaxes(J_Lc, 1, 2)
-    K_rest = K - (J_T * (rate * taut)[:, None, :]) @ J_Lc
-    Q_rest = Q + (J_T @ (rate * taut * stretch)[:, :, None])[:, :, 0]
+    plain = saddle_free_solve(K, Q)  # with the cables that are taut now: always downhill
     step = plain
-    for _ in range(2 * stretch.shape[1]):
-        predicted = stretch + (J_Lc @ step[:, :, None])[:, :, 0] > 0.0
-        if np.array_equal(predicted, taut):
+    if pull_only:
+        cables, angles = J_Lc.shape
+        taut = stretch > 0.0
+        K_rest, Q_rest = K.copy(), Q.copy()
+        for c in range(cables):
+            if taut[c]:
+                for a in range(angles):
+                    Q_rest[a] += J_Lc[c, a] * rate[c] * stretch[c]
+                    for b in range(angles):
+                        K_rest[a, b] -= J_Lc[c, a] * rate[c] * J_Lc[c, b]
+        seen = np.empty(2 * cables + 1, dtype=np.int64)  # the taut sets tried, as bits
+        seen[0] = _bits(taut)
+        for tried in range(1, 2 * cables + 1):
+            predicted = stretch + J_Lc @ step > 0.0
+            bits = _bits(predicted)
+            if np.any(seen[:tried] == bits):  # settled, or back to a set tried before
+                break
+            seen[tried] = bits
+            taut = predicted
+            matrix, rhs = K_rest.copy(), Q_rest.copy()
+            for c in range(cables):
+                if taut[c]:
+                    for a in range(angles):
+                        rhs[a] -= J_Lc[c, a] * rate[c] * stretch[c]
+                        for b in range(angles):
+                            matrix[a, b] += J_Lc[c, a] * rate[c] * J_Lc[c, b]
+            step = saddle_free_solve(matrix, rhs)
+        if np.dot(Q, step) <= 0.0 or prefer_plain:
+            step = plain
+    longest = np.abs(step).max()
+    return step * min(1.0, _MAX_STEP_RAD / max(longest, 1e-300))
+
+
+@kernel
+def _bits(flags):
+    """The boolean array ``flags`` as the bits of an integer."""
+    bits = 0
+    for index in range(flags.size):
+        if flags[index]:
+            bits |= 1 << index
+    return bits
+
+
+@kernel
+def saddle_free_solve(matrix, rhs):
+    """|sym(matrix)|^-1 rhs, with eigenvalue magnitudes floored at 1e-6 of the largest:
+    a Cholesky solve where the symmetric part is positive definite (the usual case near a
+    stable equilibrium), an eigendecomposition otherwise."""
+    symmetric = 0.5 * (matrix + matrix.T)
+    size = rhs.size
+    lower = np.zeros((size, size))
+    definite = True
+    for j in range(size):
+        pivot = symmetric[j, j] - np.dot(lower[j, :j], lower[j, :j])
+        if not pivot > 0.0:
+            definite = False
             break
-        taut = predicted
-        matrix = K_rest + (J_T * (rate * taut)[:, None, :]) @ J_Lc
-        rhs = Q_rest - (J_T @ (rate * taut * stretch)[:, :, None])[:, :, 0]
-        step = _saddle_free_solve(matrix, rhs)
-    # The predicted set can make the step point uphill in energy; then, or where the
-    # caller asks for it after refused steps, fall back to the plain step.
-    uphill = np.einsum("ni,ni->n", Q, step) <= 0.0
-    return _shorten(np.where((uphill | prefer_plain)[:, None], plain, step))
-
-
-def _shorten(step: np.ndarray) -> np.ndarray:
-    """The step, scaled down so that no angle changes by more than _MAX_STEP_RAD."""
-    longest = np.abs(step).max(axis=1, keepdims=True)
-    return step * np.minimum(1.0, _MAX_STEP_RAD / np.maximum(longest, 1e-300))
-
-
-def _saddle_free_solve(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """|sym(matrix)|^-1 rhs, with eigenvalue magnitudes floored at 1e-6 of the largest.
-
-    When every matrix of the batch is positive definite (the usual case near a stable
-    equilibrium) this is a Cholesky solve; otherwise an eigendecomposition.
-    """
-    symmetric = 0.5 * (matrix + np.swapaxes(matrix, 1, 2))
-    try:
-        np.linalg.cholesky(symmetric)
-    except np.linalg.LinAlgError:
-        pass
-    else:
-        return np.linalg.solve(symmetric, rhs[:, :, None])[:, :, 0]
+        lower[j, j] = np.sqrt(pivot)
+        for r in range(j + 1, size):
+            lower[r, j] = (symmetric[r, j] - np.dot(lower[r, :j], lower[j, :j])) / lower[j, j]
+    if definite:
+        y = np.empty(size)
+        for r in range(size):
+            y[r] = (rhs[r] - np.dot(lower[r, :r], y[:r])) / lower[r, r]
+        x = np.empty(size)
+        for r in range(size - 1, -1, -1):
+            total = y[r]
+            for k in range(r + 1, size):
+                total -= lower[k, r] * x[k]
+            x[r] = total / lower[r, r]
+        return x
     eigenvalues, vectors = np.linalg.eigh(symmetric)
     magnitude = np.abs(eigenvalues)
-    floor = 1e-6 * magnitude.max(axis=1, keepdims=True)
-    coefficients = (np.swapaxes(vectors, 1, 2) @ rhs[:, :, None])[:, :, 0] / np.maximum(
-        magnitude, floor
-    )
-    return (vectors @ coefficients[:, :, None])[:, :, 0]
+    floor = 1e-6 * magnitude.max()
+    return vectors @ ((vectors.T @ rhs) / np.maximum(magnitude, floor))
 
 
 @dataclass(frozen=True)

@@ -21,10 +21,13 @@ from vdscsm_drake.unit_conversions import M_TO_MM
 
 
 def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
+    """Adds the commands. params, geometry, fk and cables evaluate a configuration or two,
+    so they run the model's kernels interpreted (``few_evaluations``:
+    ``compiled.interpret_kernels``); ik may run many evaluations and compiles them."""
     sub = commands.add_parser(
         "params", parents=[common], help="print the fully resolved parameters"
     )
-    sub.set_defaults(run=run_params)
+    sub.set_defaults(run=run_params, few_evaluations=True)
 
     sub = commands.add_parser(
         "geometry", parents=[common], help="eq. (1) and the screw: h, r, dr/dh, turns from closed"
@@ -32,7 +35,7 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
     which = sub.add_mutually_exclusive_group(required=True)
     which.add_argument("--h-mm", type=float, help="distance between the two disks h [mm]")
     which.add_argument("--radius-mm", type=float, help="corner-block radius r [mm]")
-    sub.set_defaults(run=run_geometry)
+    sub.set_defaults(run=run_geometry, few_evaluations=True)
 
     sub = commands.add_parser(
         "fk", parents=[common], help="forward kinematics of the chain (eq. 8-10)"
@@ -40,7 +43,7 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
     sub.add_argument(
         "--q-deg", required=True, help="4m joint angles phi_1,psi_1,phi_2,psi_2,... [deg]"
     )
-    sub.set_defaults(run=run_fk)
+    sub.set_defaults(run=run_fk, few_evaluations=True)
 
     sub = commands.add_parser(
         "cables",
@@ -63,7 +66,7 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
         default=0.01,
         help="largest cable-length error accepted with --lengths-mm [mm] (default 0.01)",
     )
-    sub.set_defaults(run=run_cables)
+    sub.set_defaults(run=run_cables, few_evaluations=True)
 
     sub = commands.add_parser(
         "ik",
