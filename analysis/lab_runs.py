@@ -5,7 +5,7 @@ Each step sets its commands (radius, segment bends) and payload, then runs for i
 duration at real time while the hardware interface logs every frame and every control
 cycle. On the prototype a payload change is the operator's: the run prints what to hang.
 With simulated drivers (``!SimulatedDrivers``, a dry run) every step gives them the cable
-tensions of the arm's equilibrium (forward statics, ``vdscsm_drake.statics``) with the
+tensions of the arm's equilibrium (``vdscsm_drake.forward_statics``) with the
 step's pay-outs (those the controller commands for its bends and radius) and payload:
 what the drives of the prototype would hold, as the simulated station's settled load
 test does. Their encoders see only their motors, so the estimated pose stays the
@@ -30,12 +30,9 @@ from systems.simulation import Log, Snapshot, StationSimulation
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.atomic import write_text_atomic
 from vdscsm_drake.cables import spool_payouts_m, unstretched_lengths_from_payout_m
+from vdscsm_drake.forward_statics import Equilibrium, forward_statics
 from vdscsm_drake.params import LabStep, Params, lab_steps
-from vdscsm_drake.statics import (
-    Equilibrium,
-    Loads,
-    forward_statics,
-)
+from vdscsm_drake.statics import Loads
 from vdscsm_drake.unit_conversions import KG_TO_G, M_TO_MM
 
 Report = Callable[[str], None]

@@ -28,14 +28,10 @@ from analysis.output import StudyOutput, save_png, write_csv
 from systems.simulation import Log, Snapshot, StationSimulation
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import unstretched_lengths_from_payout_m
+from vdscsm_drake.forward_statics import Equilibrium, forward_statics
 from vdscsm_drake.params import Params
 from vdscsm_drake.progress import Progress
-from vdscsm_drake.statics import (
-    STANDARD_GRAVITY_M_PER_S2,
-    Equilibrium,
-    Loads,
-    forward_statics,
-)
+from vdscsm_drake.statics import STANDARD_GRAVITY_M_PER_S2, Loads
 from vdscsm_drake.stiffness import directional_stiffness_eq20, directional_stiffness_held
 from vdscsm_drake.unit_conversions import A_TO_MA, KG_TO_G, M_TO_MM
 

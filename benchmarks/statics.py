@@ -13,8 +13,9 @@ import numpy as np
 from benchmarks.timing import figure, latency_us, throughput_per_s
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import unstretched_lengths_from_payout_m
+from vdscsm_drake.forward_statics import forward_statics
 from vdscsm_drake.params import load_params
-from vdscsm_drake.statics import Loads, forward_statics
+from vdscsm_drake.statics import Loads
 from vdscsm_drake.stiffness import directional_stiffness_eq20
 
 

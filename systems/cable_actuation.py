@@ -44,8 +44,9 @@ from pydrake.systems.framework import (
 )
 
 from vdscsm_drake import cables
-from vdscsm_drake.arm import Arm
+from vdscsm_drake.arm import Arm, ArmConstants
 from vdscsm_drake.compiled import kernel
+from vdscsm_drake.variable_diameter_unit import hole_radius
 
 
 @dataclass
@@ -85,17 +86,8 @@ class CableActuation(LeafSystem):
         # _forces_into's arguments after the inputs.
         self._constants = (
             cables.straight_cable_lengths_m(arm=arm),
-            float(arm.hole_inset_m),
             float(damping_N_s_per_m),
-            arm.span_hole_cos,
-            arm.span_hole_sin,
-            arm.cable_crosses_joint,
-            float(arm.d_a_m),
-            float(arm.d_b_m),
-            float(arm.box_length_m),
-            float(arm.cable_axial_rigidity_N),
-            float(arm.spring_stiffness_N_per_m),
-            float(arm.spring_preload_N),
+            arm.constants,
         )
         self.plant_state = self.DeclareVectorInputPort("plant_state", 2 * n)
         self.radius = self.DeclareVectorInputPort("radius", 1)
@@ -156,17 +148,8 @@ def _forces_into(
     radius,
     payouts,
     straight_lengths,
-    hole_inset,
     damping,
-    hole_cos,
-    hole_sin,
-    crosses,
-    d_a,
-    d_b,
-    box_length,
-    axial_rigidity,
-    spring_stiffness,
-    spring_preload,
+    arm_fields,
     unstretched_lengths,
     tensions,
     cable_force,
@@ -176,27 +159,22 @@ def _forces_into(
     generalized_force,
 ):
     """``cables.chain_forces_into`` at the plant's [q'; v'] (8m), the radius r (holes at
-    r_c = r - inset) and the pay-outs (u = straight length + pay-out), then the sum of the
-    cables' and springs' generalized forces (4m), all written in place."""
-    joints = crosses.shape[0]
+    ``hole_radius``) and the pay-outs (``cables.unstretched_length_from_payout``), then
+    the sum of the cables' and springs' generalized forces (4m), all written in place."""
+    arm = ArmConstants(*arm_fields)
+    joints = cable_force.shape[0]
     state = plant_state.reshape((2, joints, 2))
     for c in range(payouts.shape[0]):
-        unstretched_lengths[c] = straight_lengths[c] + payouts[c]
+        unstretched_lengths[c] = cables.unstretched_length_from_payout(
+            payouts[c], straight_lengths[c]
+        )
     cables.chain_forces_into(
         state[0],
         state[1],
-        radius - hole_inset,
+        hole_radius(radius, arm.hole_inset_m),
         unstretched_lengths,
         damping,
-        hole_cos,
-        hole_sin,
-        crosses,
-        d_a,
-        d_b,
-        box_length,
-        axial_rigidity,
-        spring_stiffness,
-        spring_preload,
+        arm_fields,
         tensions,
         cable_force,
         spring_lengths,

@@ -37,7 +37,7 @@ class CableDrives(LeafSystem):
         count = len(initial_payouts_m)
         self._period = float(period_s)
         self._spool_radius = float(model.spool_radius_m)
-        self._laws = model.law_table(count)
+        self._laws = model.law_table(count=count)
         angle = -np.asarray(initial_payouts_m, dtype=float) / model.spool_radius_m
         angle, speed, current, payout = (
             self.DeclareDiscreteState(value)

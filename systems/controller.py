@@ -48,8 +48,8 @@ from pydrake.systems.framework import (
 from systems.warm_up import warm_up
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import (
-    cable_terms_into,
-    span_table_into,
+    equal_bend_matrix,
+    payouts_at_bends_into,
     spool_payouts_m,
     straight_cable_lengths_m,
 )
@@ -84,24 +84,20 @@ class ArmController(LeafSystem):
         ki = station.segment_ki_per_s
         # _segment_loop_into's arguments after the measured radius's hole radius, up to
         # its outputs: the period, the gains and limits (the integral never asks for more
-        # than the joint limit on its own), the arm, and the pre-tension's stretch and the
-        # straight lengths (u = L / (1 + T_pre / E A), pay-out = u - straight length).
+        # than the joint limit on its own), the pre-tension, the segment bends of q
+        # (half S^T) and the pose of the bends (S), the straight lengths and the arm.
+        equal_bend = equal_bend_matrix(arm=arm)
         self._loop_constants = (
             float(period_s),
             float(station.segment_kp),
             float(ki),
             float(arm.joint_limit_rad / max(ki, 1e-12)),
             float(arm.joint_limit_rad),
-            np.ascontiguousarray(arm.span_angle_index),
-            np.ascontiguousarray(arm.span_angle_sign),
-            arm.span_hole_cos,
-            arm.span_hole_sin,
-            arm.cable_crosses_joint,
-            float(arm.d_a_m),
-            float(arm.d_b_m),
-            float(arm.box_length_m),
-            1.0 + float(self._pretension) / arm.cable_axial_rigidity_N,
+            float(self._pretension),
+            np.ascontiguousarray(0.5 * equal_bend.T),
+            equal_bend,
             straight_cable_lengths_m(arm=arm),
+            arm.constants,
         )
         bends = 2 * arm.num_segments  # [phi_s, psi_s] per segment
         initial = self.payouts_m_for(np.zeros(bends), radius_m=initial_radius_m)
@@ -192,16 +188,11 @@ def _segment_loop_into(
     ki,
     integral_limit,
     joint_limit,
-    angle_index,
-    angle_sign,
-    hole_cos,
-    hole_sin,
-    crosses,
-    d_a,
-    d_b,
-    box_length,
-    stretch,
+    pretension,
+    segment_of_q,
+    equal_bend,
     straight_lengths,
+    arm_fields,
     integral,
     payout_targets,
 ):
@@ -209,39 +200,17 @@ def _segment_loop_into(
     (3m) of the commanded bends, from the targets (2m) and the model's [q; v] (8m).
 
     Bend b = [phi_s, psi_s][k] of segment s: measured as the mean of its two joints' angle
-    k; e = target - measured; integral <- clip(integral + h e, +-integral_limit); command =
-    clip(target + K_p e + K_i integral, +-joint_limit). The pay-outs are the cable lengths L
-    (``span_table_into``, ``cable_terms_into``) at the commanded bends, equal in both joints
-    of a segment, at hole radius r_c: L / stretch - straight length.
+    k (``segment_of_q``, half S^T); e = target - measured; integral <- clip(integral + h e,
+    +-integral_limit); command = clip(target + K_p e + K_i integral, +-joint_limit). The
+    pay-outs pose the arm at the commanded bends with the pre-tension
+    (``cables.payouts_at_bends_into``) at hole radius r_c.
     """
-    bends, joints = target.shape[0], angle_index.shape[1]
-    command = np.empty(bends)
-    for b in range(bends):
-        first = 4 * (b // 2) + b % 2  # angle k of the segment's first joint in q
-        error = target[b] - (0.5 * joint_state[first] + 0.5 * joint_state[first + 2])
+    measured = segment_of_q @ joint_state[: segment_of_q.shape[1]]
+    command = np.empty(target.shape[0])
+    for b in range(target.shape[0]):
+        error = target[b] - measured[b]
         integral[b] = min(max(integral[b] + period * error, -integral_limit), integral_limit)
         command[b] = min(max(target[b] + kp * error + ki * integral[b], -joint_limit), joint_limit)
-    q_prime = np.empty((2, joints, 1))  # q' = sign q[index] at q = S command
-    for a in range(2):
-        for j in range(joints):
-            i = angle_index[a, j]  # angle i % 2 of joint i // 2, of segment i // 4
-            q_prime[a, j, 0] = angle_sign[a, j, 0] * command[2 * (i // 4) + i % 2]
-    cables = crosses.shape[1]
-    spans = np.empty((6, joints, cables, 1))
-    span_table_into(q_prime, np.full(1, hole_radius), hole_cos, hole_sin, d_a, d_b, spans)
-    lengths = np.empty((1, cables))
-    cable_terms_into(
-        spans[0],
-        spans[1],
-        spans[2],
-        angle_index,
-        angle_sign,
-        crosses,
-        box_length,
-        lengths,
-        np.empty((1, cables, 2 * joints)),
-        np.empty((1, 3 * joints)),
-        np.empty((1, 3 * joints, 2 * joints)),
+    payouts_at_bends_into(
+        command, hole_radius, pretension, equal_bend, straight_lengths, arm_fields, payout_targets
     )
-    for c in range(cables):
-        payout_targets[c] = lengths[0, c] / stretch - straight_lengths[c]

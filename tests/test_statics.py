@@ -8,11 +8,11 @@ from tests.arms import arm_with_segments
 from tests.numerics import central_difference
 from vdscsm_drake.cables import cable_kinematics, unstretched_lengths_from_payout_m
 from vdscsm_drake.errors import InputError
+from vdscsm_drake.forward_statics import forward_statics
 from vdscsm_drake.kinematics import forward_kinematics, geometric_jacobian, unit_centres_of_mass
 from vdscsm_drake.statics import (
     STANDARD_GRAVITY_M_PER_S2,
     Loads,
-    forward_statics,
     holding_tensions,
     load_terms,
     statics_terms,

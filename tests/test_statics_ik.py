@@ -6,11 +6,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-import vdscsm_drake.statics_ik as statics_ik_module
+import vdscsm_drake.statics_ik_newton as statics_ik_newton
+import vdscsm_drake.statics_ik_program as statics_ik_program
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.kinematics import forward_kinematics
 from vdscsm_drake.statics import Loads, statics_terms
-from vdscsm_drake.statics_ik import holdable_targets, reach_and_balance, statics_ik
+from vdscsm_drake.statics_ik import holdable_targets, statics_ik
+from vdscsm_drake.statics_ik_program import reach_and_balance
 
 LOAD = Loads.with_hanging_mass(mass_kg=0.2)
 RADIUS_M = 0.045
@@ -127,7 +129,7 @@ def test_newton_returns_snopts_answer_or_one_with_less_tension(arm, rng, monkeyp
         else:
             assert _objective(arm, newton) < _objective(arm, snopt)
         whitney = SimpleNamespace(q_rad=newton.q_rad[None], success=np.array([True]))
-        monkeypatch.setattr(statics_ik_module, "whitney_ik", lambda whitney=whitney, **_: whitney)
+        monkeypatch.setattr(statics_ik_program, "whitney_ik", lambda whitney=whitney, **_: whitney)
         from_newton = _solve(arm, target, solver="SNOPT")
         monkeypatch.undo()
         assert from_newton.solver_status == "kSolutionFound"
@@ -173,7 +175,7 @@ def test_a_tension_bound_newton_cannot_hold_falls_back_to_snopt(arm, rng) -> Non
 
 def test_a_rejected_newton_answer_falls_back_to_snopt(arm, rng, monkeypatch) -> None:
     target = _holdable_targets(arm, rng, 1)[0]
-    monkeypatch.setattr(statics_ik_module, "_kkt_newton", lambda *_: (None, 1))
+    monkeypatch.setattr(statics_ik_newton, "_kkt_newton", lambda *_: (None, 1))
     result = _solve(arm, target)
     assert result.success and result.solver == "SNOPT"
     assert result.solver_status == "kSolutionFound"

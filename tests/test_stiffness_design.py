@@ -73,7 +73,7 @@ def test_stiffest_within_a_cap_respects_it(arm) -> None:
 
 
 def test_reach_and_balance_jacobian_matches_central_differences(arm, rng) -> None:
-    from vdscsm_drake.statics_ik import reach_and_balance
+    from vdscsm_drake.statics_ik_program import reach_and_balance
 
     loads = Loads(
         gravity_m_per_s2=np.array([0.0, 0.0, -9.80665]),

@@ -19,7 +19,7 @@ from vdscsm_drake.joint import (
 )
 from vdscsm_drake.kinematics import DHTable, dh_table
 from vdscsm_drake.params import Params
-from vdscsm_drake.variable_diameter_unit import VariableDiameterUnit
+from vdscsm_drake.variable_diameter_unit import VariableDiameterUnit, hole_radius
 
 
 class ArmConstants(NamedTuple):
@@ -176,10 +176,11 @@ class Arm:
         return self.num_joints * self.joint_pitch_m
 
     def hole_radius_m(self, *, radius_m: np.ndarray | float) -> np.ndarray | float:
-        """r_c = r - hole inset: the radius of the cable holes where the corner blocks (or
-        the box exit) are at radius r [m]. It does not check r: a caller whose r must lie
-        in the operating range checks it (``unit.check_radius``)."""
-        return radius_m - self.hole_inset_m
+        """r_c = r - hole inset (``variable_diameter_unit.hole_radius``): the radius of the
+        cable holes where the corner blocks (or the box exit) are at radius r [m]. It does
+        not check r: a caller whose r must lie in the operating range checks it
+        (``unit.check_radius``)."""
+        return hole_radius(radius_m, self.hole_inset_m)
 
     def check_angles(self, q_rad: np.ndarray, *, name: str = "q_rad") -> np.ndarray:
         """Returns q as a float array after checking its last axis holds 4m angles."""

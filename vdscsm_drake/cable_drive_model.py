@@ -103,7 +103,7 @@ class CableDriveModel:
             self.spool_radius_m
         )
 
-    def law_table(self, count: int) -> np.ndarray:
+    def law_table(self, *, count: int) -> np.ndarray:
         """The laws of ``count`` drives as ``drive_step`` takes them: the rows of
         ``DRIVE_LAWS``, each broadcast to (count,)."""
         return np.array(
@@ -124,7 +124,7 @@ class CableDriveModel:
         shape = inputs[0].shape
         flat = [np.array(x, dtype=float).ravel() for x in inputs]
         out = np.empty((3, flat[0].size))
-        _drive_steps_into(*flat, float(period_s), self.law_table(flat[0].size), out)
+        _drive_steps_into(*flat, float(period_s), self.law_table(count=flat[0].size), out)
         angle, speed, current = (row.reshape(shape) for row in out)
         return DriveStep(angle_rad=angle, speed_rad_per_s=speed, current_A=current)
 

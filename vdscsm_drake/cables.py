@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vdscsm_drake.arm import Arm, ArmConstants
-from vdscsm_drake.compiled import kernel
+from vdscsm_drake.compiled import kernel, writable
 from vdscsm_drake.joint import STATIONARY_STEP, pseudo_inverse_step, span_at_hole
 
 
@@ -53,7 +53,7 @@ def joint_spans(
         each (2m, 3m, N) [m/rad]; with ``second_derivatives`` also d2/dphi'2,
         d2/dphi'dpsi' and d2/dpsi'2 [m/rad^2].
     """
-    q = np.ascontiguousarray(q_rad, dtype=float)
+    q = writable(q_rad)
     buffers = cable_kinematics_buffers(count=q.shape[0], arm=arm)
     cable_kinematics_into(
         q, hole_radii_m(radius_m=radius_m, count=q.shape[0], arm=arm), arm.constants, *buffers
@@ -66,13 +66,9 @@ def hole_radii_m(*, radius_m: np.ndarray | float, count: int, arm: Arm) -> np.nd
     """r_c = r - hole inset of every configuration, (count,) [m], for r a scalar or
     (count,) inside the operating range (checked)."""
     arm.unit.check_radius(radius_m)
-    if isinstance(radius_m, float | int):
-        hole_radius = np.empty(count)
-        hole_radius.fill(radius_m - arm.hole_inset_m)
-        return hole_radius
-    return np.ascontiguousarray(
-        np.broadcast_to(arm.hole_radius_m(radius_m=np.asarray(radius_m, float)), (count,))
-    )
+    radii = np.empty(count)
+    radii[:] = arm.hole_radius_m(radius_m=radius_m)
+    return radii
 
 
 def cable_kinematics_buffers(*, count: int, arm: Arm) -> tuple[np.ndarray, ...]:
@@ -123,6 +119,20 @@ def cable_kinematics_into(q_rad, hole_radius, arm_fields, spans, L_c, J_Lc, L_s,
 
 
 @kernel
+def cable_kinematics_of(q_rad, hole_radius, arm_fields):
+    """``cable_kinematics_into`` into new arrays, for kernels: (spans, L_c, J_Lc, L_s,
+    J_Ls)."""
+    arm = ArmConstants(*arm_fields)
+    n, angles = q_rad.shape
+    joints, cables = arm.cable_crosses_joint.shape
+    spans, L_c = np.empty((6, joints, cables, n)), np.empty((n, cables))
+    J_Lc, L_s = np.empty((n, cables, angles)), np.empty((n, 3 * joints))
+    J_Ls = np.empty((n, 3 * joints, angles))
+    cable_kinematics_into(q_rad, hole_radius, arm_fields, spans, L_c, J_Lc, L_s, J_Ls)
+    return spans, L_c, J_Lc, L_s, J_Ls
+
+
+@kernel
 def span_table_into(q_prime, hole_radius, hole_cos, hole_sin, d_a, d_b, out):
     """eq. (3)-(6) of every joint j at every hole column h for every configuration n:
     out[:, j, h, n] = ``span_at_hole`` at the joint's own angles q'[:, j, n] and the hole
@@ -154,7 +164,7 @@ def cable_kinematics(
 
     q is (4m,) or (N, 4m); the results always carry the batch axis (N = 1 for one q).
     """
-    q = np.ascontiguousarray(arm.check_angles(q_rad)).reshape(-1, arm.num_angles)
+    q = writable(arm.check_angles(q_rad)).reshape(-1, arm.num_angles)
     hole_radius = hole_radii_m(radius_m=radius_m, count=q.shape[0], arm=arm)
     buffers = cable_kinematics_buffers(count=q.shape[0], arm=arm)
     cable_kinematics_into(q, hole_radius, arm.constants, *buffers)
@@ -217,15 +227,15 @@ def tension_hessian(
     Returns:
         (N, 4m, 4m) [N m/rad^2 = N m].
     """
-    d2_phi, d2_cross, d2_psi = (np.ascontiguousarray(d2) for d2 in span_second_derivatives)
+    d2_phi, d2_cross, d2_psi = (writable(d2) for d2 in span_second_derivatives)
     n = d2_phi.shape[2]
     hessian = np.empty((n, arm.num_angles, arm.num_angles))
     tension_hessian_into(
         d2_phi,
         d2_cross,
         d2_psi,
-        np.ascontiguousarray(np.broadcast_to(cable_tensions_N, (n, arm.num_cables)), float),
-        np.ascontiguousarray(np.broadcast_to(spring_tensions_N, (n, arm.num_springs)), float),
+        writable(np.broadcast_to(cable_tensions_N, (n, arm.num_cables))),
+        writable(np.broadcast_to(spring_tensions_N, (n, arm.num_springs))),
         arm.span_angle_index,
         arm.span_angle_sign,
         arm.cable_crosses_joint,
@@ -266,7 +276,7 @@ def cable_tension(length, unstretched_length, axial_rigidity, pull_only):
     dT/dL = E A / u, both 0 where it is slack (L <= u) if it only pulls [N, N/m]."""
     rate = axial_rigidity / unstretched_length
     stretch = length - unstretched_length
-    if pull_only and stretch <= 0.0:
+    if pull_only and not stretch > 0.0:  # slack (a NaN stretch too, as numpy's where)
         return 0.0, 0.0
     return rate * stretch, rate
 
@@ -285,15 +295,7 @@ def chain_forces_into(
     hole_radius,
     unstretched_lengths,
     cable_damping,
-    hole_cos,
-    hole_sin,
-    crosses,
-    d_a,
-    d_b,
-    box_length,
-    axial_rigidity,
-    spring_stiffness,
-    spring_preload,
+    arm_fields,
     tensions,
     cable_force,
     spring_lengths,
@@ -301,7 +303,8 @@ def chain_forces_into(
     spring_force,
 ):
     """One evaluation of every cable and spring on the Drake plant, in its joint angles q'
-    (2m, 2) and rates v' (2m, 2) (the plant's positions and velocities, joint by joint).
+    (2m, 2) and rates v' (2m, 2) (the plant's positions and velocities, joint by joint),
+    with the holes at r_c, for the arm ``arm_fields`` (``Arm.constants``).
 
     Cable c: its length L (box plus the spans it crosses, eq. 3-5) and ``cable_tension``
     at its unstretched length u, plus the damping c dL/dt while taut, never pushing:
@@ -310,6 +313,9 @@ def chain_forces_into(
     cables' generalized force -J_Lc^T T (2m, 2) [N m], the spring lengths and forces
     (6m,) [m, N] and the springs' generalized force -J_Ls^T T_s (2m, 2) [N m].
     """
+    arm = ArmConstants(*arm_fields)
+    crosses, hole_cos, hole_sin = arm.cable_crosses_joint, arm.span_hole_cos, arm.span_hole_sin
+    d_a, d_b = arm.d_a_m, arm.d_b_m
     joints, cables = crosses.shape[0], crosses.shape[1]
     terms = np.empty((joints, cables, 3))
     for j in range(joints):
@@ -322,12 +328,12 @@ def chain_forces_into(
             terms[j, h, 0], terms[j, h, 1], terms[j, h, 2] = length, d_phi, d_psi
     cable_force[:] = 0.0
     for c in range(cables):
-        length, rate_of_length = box_length, 0.0
+        length, rate_of_length = arm.box_length_m, 0.0
         for j in range(joints):
             if crosses[j, c] != 0.0:
                 length += terms[j, c, 0]
                 rate_of_length += terms[j, c, 1] * v_prime[j, 0] + terms[j, c, 2] * v_prime[j, 1]
-        tension, _ = cable_tension(length, unstretched_lengths[c], axial_rigidity, True)
+        tension, _ = cable_tension(length, unstretched_lengths[c], arm.cable_axial_rigidity_N, True)
         if tension > 0.0:
             tension = max(tension + cable_damping * rate_of_length, 0.0)
         tensions[c] = tension
@@ -339,7 +345,9 @@ def chain_forces_into(
     for j in range(joints):
         spring_force[j, 0] = spring_force[j, 1] = 0.0
         for i in range(3):
-            force = spring_tension(terms[j, i, 0], spring_stiffness, pitch, spring_preload)
+            force = spring_tension(
+                terms[j, i, 0], arm.spring_stiffness_N_per_m, pitch, arm.spring_preload_N
+            )
             spring_lengths[3 * j + i], spring_forces[3 * j + i] = terms[j, i, 0], force
             spring_force[j, 0] -= force * terms[j, i, 1]
             spring_force[j, 1] -= force * terms[j, i, 2]
@@ -351,9 +359,27 @@ def straight_cable_lengths_m(*, arm: Arm) -> np.ndarray:
     return arm.box_length_m + 2 * segment * arm.joint_pitch_m
 
 
+@kernel
+def unstretched_length_from_payout(payout, straight_length):
+    """u = straight-pose cable length + pay-out (positive pay-out releases cable) [m];
+    scalars or arrays."""
+    return straight_length + payout
+
+
+@kernel
+def unstretched_length(length, tension, axial_rigidity):
+    """u = L / (1 + T / E A): the unstretched length of a cable that tension T stretches to
+    length L (the inverse of T = (E A / u) (L - u), ``cable_tension``) [m]; scalars or
+    arrays."""
+    return length / (1.0 + tension / axial_rigidity)
+
+
 def unstretched_lengths_from_payout_m(*, payout_m: np.ndarray, arm: Arm) -> np.ndarray:
-    """u = straight-pose cable length + pay-out (positive pay-out releases cable) [m]."""
-    return straight_cable_lengths_m(arm=arm) + np.asarray(payout_m, dtype=float)
+    """u = straight-pose cable length + pay-out [m] (``unstretched_length_from_payout``)."""
+    shape = np.broadcast_shapes(np.shape(payout_m), (arm.num_cables,))
+    return unstretched_length_from_payout(
+        writable(np.broadcast_to(payout_m, shape)), straight_cable_lengths_m(arm=arm)
+    )
 
 
 def payouts_from_unstretched_lengths_m(
@@ -366,10 +392,11 @@ def payouts_from_unstretched_lengths_m(
 def unstretched_lengths_m(
     *, cable_lengths_m: np.ndarray, tension_N: np.ndarray | float, arm: Arm
 ) -> np.ndarray:
-    """u = L / (1 + T / E A): the unstretched length of a cable that tension T stretches to
-    length L (the inverse of T = (E A / u) (L - u), ``statics.cable_tensions_N``) [m]."""
-    return np.asarray(cable_lengths_m, dtype=float) / (
-        1.0 + np.asarray(tension_N, dtype=float) / arm.cable_axial_rigidity_N
+    """u = L / (1 + T / E A) for arrays (``unstretched_length``) [m]."""
+    return unstretched_length(
+        np.asarray(cable_lengths_m, dtype=float),
+        np.asarray(tension_N, dtype=float),
+        float(arm.cable_axial_rigidity_N),
     )
 
 
@@ -420,9 +447,7 @@ def joint_angles_from_cable_lengths(
     set of lengths that no such pose produces is reported with ``converged = False`` and
     its residual.
     """
-    lengths = np.ascontiguousarray(
-        np.asarray(cable_lengths_m, dtype=float).reshape(-1, arm.num_cables)
-    )
+    lengths = writable(np.asarray(cable_lengths_m, dtype=float).reshape(-1, arm.num_cables))
     S = equal_bend_matrix(arm=arm)
     start = np.zeros((lengths.shape[0], 2 * arm.num_segments))
     if segment_bends_start_rad is not None:
@@ -452,8 +477,8 @@ def _segment_bends_from_lengths(data, x_start, tolerance, max_iterations):
         for _ in range(max_iterations + 1):
             error, jacobian = _cable_length_residual(x[i], data, i)
             residual[i] = np.sqrt(np.dot(error, error))
-            if residual[i] < tolerance or iterations[i] == max_iterations:
-                break
+            if not residual[i] >= tolerance or iterations[i] == max_iterations:
+                break  # inside tolerance, or NaN (not converged either way)
             iterations[i] += 1
             if pseudo_inverse_step(x[i], error, jacobian) <= STATIONARY_STEP:
                 error, jacobian = _cable_length_residual(x[i], data, i)
@@ -468,14 +493,7 @@ def _cable_length_residual(x, data, i):
     pose q = S x."""
     lengths, hole_radius, arm_fields, S = data
     q = (S @ x).reshape(1, -1)
-    joints, cables = S.shape[0] // 2, lengths.shape[1]
-    spans, L_c = np.empty((6, joints, cables, 1)), np.empty((1, cables))
-    J_Lc, L_s, J_Ls = (
-        np.empty((1, cables, 2 * joints)),
-        np.empty((1, 3 * joints)),
-        np.empty((1, 3 * joints, 2 * joints)),
-    )
-    cable_kinematics_into(q, hole_radius[i : i + 1], arm_fields, spans, L_c, J_Lc, L_s, J_Ls)
+    _, L_c, J_Lc, _, _ = cable_kinematics_of(q, hole_radius[i : i + 1], arm_fields)
     return lengths[i] - L_c[0], J_Lc[0] @ S
 
 
@@ -483,12 +501,36 @@ def spool_payouts_m(
     *, segment_bends_rad: np.ndarray, radius_m: float, pretension_N: float, arm: Arm
 ) -> np.ndarray:
     """The spool pay-outs that pose the arm at these segment bends [phi_s, psi_s] (both
-    joints of a segment alike) with ``pretension_N`` in every cable, (3m,) [m]: the cable
-    lengths L (eq. 3-5) as unstretched lengths u at the pre-tension, as pay-outs."""
-    q = equal_bend_matrix(arm=arm) @ np.asarray(segment_bends_rad, dtype=float)
-    lengths = cable_lengths_m(q_rad=q, radius_m=radius_m, arm=arm)[0]
-    u = unstretched_lengths_m(cable_lengths_m=lengths, tension_N=pretension_N, arm=arm)
-    return payouts_from_unstretched_lengths_m(unstretched_lengths_m=u, arm=arm)
+    joints of a segment alike) with ``pretension_N`` in every cable, (3m,) [m]
+    (``payouts_at_bends_into``)."""
+    arm.unit.check_radius(radius_m)
+    payouts = np.empty(arm.num_cables)
+    payouts_at_bends_into(
+        writable(segment_bends_rad),
+        float(arm.hole_radius_m(radius_m=radius_m)),
+        float(pretension_N),
+        equal_bend_matrix(arm=arm),
+        straight_cable_lengths_m(arm=arm),
+        arm.constants,
+        payouts,
+    )
+    return payouts
+
+
+@kernel
+def payouts_at_bends_into(
+    bends, hole_radius, pretension, equal_bend, straight_lengths, arm_fields, payouts
+):
+    """The pay-outs (3m) that pose the arm at the segment bends (2m), q = S bends
+    (``equal_bend_matrix``), with holes at r_c and the pre-tension in every cable: the cable
+    lengths L (eq. 3-5) as unstretched lengths u at the pre-tension (``unstretched_length``),
+    less the straight-pose lengths (the inverse of ``unstretched_length_from_payout``)."""
+    arm = ArmConstants(*arm_fields)
+    q = (equal_bend @ bends).reshape(1, -1)
+    _, L_c, _, _, _ = cable_kinematics_of(q, np.full(1, hole_radius), arm_fields)
+    for c in range(L_c.shape[1]):
+        u = unstretched_length(L_c[0, c], pretension, arm.cable_axial_rigidity_N)
+        payouts[c] = u - straight_lengths[c]
 
 
 def joint_angles_from_payouts(

@@ -9,31 +9,42 @@ the batch inside the kernel).
 - numba is imported, and the kernel compiled or loaded from numba's on-disk cache, at the
   kernel's first call, so that a command that runs no kernel does not pay numba's import
   (about half a second) and a second process start pays no compile (``cache=True``).
-- The cache lives in ``~/.cache/vdscsm-drake/numba-<hash>`` (``$XDG_CACHE_HOME`` if set;
-  ``NUMBA_CACHE_DIR`` overrides it), the hash taken over every source file that defines a
-  kernel: numba checks only a kernel's own file, so a caller compiled against an edited
+- The cache lives in ``numba-<hash>`` under ``~/.cache/vdscsm-drake`` (``$XDG_CACHE_HOME``
+  if set, ``$NUMBA_CACHE_DIR`` if that is set), the hash taken over every source file of
+  ``vdscsm_drake`` and ``systems`` and the versions of Python, numpy and numba: numba
+  checks only a kernel's own file, so a kernel compiled against an edited constant or
   kernel of another file would otherwise be loaded stale.
 - Kernels call each other as ordinary functions; inside compiled code the call is a
   compiled call.
 - ``NUMBA_DISABLE_JIT=1`` runs every kernel as the plain Python it is written in, to step
   through it in a debugger; the results are the same, only slower.
-- ``interpret_kernels()`` does the same for the rest of a process without importing numba
+- ``interpreted_kernels()`` does the same inside a ``with`` block without importing numba
   at all: for a command that evaluates a handful of configurations, where numba's start
   (its import and its compiler's, about a second) costs more than interpreting them.
+- ``writable(x)``: kernels take C-contiguous, writable float arrays; a read-only view (of
+  ``np.broadcast_to``, say) would compile a second copy of the kernel.
 
 The floating-point semantics are numpy's (``error_model="numpy"``: 1/0 is inf, not an
 exception) and ``fastmath`` is off, so compiled and pure-Python kernels agree to the
 rounding of the same IEEE operations.
 """
 
+import contextlib
 import functools
 import hashlib
-import importlib.util
 import os
+import platform
 import sys
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
+from importlib import metadata
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+
+_interpreting = False
+_compile_lock = threading.Lock()
 
 
 class Kernel:
@@ -47,12 +58,16 @@ class Kernel:
     def compiled(self) -> Callable:
         """The numba dispatcher (the plain function under ``NUMBA_DISABLE_JIT=1``)."""
         if self._compiled is None:
-            numba = _numba()
-            self._compiled = numba.njit(cache=True, nogil=True, error_model="numpy")(self.py_func)
-            # Later calls through the defining module go straight to the dispatcher.
-            module = sys.modules[self.py_func.__module__]
-            if getattr(module, self.py_func.__name__, None) is self:
-                setattr(module, self.py_func.__name__, self._compiled)
+            with _compile_lock:
+                if self._compiled is None:
+                    numba = _numba()
+                    self._compiled = numba.njit(cache=True, nogil=True, error_model="numpy")(
+                        self.py_func
+                    )
+                    # Later calls through the defining module go straight to the dispatcher.
+                    module = sys.modules[self.py_func.__module__]
+                    if getattr(module, self.py_func.__name__, None) is self:
+                        setattr(module, self.py_func.__name__, self._compiled)
         return self._compiled
 
     def __call__(self, *args: Any) -> Any:
@@ -61,28 +76,39 @@ class Kernel:
         return self.compiled()(*args)
 
 
-_interpreting = False
-
-
-def interpret_kernels() -> None:
-    """Run every kernel as plain Python from now on (see the module docstring); call it
-    before the first kernel runs."""
-    global _interpreting
-    _interpreting = True
-
-
 def kernel(function: Callable) -> Kernel:
     """``function`` as a ``Kernel``: compiled with numba at its first call, cached on disk."""
     return Kernel(function)
 
 
+@contextlib.contextmanager
+def interpreted_kernels() -> Iterator[None]:
+    """Inside the block, kernels not yet compiled in this process run as plain Python."""
+    global _interpreting
+    before, _interpreting = _interpreting, True
+    try:
+        yield
+    finally:
+        _interpreting = before
+
+
+def writable(array: object) -> np.ndarray:
+    """``array`` as a C-contiguous, writable float array (a copy only where needed)."""
+    return np.require(array, dtype=float, requirements=["C", "W"])
+
+
 @functools.cache
 def _numba():
-    """numba, imported once, taught that a ``Kernel`` inside compiled code is its
-    dispatcher (so kernels compile their calls to each other)."""
-    os.environ.setdefault("NUMBA_CACHE_DIR", str(_cache_folder()))
+    """numba, imported once, with its cache in this source version's folder and taught
+    that a ``Kernel`` inside compiled code is its dispatcher (so kernels compile their
+    calls to each other)."""
     import numba
     from numba.extending import typeof_impl
+
+    base = os.environ.get("NUMBA_CACHE_DIR") or Path(
+        os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache", "vdscsm-drake"
+    )
+    numba.config.CACHE_DIR = str(Path(base) / f"numba-{_source_hash()}")
 
     @typeof_impl.register(Kernel)
     def _typeof_kernel(value: Kernel, context: object) -> object:
@@ -91,14 +117,15 @@ def _numba():
     return numba
 
 
-def _cache_folder() -> Path:
-    """The numba cache folder of this version of the kernels' sources."""
+def _source_hash() -> str:
+    """A digest of the sources of ``vdscsm_drake`` and ``systems`` (its sibling package)
+    and of the versions of Python, numpy and numba."""
     digest = hashlib.sha256()
-    for package in ("vdscsm_drake", "systems"):
-        spec = importlib.util.find_spec(package)
-        for path in sorted(Path(spec.origin).parent.glob("*.py")) if spec else ():
-            source = path.read_bytes()
-            if b"@kernel" in source:
-                digest.update(path.name.encode() + source)
-    home = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(home) / "vdscsm-drake" / f"numba-{digest.hexdigest()[:16]}"
+    for package in ("numpy", "numba"):
+        digest.update(f"{package} {metadata.version(package)}\n".encode())
+    digest.update(platform.python_version().encode())
+    here = Path(__file__).resolve().parent
+    for folder in (here, here.parent / "systems"):
+        for path in sorted(folder.glob("*.py")):
+            digest.update(path.name.encode() + path.read_bytes())
+    return digest.hexdigest()[:16]

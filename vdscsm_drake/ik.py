@@ -31,9 +31,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from vdscsm_drake.arm import Arm
-from vdscsm_drake.compiled import kernel
+from vdscsm_drake.compiled import kernel, writable
 from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.kinematics import chain_jacobian_into, chain_poses_into
+from vdscsm_drake.linear_solve import cholesky_solve_into
 
 STATUS_SOLVED = "solved"
 STATUS_BEYOND_REACH = "beyond_reach"
@@ -96,13 +97,13 @@ def whitney_ik(
     for name, value, low in (("max_iterations", max_iterations, 1), ("restarts", restarts, 0)):
         if not isinstance(value, int | np.integer) or value < low:
             raise InputError(f"{name} = {value!r}: expected an integer >= {low}")
-    targets = np.ascontiguousarray(targets)
+    targets = writable(targets)
     n = targets.shape[0]
     # No rows: no orientation target (the kernel then iterates on the position alone).
     R_target = (
         np.empty((0, 3, 3))
         if R_AE_target is None
-        else np.ascontiguousarray(np.broadcast_to(np.asarray(R_AE_target, dtype=float), (n, 3, 3)))
+        else writable(np.broadcast_to(np.asarray(R_AE_target, dtype=float), (n, 3, 3)))
     )
     limit = arm.joint_limit_rad
     if q_initial_rad is None:
@@ -177,7 +178,7 @@ def arc_start_rad(*, p_AE_targets_m: np.ndarray, arm: Arm) -> np.ndarray:
     the end link. Positive pitch moves the end towards -Z and positive yaw towards +Y. This
     start saves about two iterations over the straight pose.
     """
-    targets = np.ascontiguousarray(np.asarray(p_AE_targets_m, dtype=float).reshape(-1, 3))
+    targets = writable(np.asarray(p_AE_targets_m, dtype=float).reshape(-1, 3))
     q = np.empty((targets.shape[0], arm.num_angles))
     arc_start_into(targets, arm.num_joints, arm.joint_limit_rad, q)
     return q
@@ -295,7 +296,7 @@ def whitney_starts_into(
                     A[r, s] = total
                 A[r, r] += mu
             cost_trial = np.inf  # a refused step, unless the solve and the trial succeed
-            if _cholesky_solve_into(A, e_now, x):
+            if cholesky_solve_into(A, e_now, x):
                 for k in range(angles):
                     step = 0.0
                     for r in range(rows):
@@ -391,34 +392,3 @@ def _converged(error, weight, tolerance_m, orientation_tolerance_rad):
         return True
     rotation = (error[0] / weight) ** 2 + (error[1] / weight) ** 2 + (error[2] / weight) ** 2
     return rotation < orientation_tolerance_rad**2
-
-
-@kernel
-def _cholesky_solve_into(A, b, x):
-    """x = A^-1 b for a symmetric positive definite A, of which the lower triangle is
-    read and overwritten by its Cholesky factor L (A = L L^T). Returns False, leaving x
-    unset, if a pivot is not positive (A is not positive definite in floating point)."""
-    n = b.size
-    for j in range(n):
-        pivot = A[j, j]
-        for k in range(j):
-            pivot -= A[j, k] * A[j, k]
-        if not pivot > 0.0:
-            return False
-        A[j, j] = np.sqrt(pivot)
-        for i in range(j + 1, n):
-            total = A[i, j]
-            for k in range(j):
-                total -= A[i, k] * A[j, k]
-            A[i, j] = total / A[j, j]
-    for i in range(n):  # L y = b
-        total = b[i]
-        for k in range(i):
-            total -= A[i, k] * x[k]
-        x[i] = total / A[i, i]
-    for i in range(n - 1, -1, -1):  # L^T x = y
-        total = x[i]
-        for k in range(i + 1, n):
-            total -= A[k, i] * x[k]
-        x[i] = total / A[i, i]
-    return True

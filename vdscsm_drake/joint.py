@@ -22,7 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vdscsm_drake.compiled import kernel
+from vdscsm_drake.compiled import kernel, writable
+from vdscsm_drake.errors import InputError
 
 
 # Every second joint (0-based odd index) has its cross turned by 90 deg about the arm axis,
@@ -266,8 +267,8 @@ def _joint_angles_from_spans(data, x_start, tolerance, max_iterations):
         for _ in range(max_iterations + 1):
             error, jacobian = _span_residual(x[i], data, i)
             residual[i] = np.sqrt(np.dot(error, error))
-            if residual[i] < tolerance or iterations[i] == max_iterations:
-                break
+            if not residual[i] >= tolerance or iterations[i] == max_iterations:
+                break  # inside tolerance, or NaN (not converged either way)
             iterations[i] += 1
             if pseudo_inverse_step(x[i], error, jacobian) <= STATIONARY_STEP:
                 error, jacobian = _span_residual(x[i], data, i)
@@ -288,7 +289,7 @@ def joint_angles_from_spans(
     max_iterations: int = 50,
 ) -> PseudoInverseSolution:
     """eq. (7): the joint angles [phi, psi] (x, shape (..., 2)) whose spans are ``spans_m``
-    (``pseudo_inverse_iterations``).
+    (``pseudo_inverse_step`` until converged).
 
     Args:
         spans_m: (..., 3) the three span lengths of the joint [m].
@@ -299,12 +300,16 @@ def joint_angles_from_spans(
     ``converged = False`` and its least-squares x, never silently.
     """
     spans = np.asarray(spans_m, dtype=float)
+    holes = np.asarray(hole_angles_rad, dtype=float)
+    if spans.ndim < 1 or spans.shape[-1] != 3 or holes.shape != (3,):
+        raise InputError(
+            f"spans_m has shape {spans.shape} and hole_angles_rad {holes.shape}: expected"
+            " (..., 3) spans at the (3,) hole angles of one joint"
+        )
     batch = spans.shape[:-1]
-    flat = np.ascontiguousarray(spans.reshape(-1, 3))
-    radius = np.ascontiguousarray(np.broadcast_to(hole_radius_m, batch).reshape(-1), dtype=float)
-    beta = np.asarray(hole_angles_rad, dtype=float) + (
-        ORTHOGONAL_HOLE_OFFSET_RAD if yaw_first else 0.0
-    )
+    flat = writable(spans.reshape(-1, 3))
+    radius = writable(np.broadcast_to(hole_radius_m, batch).reshape(-1))
+    beta = holes + (ORTHOGONAL_HOLE_OFFSET_RAD if yaw_first else 0.0)
     data = (
         flat,
         np.cos(beta),

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vdscsm_drake.compiled import kernel
+from vdscsm_drake.compiled import kernel, writable
 from vdscsm_drake.joint import is_yaw_first, universal_joint_transform
 
 if TYPE_CHECKING:
@@ -188,7 +188,7 @@ def forward_kinematics(*, q_rad: np.ndarray, arm: Arm) -> ChainPose:
 
     q is (4m,) or (N, 4m); the pose is always batched (N = 1 for one configuration).
     """
-    q = np.ascontiguousarray(arm.check_angles(q_rad)).reshape(-1, arm.num_angles)
+    q = writable(arm.check_angles(q_rad)).reshape(-1, arm.num_angles)
     X = np.empty((arm.num_angles + 1, q.shape[0], 4, 4))
     chain_poses_into(q, arm.dh.angle_index, arm.dh.link_constants, X)
     return ChainPose(X_AD_rows=X)

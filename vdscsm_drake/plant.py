@@ -63,7 +63,7 @@ class ArmPlant:
     payload: RigidBody
     # P (4m, 4m): plant positions q' = P q, velocities v' = P v, forces Q' = P Q. The
     # plant's positions are [phi'_1, psi'_1, phi'_2, ...], joint by joint, so that
-    # reshaping them to (2m, 2) gives ``cables.spans_in_joint_frames`` its q'.
+    # reshaping them to (2m, 2) gives ``cables.chain_forces_into`` its q'.
     model_to_plant: np.ndarray
 
     def plant_positions(self, q_rad: np.ndarray) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Statics (Section III.B, eq. 13-18): loads, equilibrium, forward statics, holding tensions.
+"""Statics (Section III.B, eq. 13-18): loads, equilibrium, holding tensions.
 
 Generalized forces (N m, one per angle of q), by virtual work (eq. 15-18):
 
@@ -16,6 +16,7 @@ at its centre of mass. The arm is in equilibrium where Q(q) = 0. Sign convention
   p = 0 is a cable that is just taut in the straight pose and p < 0 pre-tensions it.
 
 The stiffness K(q) = -dQ/dq is the matrix inside eq. (19); ``stiffness`` builds on it.
+The equilibrium for given unstretched lengths and loads is in ``forward_statics``.
 """
 
 from __future__ import annotations
@@ -28,14 +29,13 @@ from scipy.optimize import lsq_linear
 from vdscsm_drake.arm import Arm, ArmConstants
 from vdscsm_drake.cables import (
     CableKinematics,
-    cable_kinematics_into,
+    cable_kinematics_of,
     cable_tension,
     hole_radii_m,
-    joint_angles_from_cable_lengths,
     spring_tension,
     tension_hessian_into,
 )
-from vdscsm_drake.compiled import kernel
+from vdscsm_drake.compiled import kernel, writable
 from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.kinematics import (
     ChainPose,
@@ -92,8 +92,8 @@ def cable_tensions_N(
     )
     tensions, rates = np.empty(lengths.shape), np.empty(lengths.shape)
     _cable_tensions_into(
-        lengths.ravel(),
-        unstretched.ravel(),
+        writable(lengths).ravel(),
+        writable(unstretched).ravel(),
         arm.cable_axial_rigidity_N,
         pull_only,
         tensions.reshape(-1),
@@ -156,13 +156,13 @@ def statics_terms(
     stiffness is E A / L_c(q), as eq. (20) takes it; with unstretched lengths u the tensions
     follow from the stretch and the stiffness is E A / u for taut cables, 0 for slack ones.
     """
-    q = np.ascontiguousarray(arm.check_angles(q_rad)).reshape(-1, arm.num_angles)
+    q = writable(arm.check_angles(q_rad)).reshape(-1, arm.num_angles)
     if (unstretched_lengths_m is None) == (cable_tensions is None):
         raise TypeError("give exactly one of unstretched_lengths_m and cable_tensions")
     n = q.shape[0]
     elastic = unstretched_lengths_m is not None
     given = unstretched_lengths_m if elastic else cable_tensions
-    values = np.ascontiguousarray(np.broadcast_to(given, (n, arm.num_cables)), dtype=float)
+    values = writable(np.broadcast_to(given, (n, arm.num_cables)))
     hole_radius = hole_radii_m(radius_m=radius_m, count=n, arm=arm)
     (X, L_c, J_Lc, L_s, J_Ls, tensions, springs, Q, K, load_Q, energy, rate, stretch) = (
         statics_terms_kernel(
@@ -216,13 +216,7 @@ def statics_terms_kernel(
     springs = 3 * joints
     X = np.empty((angles + 1, n, 4, 4))
     chain_poses_into(q, arm.angle_index, arm.link_constants, X)
-    spans, L_c = np.empty((6, joints, cables, n)), np.empty((n, cables))
-    J_Lc, L_s, J_Ls = (
-        np.empty((n, cables, angles)),
-        np.empty((n, springs)),
-        np.empty((n, springs, angles)),
-    )
-    cable_kinematics_into(q, hole_radius, arm_fields, spans, L_c, J_Lc, L_s, J_Ls)
+    spans, L_c, J_Lc, L_s, J_Ls = cable_kinematics_of(q, hole_radius, arm_fields)
     tensions, rate = np.empty((n, cables)), np.empty((n, cables))
     full_rate, stretch = np.empty((n, cables)), np.empty((n, cables))
     energy = np.zeros(n)
@@ -298,9 +292,9 @@ def cable_and_spring_stiffness(
     along its length, at the pose of ``cables`` (``cable_and_spring_stiffness_kernel``)."""
     rate = np.broadcast_to(cable_rate_N_per_m, cables.cable_lengths_m.shape)
     return cable_and_spring_stiffness_kernel(
-        np.ascontiguousarray(cables.J_Lc),
-        np.ascontiguousarray(rate, dtype=float),
-        np.ascontiguousarray(cables.J_Ls),
+        writable(cables.J_Lc),
+        writable(rate),
+        writable(cables.J_Ls),
         float(arm.spring_stiffness_N_per_m),
     )
 
@@ -368,261 +362,6 @@ def load_terms_kernel(X_AD_rows, arm_fields, gravity, end_force, end_torque):
     Q, K = np.empty((n, angles)), np.empty((n, angles, angles))
     point_load_terms_into(X_AD_rows, frame_rows, points, forces, end_torque, arm.row_of_angle, Q, K)
     return Q, K, work
-
-
-@dataclass(frozen=True)
-class Equilibrium:
-    """The outcome of forward statics, per problem of the batch."""
-
-    q_rad: np.ndarray  # (N, 4m)
-    cable_tensions_N: np.ndarray  # (N, 3m), zero where slack
-    spring_tensions_N: np.ndarray  # (N, 6m)
-    p_AE_m: np.ndarray  # (N, 3) end position
-    residual_N_m: np.ndarray  # (N,) max |Q| at q
-    iterations: np.ndarray  # (N,)
-    converged: np.ndarray  # (N,) residual below tolerance
-    stable: np.ndarray  # (N,) K positive definite (symmetric part): a stable equilibrium
-    slack: np.ndarray  # (N, 3m) pull-only cables gone slack (none for bilateral cables)
-    within_limits: np.ndarray  # (N,) every angle inside the joint limits
-    over_tension_limit: np.ndarray  # (N, 3m) above the drives' continuous limit
-
-
-def forward_statics(
-    *,
-    arm: Arm,
-    radius_m: float,
-    unstretched_lengths_m: np.ndarray,
-    loads: Loads,
-    q_initial_rad: np.ndarray | None = None,
-    tolerance_N_m: float = 1e-10,
-    max_iterations: int = 100,
-    pull_only: bool = True,
-) -> Equilibrium:
-    """The equilibrium angles and tensions for given unstretched cable lengths and loads
-    (``forward_statics_kernel``).
-
-    A Newton method on Q(q) = 0 that predicts which cables go slack (``newton_step``) and
-    takes a step only if it lowers the potential energy enough (Armijo; the residual near
-    the solution or with a non-conservative end torque), halving it otherwise, so that it
-    converges to a stable equilibrium. The start is one linear eq. (7) step from the
-    straight pose towards the equal-bend pose whose cable lengths are the unstretched ones,
-    unless ``q_initial_rad`` is given. A problem whose residual stays above
-    ``tolerance_N_m`` is returned with ``converged = False``; its angles are then not an
-    equilibrium.
-
-    Args:
-        unstretched_lengths_m: (3m,) or (N, 3m), see ``cables.unstretched_lengths_from_payout_m``.
-        pull_only: False treats the cables as bilateral (they may push), which is useful to
-            see which cables a pose would need to push with.
-    """
-    u = np.asarray(unstretched_lengths_m, dtype=float).reshape(-1, arm.num_cables)
-    check_in_range("unstretched_lengths_m", u, low=arm.box_length_m, unit="m", low_open=True)
-    check_in_range("tolerance_N_m", tolerance_N_m, low=0.0, unit="N m", low_open=True)
-    arm.unit.check_radius(radius_m)
-    n = u.shape[0]
-    if q_initial_rad is None:
-        # One step of eq. (7) from the straight pose towards the equal-bend pose whose cable
-        # lengths are u, closely enough for Newton to start from.
-        step = joint_angles_from_cable_lengths(
-            cable_lengths_m=u, radius_m=radius_m, arm=arm, max_iterations=1
-        )
-        q = np.clip(step.q_rad, -arm.joint_limit_rad, arm.joint_limit_rad)
-    else:
-        q = np.array(np.broadcast_to(arm.check_angles(q_initial_rad), (n, arm.num_angles)))
-    q, tensions, springs, p_AE, residual, iterations, K, stretch = forward_statics_kernel(
-        np.ascontiguousarray(q),
-        np.ascontiguousarray(u),
-        float(arm.hole_radius_m(radius_m=radius_m)),
-        arm.constants,
-        loads.gravity_m_per_s2,
-        loads.end_force_N,
-        loads.end_torque_N_m,
-        float(tolerance_N_m),
-        int(max_iterations),
-        bool(pull_only),
-    )
-    K_symmetric = 0.5 * (K + np.swapaxes(K, 1, 2))
-    return Equilibrium(
-        q_rad=q,
-        cable_tensions_N=tensions,
-        spring_tensions_N=springs,
-        p_AE_m=p_AE,
-        residual_N_m=residual,
-        iterations=iterations,
-        converged=residual < tolerance_N_m,
-        stable=np.linalg.eigvalsh(K_symmetric)[:, 0] > 0.0,
-        slack=(stretch <= 0.0) if pull_only else np.zeros_like(tensions, dtype=bool),
-        within_limits=np.all(np.abs(q) <= arm.joint_limit_rad, axis=1),
-        over_tension_limit=np.abs(tensions) > arm.cable_tension_limit_N,
-    )
-
-
-@kernel
-def forward_statics_kernel(
-    q_start,
-    unstretched,
-    hole_radius,
-    arm_fields,
-    gravity,
-    end_force,
-    end_torque,
-    tolerance,
-    max_iterations,
-    pull_only,
-):
-    """Forward statics of every problem i: Newton on Q(q) = 0 from q_start[i] with the
-    unstretched lengths unstretched[i] (see ``forward_statics``).
-
-    A step (``newton_step``, scaled by the current fraction) is taken if it lowers the
-    potential energy by at least 1e-4 of what it promises (Q . dq), or, close to the
-    solution (the promise below round-off of the energy) or with a non-conservative end
-    torque, if it lowers the residual max |Q|; otherwise the fraction is halved. A problem
-    stops when its residual is below ``tolerance`` or the fraction below 1e-10.
-
-    Returns (q, T_c, T_s, p_AE, residual, iterations, K, stretch) per problem.
-    """
-    n, angles = q_start.shape
-    cables = unstretched.shape[1]
-    springs = 3 * ArmConstants(*arm_fields).cable_crosses_joint.shape[0]
-    conservative = not (end_torque[0] != 0.0 or end_torque[1] != 0.0 or end_torque[2] != 0.0)
-    radius = np.full(1, hole_radius)
-    q_out, K_out = np.empty((n, angles)), np.empty((n, angles, angles))
-    tensions_out, springs_out = np.empty((n, cables)), np.empty((n, springs))
-    stretch_out, p_out = np.empty((n, cables)), np.empty((n, 3))
-    residual_out, iterations_out = np.empty(n), np.zeros(n, dtype=np.int64)
-    for i in range(n):
-        q = q_start[i : i + 1].copy()
-        u = unstretched[i : i + 1]
-        terms = statics_terms_kernel(
-            q, radius, u, True, pull_only, arm_fields, gravity, end_force, end_torque
-        )
-        fraction = 1.0
-        for _ in range(max_iterations):
-            Q, energy = terms[7][0], terms[10][0]
-            residual = np.abs(Q).max()
-            if residual < tolerance or fraction <= 1e-10:
-                break
-            step = fraction * newton_step(
-                terms[8][0], Q, terms[2][0], terms[11][0], terms[12][0], pull_only, fraction < 0.5
-            )
-            trial_q = q + step
-            trial = statics_terms_kernel(
-                trial_q, radius, u, True, pull_only, arm_fields, gravity, end_force, end_torque
-            )
-            promised = max(np.dot(Q, step), 0.0)
-            close = promised < 1e-9 * (abs(energy) + 1e-3)
-            if close or not conservative:
-                better = np.abs(trial[7][0]).max() < residual
-            else:
-                better = trial[10][0] <= energy - 1e-4 * promised
-            if better:
-                q, terms, fraction = trial_q, trial, 1.0
-            else:
-                fraction *= 0.5
-            iterations_out[i] += 1
-        q_out[i], K_out[i] = q[0], terms[8][0]
-        tensions_out[i], springs_out[i] = terms[5][0], terms[6][0]
-        stretch_out[i], residual_out[i] = terms[12][0], np.abs(terms[7][0]).max()
-        p_out[i] = terms[0][angles, 0, :3, 3]
-    return q_out, tensions_out, springs_out, p_out, residual_out, iterations_out, K_out, stretch_out
-
-
-# The largest change of any angle in one Newton step [rad]; longer steps are shortened.
-_MAX_STEP_RAD = 0.2
-
-
-@kernel
-def newton_step(K, Q, J_Lc, rate, stretch, pull_only, prefer_plain):
-    """A Newton step for Q(q + dq) = 0 that predicts which cables go slack or taut.
-
-    Linearising each cable's stretch, T_c(dq) = rate_c max(stretch_c + J_c dq, 0), the step
-    solves Q - K_rest dq - J_Lc^T (T(dq) - T) = 0 with the set of taut cables updated until
-    it no longer changes or returns to a set tried before (a semi-smooth Newton step, which
-    can cycle between sets), so that a load that slackens cables
-    is taken in one step instead of many refused ones. The symmetric part of the matrix is
-    inverted with the absolute values of its eigenvalues (``saddle_free_solve``), so that
-    a saddle never turns the step uphill; near a stable equilibrium this is the plain
-    Newton step K^-1 Q. Where the predicted set makes the step point uphill in energy, or
-    ``prefer_plain`` (after refused steps), the plain step is taken. No angle changes by
-    more than _MAX_STEP_RAD.
-    """
-    plain = saddle_free_solve(K, Q)  # with the cables that are taut now: always downhill
-    step = plain
-    if pull_only:
-        cables, angles = J_Lc.shape
-        taut = stretch > 0.0
-        K_rest, Q_rest = K.copy(), Q.copy()
-        for c in range(cables):
-            if taut[c]:
-                for a in range(angles):
-                    Q_rest[a] += J_Lc[c, a] * rate[c] * stretch[c]
-                    for b in range(angles):
-                        K_rest[a, b] -= J_Lc[c, a] * rate[c] * J_Lc[c, b]
-        seen = np.empty(2 * cables + 1, dtype=np.int64)  # the taut sets tried, as bits
-        seen[0] = _bits(taut)
-        for tried in range(1, 2 * cables + 1):
-            predicted = stretch + J_Lc @ step > 0.0
-            bits = _bits(predicted)
-            if np.any(seen[:tried] == bits):  # settled, or back to a set tried before
-                break
-            seen[tried] = bits
-            taut = predicted
-            matrix, rhs = K_rest.copy(), Q_rest.copy()
-            for c in range(cables):
-                if taut[c]:
-                    for a in range(angles):
-                        rhs[a] -= J_Lc[c, a] * rate[c] * stretch[c]
-                        for b in range(angles):
-                            matrix[a, b] += J_Lc[c, a] * rate[c] * J_Lc[c, b]
-            step = saddle_free_solve(matrix, rhs)
-        if np.dot(Q, step) <= 0.0 or prefer_plain:
-            step = plain
-    longest = np.abs(step).max()
-    return step * min(1.0, _MAX_STEP_RAD / max(longest, 1e-300))
-
-
-@kernel
-def _bits(flags):
-    """The boolean array ``flags`` as the bits of an integer."""
-    bits = 0
-    for index in range(flags.size):
-        if flags[index]:
-            bits |= 1 << index
-    return bits
-
-
-@kernel
-def saddle_free_solve(matrix, rhs):
-    """|sym(matrix)|^-1 rhs, with eigenvalue magnitudes floored at 1e-6 of the largest:
-    a Cholesky solve where the symmetric part is positive definite (the usual case near a
-    stable equilibrium), an eigendecomposition otherwise."""
-    symmetric = 0.5 * (matrix + matrix.T)
-    size = rhs.size
-    lower = np.zeros((size, size))
-    definite = True
-    for j in range(size):
-        pivot = symmetric[j, j] - np.dot(lower[j, :j], lower[j, :j])
-        if not pivot > 0.0:
-            definite = False
-            break
-        lower[j, j] = np.sqrt(pivot)
-        for r in range(j + 1, size):
-            lower[r, j] = (symmetric[r, j] - np.dot(lower[r, :j], lower[j, :j])) / lower[j, j]
-    if definite:
-        y = np.empty(size)
-        for r in range(size):
-            y[r] = (rhs[r] - np.dot(lower[r, :r], y[:r])) / lower[r, r]
-        x = np.empty(size)
-        for r in range(size - 1, -1, -1):
-            total = y[r]
-            for k in range(r + 1, size):
-                total -= lower[k, r] * x[k]
-            x[r] = total / lower[r, r]
-        return x
-    eigenvalues, vectors = np.linalg.eigh(symmetric)
-    magnitude = np.abs(eigenvalues)
-    floor = 1e-6 * magnitude.max()
-    return vectors @ ((vectors.T @ rhs) / np.maximum(magnitude, floor))
 
 
 @dataclass(frozen=True)

@@ -28,11 +28,11 @@ from vdscsm_drake.arm import Arm
 from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.kinematics import forward_kinematics
 from vdscsm_drake.statics import Loads, statics_terms
-from vdscsm_drake.statics_ik import (
+from vdscsm_drake.statics_ik import statics_ik
+from vdscsm_drake.statics_ik_program import (
     EQUILIBRIUM_TOLERANCE_N_M,
     POSITION_TOLERANCE_M,
     reach_and_balance,
-    statics_ik,
     with_gradient,
 )
 from vdscsm_drake.stiffness import directional_stiffness_eq20

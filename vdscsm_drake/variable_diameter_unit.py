@@ -16,11 +16,19 @@ from functools import cached_property
 
 import numpy as np
 
+from vdscsm_drake.compiled import kernel
 from vdscsm_drake.errors import check_in_range
 from vdscsm_drake.params import UnitParams
 
 # Round-off allowance at the ends of a range, so that r -> h -> r at an end is accepted [m].
 _RANGE_TOLERANCE_M = 1e-12
+
+
+@kernel
+def hole_radius(radius, hole_inset):
+    """r_c = r - inset: the radius of the cable holes where the corner blocks (or the box
+    exit) are at radius r [m], a scalar or an array."""
+    return radius - hole_inset
 
 
 def _radius(h: np.ndarray, l: float, b: float) -> np.ndarray:  # noqa: E741 (the paper's l)

@@ -23,7 +23,7 @@ from collections.abc import Sequence
 from vdscsm_drake import __version__
 from vdscsm_drake.cli import demonstrations, lab, model, reproduce, simulation, statics
 from vdscsm_drake.cli.common import Parser, common_options, join_negative_lists
-from vdscsm_drake.compiled import interpret_kernels
+from vdscsm_drake.compiled import interpreted_kernels
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.interrupts import Interrupted, handled_signals
 from vdscsm_drake.memory import keep_freed_memory
@@ -41,12 +41,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         with handled_signals():
             try:
                 args = build_parser().parse_args(args_list)
-                if getattr(args, "few_evaluations", False):
-                    interpret_kernels()
                 params = load_params(
                     scenario_file=args.scenario,
                     assignments=args.set,
                 )
+                if getattr(args, "few_evaluations", False):
+                    with interpreted_kernels():
+                        return args.run(args, params)
                 return args.run(args, params)
             finally:
                 sys.stdout.flush()  # a reader that went away shows here, not at exit

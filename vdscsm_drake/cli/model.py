@@ -23,7 +23,7 @@ from vdscsm_drake.unit_conversions import M_TO_MM
 def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
     """Adds the commands. params, geometry, fk and cables evaluate a configuration or two,
     so they run the model's kernels interpreted (``few_evaluations``:
-    ``compiled.interpret_kernels``); ik may run many evaluations and compiles them."""
+    ``compiled.interpreted_kernels``); ik may run many evaluations and compiles them."""
     sub = commands.add_parser(
         "params", parents=[common], help="print the fully resolved parameters"
     )

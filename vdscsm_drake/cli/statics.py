@@ -245,11 +245,11 @@ def _stiffness_text(value: float) -> str:
 
 
 def run_statics(args: argparse.Namespace, params: Params) -> int:
+    from vdscsm_drake.forward_statics import forward_statics
     from vdscsm_drake.statics import (
         Loads,
         angle_name,
         cable_name,
-        forward_statics,
         holding_tensions,
     )
 
