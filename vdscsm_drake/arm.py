@@ -180,7 +180,7 @@ class Arm:
         cable holes where the corner blocks (or the box exit) are at radius r [m]. It does
         not check r: a caller whose r must lie in the operating range checks it
         (``unit.check_radius``)."""
-        return hole_radius(radius_m, self.hole_inset_m)
+        return hole_radius.py_func(radius_m, self.hole_inset_m)  # one subtraction: no call
 
     def check_angles(self, q_rad: np.ndarray, *, name: str = "q_rad") -> np.ndarray:
         """Returns q as a float array after checking its last axis holds 4m angles."""

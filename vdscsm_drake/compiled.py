@@ -93,8 +93,16 @@ def interpreted_kernels() -> Iterator[None]:
 
 
 def writable(array: object) -> np.ndarray:
-    """``array`` as a C-contiguous, writable float array (a copy only where needed)."""
-    return np.require(array, dtype=float, requirements=["C", "W"])
+    """``array`` as a C-contiguous, writable float array (a copy only where needed; a
+    few times faster than ``np.require`` on the arrays that need none)."""
+    if (
+        type(array) is np.ndarray
+        and array.dtype == np.float64
+        and array.flags.c_contiguous
+        and array.flags.writeable
+    ):
+        return array
+    return np.array(array, dtype=float, order="C")
 
 
 @functools.cache
