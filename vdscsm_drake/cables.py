@@ -458,7 +458,7 @@ def joint_angles_from_cable_lengths(
         arm.constants,
         S,
     )
-    x, iterations, residual = _segment_bends_from_lengths(
+    x, iterations, residual = segment_bends_from_lengths(
         data, start, float(tolerance_m), int(max_iterations)
     )
     return CableInverse(
@@ -467,7 +467,7 @@ def joint_angles_from_cable_lengths(
 
 
 @kernel
-def _segment_bends_from_lengths(data, x_start, tolerance, max_iterations):
+def segment_bends_from_lengths(data, x_start, tolerance, max_iterations):
     """The chain-level eq. (7) for every problem i: ``joint.pseudo_inverse_step`` until the
     cable-length error is below tolerance or the step vanishes (a least-squares point that
     no step improves). Returns x (N, 2m), the iterations (N,) and the error norms (N,)."""

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vdscsm_drake.arm import Arm, ArmConstants
-from vdscsm_drake.cables import joint_angles_from_cable_lengths
+from vdscsm_drake.cables import equal_bend_matrix, segment_bends_from_lengths
 from vdscsm_drake.compiled import kernel, writable
 from vdscsm_drake.errors import check_in_range
 from vdscsm_drake.linear_solve import cholesky_solve_into
@@ -76,13 +76,16 @@ def forward_statics(
     if q_initial_rad is None:
         # One step of eq. (7) from the straight pose towards the equal-bend pose whose cable
         # lengths are u, closely enough for Newton to start from.
-        step = joint_angles_from_cable_lengths(
-            cable_lengths_m=u, radius_m=radius_m, arm=arm, max_iterations=1
+        q = equal_bend_start(
+            writable(u),
+            np.full(n, arm.hole_radius_m(radius_m=radius_m)),
+            arm.constants,
+            equal_bend_matrix(arm=arm),
+            float(arm.joint_limit_rad),
         )
-        q = np.clip(step.q_rad, -arm.joint_limit_rad, arm.joint_limit_rad)
     else:
         q = np.array(np.broadcast_to(arm.check_angles(q_initial_rad), (n, arm.num_angles)))
-    q, tensions, springs, p_AE, residual, iterations, K, stretch = forward_statics_kernel(
+    q, tensions, springs, p_AE, residual, iterations, stable, stretch = forward_statics_kernel(
         writable(q),
         writable(u),
         float(arm.hole_radius_m(radius_m=radius_m)),
@@ -94,7 +97,6 @@ def forward_statics(
         int(max_iterations),
         bool(pull_only),
     )
-    K_symmetric = 0.5 * (K + np.swapaxes(K, 1, 2))
     return Equilibrium(
         q_rad=q,
         cable_tensions_N=tensions,
@@ -103,7 +105,7 @@ def forward_statics(
         residual_N_m=residual,
         iterations=iterations,
         converged=residual < tolerance_N_m,
-        stable=np.linalg.eigvalsh(K_symmetric)[:, 0] > 0.0,
+        stable=stable,
         slack=(stretch <= 0.0) if pull_only else np.zeros_like(tensions, dtype=bool),
         within_limits=np.all(np.abs(q) <= arm.joint_limit_rad, axis=1),
         over_tension_limit=np.abs(tensions) > arm.cable_tension_limit_N,
@@ -132,14 +134,15 @@ def forward_statics_kernel(
     torque, if it lowers the residual max |Q|; otherwise the fraction is halved. A problem
     stops when its residual is below ``tolerance`` or the fraction below 1e-10.
 
-    Returns (q, T_c, T_s, p_AE, residual, iterations, K, stretch) per problem.
+    Returns (q, T_c, T_s, p_AE, residual, iterations, stable, stretch) per problem, stable
+    where the symmetric part of K at q is positive definite.
     """
     n, angles = q_start.shape
     cables = unstretched.shape[1]
     springs = 3 * ArmConstants(*arm_fields).cable_crosses_joint.shape[0]
     conservative = not (end_torque[0] != 0.0 or end_torque[1] != 0.0 or end_torque[2] != 0.0)
     radius = np.full(1, hole_radius)
-    q_out, K_out = np.empty((n, angles)), np.empty((n, angles, angles))
+    q_out, stable_out = np.empty((n, angles)), np.empty(n, dtype=np.bool_)
     tensions_out, springs_out = np.empty((n, cables)), np.empty((n, springs))
     stretch_out, p_out = np.empty((n, cables)), np.empty((n, 3))
     residual_out, iterations_out = np.empty(n), np.zeros(n, dtype=np.int64)
@@ -173,11 +176,36 @@ def forward_statics_kernel(
             else:
                 fraction *= 0.5
             iterations_out[i] += 1
-        q_out[i], K_out[i] = q[0], terms[8][0]
+        K = terms[8][0]
+        q_out[i], stable_out[i] = q[0], np.linalg.eigvalsh(0.5 * (K + K.T))[0] > 0.0
         tensions_out[i], springs_out[i] = terms[5][0], terms[6][0]
         stretch_out[i], residual_out[i] = terms[12][0], np.abs(terms[7][0]).max()
         p_out[i] = terms[0][angles, 0, :3, 3]
-    return q_out, tensions_out, springs_out, p_out, residual_out, iterations_out, K_out, stretch_out
+    return (
+        q_out,
+        tensions_out,
+        springs_out,
+        p_out,
+        residual_out,
+        iterations_out,
+        stable_out,
+        stretch_out,
+    )
+
+
+@kernel
+def equal_bend_start(unstretched, hole_radius, arm_fields, equal_bend, joint_limit):
+    """The start of forward statics for every problem i: one step of the chain-level
+    eq. (7) (``cables.segment_bends_from_lengths``) from the straight pose towards the
+    equal-bend pose whose cable lengths are the unstretched lengths u_i, clipped to the
+    joint limits, (N, 4m): close enough for Newton to start from."""
+    n = unstretched.shape[0]
+    data = (unstretched, hole_radius, arm_fields, equal_bend)
+    bends, _, _ = segment_bends_from_lengths(data, np.zeros((n, equal_bend.shape[1])), 1e-12, 1)
+    q = np.empty((n, equal_bend.shape[0]))
+    for i in range(n):
+        q[i] = equal_bend @ bends[i]
+    return np.minimum(np.maximum(q, -joint_limit), joint_limit)
 
 
 # The largest change of any angle in one Newton step [rad]; longer steps are shortened.
