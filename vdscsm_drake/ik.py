@@ -252,6 +252,8 @@ def whitney_starts_into(
     row_weight[: rows - 3] = weight
     A = np.empty((rows, rows))
     x = np.empty(rows)
+    # What every evaluation of the error shares: the targets, the weight, the chain, X.
+    chain = (p_target, R_target, weight, angle_index, link_constants, row_of_angle, X)
     unsolved = 0
     for i in range(todo.size):
         t = todo[i]
@@ -259,19 +261,7 @@ def whitney_starts_into(
         reachable = np.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]) <= reach_m
         budget = max_iterations if reachable else 0
         q_now[0] = starts[i]
-        cost_now = _error_and_jacobian_into(
-            q_now,
-            t,
-            p_target,
-            R_target,
-            weight,
-            angle_index,
-            link_constants,
-            row_of_angle,
-            X,
-            J_now,
-            e_now,
-        )
+        cost_now = _error_and_jacobian_into(q_now, t, chain, J_now, e_now)
         mu_scale = 1.0
         used = 0
         while True:
@@ -302,19 +292,7 @@ def whitney_starts_into(
                     for r in range(rows):
                         step += J_free[r, k] * x[r]
                     q_trial[0, k] = min(max(q_now[0, k] + step, -limit), limit)
-                cost_trial = _error_and_jacobian_into(
-                    q_trial,
-                    t,
-                    p_target,
-                    R_target,
-                    weight,
-                    angle_index,
-                    link_constants,
-                    row_of_angle,
-                    X,
-                    J_trial,
-                    e_trial,
-                )
+                cost_trial = _error_and_jacobian_into(q_trial, t, chain, J_trial, e_trial)
             if cost_trial < cost_now:
                 q_now, q_trial = q_trial, q_now
                 e_now, e_trial = e_trial, e_now
@@ -346,13 +324,13 @@ def whitney_starts_into(
 
 
 @kernel
-def _error_and_jacobian_into(
-    q_row, t, p_target, R_target, weight, angle_index, link_constants, row_of_angle, X, J, error
-):
+def _error_and_jacobian_into(q_row, t, chain, J, error):
     """Forward kinematics (eq. 9-10) of q_row (1, 4m) into the buffer X, the Jacobian
     J_AE (eq. 11) into J (1, 6, 4m), and the stacked error of target t into ``error``:
     [w log(R_target R_AE^T); p_target - p_AE], or the position error alone when it has 3
-    rows. Returns the cost e^T e."""
+    rows. ``chain`` is (p_target, R_target, weight, angle_index, link_constants,
+    row_of_angle, X). Returns the cost e^T e."""
+    p_target, R_target, weight, angle_index, link_constants, row_of_angle, X = chain
     chain_poses_into(q_row, angle_index, link_constants, X)
     chain_jacobian_into(X, row_of_angle, J)
     end = X[X.shape[0] - 1, 0]
