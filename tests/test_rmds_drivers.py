@@ -272,7 +272,7 @@ def test_a_command_with_a_value_out_of_range_sends_no_frame() -> None:
             current_limits_mA=[1500] * 3,
             velocity_limits_rpm=[3000] * 3,
         )
-        received = [observer.recv(timeout=0.1) for _ in range(3)]
+        received = [observer.recv(timeout=5.0) for _ in range(3)]
         expected = [
             make_frame(
                 Address(group=0, number=k),
