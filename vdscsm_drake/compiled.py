@@ -92,15 +92,14 @@ def interpreted_kernels() -> Iterator[None]:
         _interpreting = before
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
 def writable(array: object) -> np.ndarray:
     """``array`` as a C-contiguous, writable float array (a copy only where needed; a
     few times faster than ``np.require`` on the arrays that need none)."""
-    if (
-        type(array) is np.ndarray
-        and array.dtype == np.float64
-        and array.flags.c_contiguous
-        and array.flags.writeable
-    ):
+    # ``carray``: C-contiguous, aligned and writable; float64 is one dtype object.
+    if type(array) is np.ndarray and array.dtype is _FLOAT64 and array.flags.carray:
         return array
     return np.array(array, dtype=float, order="C")
 

@@ -22,7 +22,7 @@ shape.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -118,8 +118,7 @@ def dh_table(*, num_segments: int, joint_pitch_m: float) -> DHTable:
     )
 
 
-@dataclass(frozen=True)
-class ChainPose:
+class ChainPose(NamedTuple):
     """Forward kinematics of every D-H frame and of the end, for N configurations.
 
     ``X_AD_rows[i]`` is the pose X_ADi of D-H frame D_i for every configuration; this
@@ -188,8 +187,10 @@ def forward_kinematics(*, q_rad: np.ndarray, arm: Arm) -> ChainPose:
 
     q is (4m,) or (N, 4m); the pose is always batched (N = 1 for one configuration).
     """
-    q = writable(arm.check_angles(q_rad)).reshape(-1, arm.num_angles)
-    X = np.empty((arm.num_angles + 1, q.shape[0], 4, 4))
+    q = writable(arm.check_angles(q_rad))
+    if q.ndim == 1:
+        q = q[None]
+    X = np.empty((q.shape[1] + 1, q.shape[0], 4, 4))
     chain_poses_into(q, arm.dh.angle_index, arm.dh.link_constants, X)
     return ChainPose(X_AD_rows=X)
 
