@@ -4,8 +4,10 @@ prototype build, stepped through ``lab.steps``.
 Each step sets its commands (radius, segment bends) and payload, then runs for its
 duration at real time while the hardware interface logs every frame and every control
 cycle. On the prototype a payload change is the operator's: the run prints what to hang.
-With simulated drivers (``!SimulatedDrivers``, a dry run) every step gives them the cable
-tensions of the arm's equilibrium (``vdscsm_drake.forward_statics``) with the
+With simulated drivers (``!SimulatedDrivers``, a dry run) the payload is hung on the
+digital twin's plant (physics "plant"; with ``mocap``, its end point is sampled as a
+motion-capture system would), or (physics "quasi-static") every step gives the drivers
+the cable tensions of the arm's equilibrium (``vdscsm_drake.forward_statics``) with the
 step's pay-outs (those the controller commands for its bends and radius) and payload:
 what the drives of the prototype would hold, as the simulated station's settled load
 test does. Their encoders see only their motors, so the estimated pose stays the
@@ -25,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from systems.digital_twin import MotionCapture
 from systems.hardware import HardwareInterface
 from systems.simulation import Log, Snapshot, StationSimulation
 from vdscsm_drake.arm import Arm
@@ -59,13 +62,22 @@ class LabRun:
     fault: str | None  # the latched fault's reason, None when the run finished
 
 
-def run_lab(params: Params, *, interface: HardwareInterface, report: Report) -> LabRun:
+def run_lab(
+    params: Params,
+    *,
+    interface: HardwareInterface,
+    report: Report,
+    mocap: MotionCapture | None = None,
+) -> LabRun:
     """Arms ``interface``, runs the steps and disarms it (holds and resets the drivers);
     stops at a fault (the interface has then held and reset the drivers). Closing the
-    interface is the caller's."""
+    interface (and ``mocap``) is the caller's."""
     arm = Arm.from_params(params)
     steps = lab_steps(params)
     simulation = StationSimulation(params, interface=interface)
+    twin = None if interface.simulator is None else interface.simulator.arm
+    if twin is not None and mocap is not None:
+        twin.record_motion_capture(mocap)  # its times are the station's
     targets = np.zeros(2 * arm.num_segments)
     radius, payload = params.unit.radius_m, params.station.payload_kg
     interface.enable_motion()
@@ -77,7 +89,9 @@ def run_lab(params: Params, *, interface: HardwareInterface, report: Report) -> 
         report(_describe(index, len(steps), step, radius_m=radius, payload_kg=payload))
         simulation.command(segment_targets_rad=targets, radius_m=radius)
         equilibrium = None
-        if interface.simulator is not None:
+        if twin is not None:
+            twin.set_payload_mass(mass_kg=payload)
+        elif interface.simulator is not None:
             equilibrium = _load_simulated_drivers(
                 interface, arm=arm, targets=targets, radius_m=radius, payload_kg=payload
             )

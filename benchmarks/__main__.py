@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from benchmarks import can_loop, kinematics, optimisation, peers, statics, station
+from benchmarks import can_loop, kinematics, optimisation, peers, statics, station, twin
 from benchmarks.timing import machine
 from vdscsm_drake.atomic import write_text_atomic
 from vdscsm_drake.memory import keep_freed_memory
@@ -26,6 +26,7 @@ SUITES = {
     "kinematics": kinematics.run,
     "statics": statics.run,
     "station": station.run,
+    "twin": twin.run,
     "optimisation": optimisation.run,
     "peers": peers.run,
 }

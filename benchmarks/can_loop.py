@@ -36,7 +36,7 @@ from benchmarks.timing import figure
 from systems.hardware import HardwareInterface, rmds_addresses, simulated_drivers
 from systems.lab_logs import FrameLog
 from systems.rmds_host import RmdsHost
-from vdscsm_drake.params import Params, load_params
+from vdscsm_drake.params import Params, SimulatedDrivers, load_params
 
 FAST_START = (
     "hardware: {bus: !SimulatedDrivers {reset_time_s: 0.02}, startup_wait_s: 0.03,"
@@ -55,8 +55,14 @@ def _connected(params: Params, *, log_dir: Path | None = None) -> HardwareInterf
     channel = uuid.uuid4().hex
     addresses = rmds_addresses(params)
     simulator = simulated_drivers(
-        params, addresses=addresses, channel=channel, reset_time_s=params.hardware.bus.reset_time_s
-    ).start()
+        params,
+        addresses=addresses,
+        channel=channel,
+        config=SimulatedDrivers(
+            reset_time_s=params.hardware.bus.reset_time_s, physics="quasi-static"
+        ),
+        threaded=True,
+    )
     frame_log = None if log_dir is None else FrameLog(log_dir / "frames.asc")
     host = RmdsHost(
         bus=can.Bus(interface="virtual", channel=channel), addresses=addresses, on_frame=frame_log

@@ -50,6 +50,18 @@ class CableDrives(LeafSystem):
         self.spool_payouts = self.DeclareStateOutputPort("spool_payouts", payout)
         self.motor_currents = self.DeclareStateOutputPort("motor_currents", current)
 
+    def speeds(self, context: Context) -> np.ndarray:
+        """The spools' speeds in ``context`` [rad/s] (positive reeling in)."""
+        return context.get_discrete_state(self._groups[1]).get_value()
+
+    def currents(self, context: Context) -> np.ndarray:
+        """The coil currents in ``context`` [A]."""
+        return context.get_discrete_state(self._groups[2]).get_value()
+
+    def payouts(self, context: Context) -> np.ndarray:
+        """The pay-outs -r_s theta in ``context`` [m]."""
+        return context.get_discrete_state(self._groups[3]).get_value()
+
     def _Update(self, context: Context, discrete: DiscreteValues) -> None:
         _drives_update_into(
             self.payout_targets.Eval(context),

@@ -52,9 +52,7 @@ import atexit
 import contextlib
 import logging
 import math
-import time
 import uuid
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -62,6 +60,8 @@ import can
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from systems.clock import LockstepClock, PacedClock
+from systems.digital_twin import TwinArm
 from systems.lab_logs import FrameLog, LogFolder, StateLog
 from systems.rmds_host import POSITION_NOISE_QC, Fault, Feedback, RmdsHost
 from systems.rmds_protocol import Address
@@ -72,7 +72,14 @@ from vdscsm_drake.arm import Arm
 from vdscsm_drake.cable_drive_model import CableDriveModel, quadrature_counts_per_rad
 from vdscsm_drake.cables import spool_payouts_m
 from vdscsm_drake.errors import HardwareError, check_in_range
-from vdscsm_drake.params import CanDriver, Params, driver_addresses
+from vdscsm_drake.params import (
+    CanDriver,
+    Params,
+    SimulatedDrivers,
+    driver_addresses,
+    dump_params,
+    load_params,
+)
 from vdscsm_drake.screw_mechanism import ScrewMechanism
 from vdscsm_drake.unit_conversions import A_TO_MA, M_TO_MM, RAD_PER_S_TO_RPM
 
@@ -120,12 +127,11 @@ class HardwareInterface:
         state_log_path: Path | None = None,
         run_id: str = "",
         supervisor: Supervisor | None = None,
-        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.params, self.host, self.simulator = params, host, simulator
         self._frame_log = frame_log
         self._supervisor = supervisor
-        self._clock = clock
+        self.clock = host.clock  # the one clock of the host (``systems.clock``)
         arm = Arm.from_params(params)
         self._screw = ScrewMechanism.from_params(params)
         cables = self._cables = arm.num_cables
@@ -240,8 +246,8 @@ class HardwareInterface:
             feedback_period_ms=hardware.feedback_period_ms, wait_s=hardware.startup_wait_s
         )
         offline = self.host.check_online(timeout_s=_ONLINE_TIMEOUT_S)
-        end = self._clock() + _FIRST_FEEDBACK_TIMEOUT_S
-        while not offline and any(f is None for f in self.host.feedback) and self._clock() < end:
+        end = self.clock.now() + _FIRST_FEEDBACK_TIMEOUT_S
+        while not offline and any(f is None for f in self.host.feedback) and self.clock.now() < end:
             self.host.poll(timeout_s=0.005)
         return offline
 
@@ -436,7 +442,7 @@ class HardwareInterface:
         self._faults_seen = len(self.host.faults)
         if new:
             return new[0].driver, new[0].reason
-        now = self._clock()
+        now = self.clock.now()
         timeout = hardware.feedback_timeout_s
         for index, feedback in enumerate(self.host.feedback):
             age = np.inf if feedback is None else now - feedback.received_s
@@ -531,7 +537,7 @@ class HardwareInterface:
             return found
         frames = self.params.hardware.stale_feedback_frames
         window_s = frames * period
-        now = self._clock()
+        now = self.clock.now()
         for index, feedback in enumerate(self.host.feedback):
             if feedback is None:
                 continue
@@ -553,7 +559,7 @@ class HardwareInterface:
 
     def _latch(self, driver: int | None, reason: str) -> None:
         where = "" if driver is None else f"{self._names([driver])}: "
-        self.fault = Fault(time_s=self._clock(), driver=driver, reason=f"{where}{reason}")
+        self.fault = Fault(time_s=self.clock.now(), driver=driver, reason=f"{where}{reason}")
         _logger.warning("fault latched: %s", self.fault.reason)
         self.motion_enabled = False
         self._stop_and_tell_supervisor()
@@ -601,7 +607,7 @@ class HardwareInterface:
             self._frame_log.flush()
         if self._state_log is None:
             return
-        now = self._clock()
+        now = self.clock.now()
         row: list[object] = [
             f"{time_s:.4f}",
             int(self.motion_enabled),
@@ -661,8 +667,9 @@ def open_hardware(params: Params, *, log: LogFolder | None = None) -> HardwareIn
     ``!CanDriver``: the bus python-can opens with that interface, channel and bit rate,
     with the supervisor process watching this one (``hardware.supervisor``; not on the
     in-process ``virtual`` interface, which no other process can share).
-    ``!SimulatedDrivers``: simulated drivers (``SimulatedRmds``, the cable drives' and
-    the screw's models at the station's gains, holding the pre-tension) on a virtual bus.
+    ``!SimulatedDrivers``: simulated drivers on a virtual bus (``simulated_drivers``),
+    on the host's clock of its ``timing``: ``LockstepClock`` or ``PacedClock``, whose
+    waits run the drivers (no thread of their own).
     With ``log`` (opened first, so that a bad folder fails before any frame), every frame
     goes to ``frames.asc`` and the state of every control cycle to ``state.csv`` in it.
     Whatever this opened is closed again when it fails.
@@ -670,7 +677,7 @@ def open_hardware(params: Params, *, log: LogFolder | None = None) -> HardwareIn
     addresses = rmds_addresses(params)
     bus_config = params.hardware.bus
     with contextlib.ExitStack() as opened:
-        simulator = supervisor = None
+        simulator = supervisor = clock = None
         if isinstance(bus_config, CanDriver):
             bus = _open_bus(bus_config)
             opened.callback(bus.shutdown)
@@ -679,21 +686,19 @@ def open_hardware(params: Params, *, log: LogFolder | None = None) -> HardwareIn
                 opened.callback(supervisor.kill)
         else:
             channel = bus_config.channel or f"vdscsm-{uuid.uuid4().hex}"
-            simulator = simulated_drivers(
-                params, addresses=addresses, channel=channel, reset_time_s=bus_config.reset_time_s
-            )
+            simulator = simulated_drivers(params, addresses=addresses, channel=channel)
             opened.callback(simulator.close)
-            simulator.start()
-            bus = can.Bus(interface="virtual", channel=channel)
+            clock = simulator.clock
+            bus = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
             opened.callback(bus.shutdown)
         frame_log = state_log = None
         if log is not None:
-            frame_log = FrameLog(log.path / "frames.asc", run_id=log.run_id)
+            frame_log = FrameLog(log.path / "frames.asc", run_id=log.run_id, clock=clock)
             opened.callback(frame_log.close)
             state_log = log.path / "state.csv"
         interface = HardwareInterface(
             params=params,
-            host=RmdsHost(bus=bus, addresses=addresses, on_frame=frame_log),
+            host=RmdsHost(bus=bus, addresses=addresses, on_frame=frame_log, clock=clock),
             simulator=simulator,
             frame_log=frame_log,
             state_log_path=state_log,
@@ -743,22 +748,49 @@ def simulated_drivers(
     *,
     addresses: list[Address],
     channel: str,
-    reset_time_s: float,
     interface: str = "virtual",
+    config: SimulatedDrivers | None = None,
+    threaded: bool = False,
 ) -> SimulatedRmds:
-    """Simulated RMDS drivers for ``params``'s arm on ``channel`` of the python-can
-    ``interface`` (not started), the cables holding the pre-tension."""
+    """Simulated RMDS drivers for ``params``'s arm as ``config`` (None: ``hardware.bus``,
+    or the defaults where that is a ``!CanDriver``) describes them, on ``channel`` of the
+    python-can ``interface``, their cables holding the pre-tension: on the host's simulated
+    clock of its ``timing`` (``simulator.clock``, whose waits run them), or, ``threaded``,
+    on the machine's clock in a thread of their own (started). Physics "plant": the
+    twin's arm (``TwinArm``) of the parameters with ``true_arm`` applied; "quasi-static":
+    the drives' models."""
+    if config is None:
+        bus = params.hardware.bus
+        config = bus if isinstance(bus, SimulatedDrivers) else SimulatedDrivers()
     cables = 3 * params.chain.num_segments
+    arm = None
+    if config.physics == "plant":
+        truth = params
+        if config.true_arm:
+            truth = load_params(overrides=[dump_params(params), *config.true_arm])
+        arm = TwinArm(params=truth)
+    clock = None
+    if not threaded:
+        step = params.station.plant_time_step_s
+        clock = (LockstepClock if config.timing == "lockstep" else PacedClock)(step_s=step)
     simulator = SimulatedRmds(
-        bus=can.Bus(interface=interface, channel=channel),
+        bus=can.Bus(interface=interface, channel=channel, preserve_timestamps=not threaded),
         addresses=addresses,
         drives=[CableDriveModel.from_params(params)] * cables
         + [CableDriveModel.screw_from_params(params)],
         gear_ratios=driver_gear_ratios(params),
         counts_per_turn=params.hardware.encoder_counts_per_turn,
-        reset_time_s=reset_time_s,
+        reset_time_s=config.reset_time_s,
+        clock=clock,
+        arm=arm,
+        current_noise_A=config.current_noise_A,
+        seed=config.seed,
     )
     simulator.set_load_tensions([params.station.pretension_N] * cables + [0.0])
+    if threaded:
+        simulator.start()
+    else:
+        clock.world = simulator.process
     return simulator
 
 
@@ -780,13 +812,15 @@ class ArmHardware(LeafSystem):
 
     - use one Context, under one Simulator: a second Context, a cloned one or a Context
       set back in time drives the same motors again (the real world does not rewind);
-    - the pacing (``restart_pacing``) is wall-clock state, kept here and not in the Context
-      for the same reason: it belongs to the session with the prototype, not to the
-      simulated state. The cycle's lateness is how far the wall clock has run past the
-      simulated time since the first cycle (or ``restart_pacing``); run it under a
-      Simulator at real-time rate 1, and restart both the Simulator's pacing
-      (``ResetStatistics``) and this one's after a pause between ``AdvanceTo`` calls, or the
-      Simulator runs the missed cycles back to back.
+    - the pacing (``restart_pacing``) is the host clock's state (``interface.clock``,
+      ``systems.clock``), kept here and not in the Context for the same reason: it belongs
+      to the session with the prototype, not to the simulated state. Each cycle first
+      lets the clock reach its time (a simulated clock runs the twin up to it). The
+      cycle's lateness is how far the clock has run past the simulated time since the
+      first cycle (or ``restart_pacing``); on a real-time clock run it under a Simulator
+      at real-time rate 1, and restart both the Simulator's pacing (``ResetStatistics``)
+      and this one's after a pause between ``AdvanceTo`` calls, or the Simulator runs the
+      missed cycles back to back. A lockstep clock is never late.
     """
 
     def __init__(self, *, interface: HardwareInterface, period_s: float) -> None:
@@ -794,7 +828,7 @@ class ArmHardware(LeafSystem):
         self.interface = interface
         self._period = period_s
         self._cables = cables = len(interface.initial_payouts_m)
-        self._wall_offset_s: float | None = None
+        self._clock_offset_s: float | None = None
         first = interface.measure()
         self._state = self.DeclareDiscreteState(self._pack(first))
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._Update)
@@ -812,8 +846,10 @@ class ArmHardware(LeafSystem):
         )
 
     def restart_pacing(self) -> None:
-        """The next cycle counts as on time (a new start of real-time pacing)."""
-        self._wall_offset_s = None
+        """The next cycle counts as on time (a new start of real-time pacing; a lockstep
+        clock has nothing to catch up: its time moves with the cycles alone)."""
+        if self.interface.clock.real_time:
+            self._clock_offset_s = None
 
     @staticmethod
     def _pack(measured: Measurement) -> np.ndarray:
@@ -821,15 +857,17 @@ class ArmHardware(LeafSystem):
 
     def _Update(self, context: Context, discrete: DiscreteValues) -> None:
         time_s = context.get_time()
-        wall = time.perf_counter()
-        if self._wall_offset_s is None:
-            self._wall_offset_s = wall - time_s
+        clock = self.interface.clock
+        if self._clock_offset_s is None:
+            self._clock_offset_s = clock.now() - time_s
+        due = self._clock_offset_s + time_s
+        clock.advance_to(due)  # a simulated clock: the drivers and the twin run up to now
         measured = self.interface.cycle(
             time_s=time_s,
             payout_targets_m=self.payout_targets.Eval(context),
             screw_motor_speed_rad_per_s=float(self.screw_motor_speed.Eval(context)[0]),
             period_s=self._period,
-            lateness_s=wall - self._wall_offset_s - time_s,
+            lateness_s=clock.now() - due,
         )
         discrete.get_mutable_vector(self._state).SetFromVector(self._pack(measured))
 

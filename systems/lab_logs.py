@@ -13,6 +13,7 @@ tool decodes as well.
 from __future__ import annotations
 
 import contextlib
+import copy
 import csv
 import datetime
 import fcntl
@@ -24,16 +25,18 @@ import uuid
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TextIO
 
 import can
 
+from systems.clock import Clock
 from systems.rmds_protocol import ERROR_NAMES, Address, FrameError, Function, decode
 from vdscsm_drake.atomic import atomic_path, write_text_atomic
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.progress import Progress
 
 # The files of one run, in the order it writes them; ``run.json`` names the run.
-RUN_FILES = ("run.json", "frames.asc", "state.csv", "station.csv", "summary.json")
+RUN_FILES = ("run.json", "frames.asc", "state.csv", "mocap.csv", "station.csv", "summary.json")
 _RUN_ID = re.compile(r"[0-9a-f]{12}")
 
 
@@ -42,13 +45,17 @@ class LogFolder:
     released when the process ends, however it ends), the files of an earlier run moved
     aside into ``superseded-<its run id>/``, and ``run.json`` written with this run's id.
 
+    ``run_id``: the run's id (12 hex digits); None: a fresh random one.
+
     Raises InputError (before any hardware is touched) for a path that is not a folder,
     cannot be created or written, or is locked by another run.
     """
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, *, run_id: str | None = None) -> None:
+        if run_id is not None and not _RUN_ID.fullmatch(run_id):
+            raise ValueError(f"run_id {run_id!r}: expected 12 hex digits")
         self.path = path
-        self.run_id = uuid.uuid4().hex[:12]
+        self.run_id = uuid.uuid4().hex[:12] if run_id is None else run_id
         self.superseded: Path | None = None  # where an earlier run's files were moved
         try:
             path.mkdir(parents=True, exist_ok=True)
@@ -110,23 +117,41 @@ class LogFolder:
         self.close()
 
 
+class _ClockedASCWriter(can.ASCWriter):
+    """python-can's ``ASCWriter``, its header dated by the host's clock (a simulated
+    clock's start, so that two lockstep runs write the same file), not the machine's."""
+
+    def __init__(self, file: TextIO, *, started: datetime.datetime) -> None:
+        self._header_date: datetime.datetime | None = started
+        super().__init__(file)
+
+    def _format_header_datetime(self, dt: datetime.datetime) -> str:
+        if self._header_date is not None:  # the first call: the "date" line of the header
+            dt, self._header_date = self._header_date, None
+        return super()._format_header_datetime(dt)
+
+
 class FrameLog:
     """Every frame given to it, into an ASC file (a frame-log callback for ``RmdsHost``),
-    flushed after every frame."""
+    flushed after every frame; dated by ``clock`` (``systems.clock``; None: the machine's)."""
 
-    def __init__(self, path: Path, *, run_id: str = "") -> None:
+    def __init__(self, path: Path, *, run_id: str = "", clock: Clock | None = None) -> None:
         if path.suffix.lower() != ".asc":
             raise InputError(f"frame log {path}: only .asc is written (it can be flushed)")
         self.path = path
+        started = datetime.datetime.fromtimestamp((clock or Clock()).timestamp())
         # The file appears complete with its header and run id, or not at all.
         with atomic_path(path) as temporary:
             file = temporary.open("w", encoding="utf-8")
-            self._writer = can.ASCWriter(file)
+            self._writer = _ClockedASCWriter(file, started=started)
             if run_id:
                 file.write(f"// vdscsm run_id {run_id}\n")
             file.flush()
 
     def __call__(self, message: can.Message) -> None:
+        if message.channel is not None:  # one bus: every frame on the log's channel 1
+            message = copy.copy(message)
+            message.channel = None
         self._writer.on_message_received(message)
         self._writer.file.flush()
 

@@ -10,7 +10,7 @@ the rest of the software numbers them) and knows nothing about the arm:
   cap and an absolute target in every frame, so a lost frame never leaves a driver with
   an open-ended command);
 - ``poll``: drains the received frames (at most ``MAX_FRAMES_PER_POLL`` a call) into a
-  feedback cache: the latest 0xB frame of every driver with the host's monotonic time it
+  feedback cache: the latest 0xB frame of every driver with the time (its ``clock``) it
   arrived, and how long its position has stayed within ``POSITION_NOISE_QC``
   (``repeats``, ``unchanged_since_s``). CAN error frames, 0xD error frames, corrupt
   frames from one of its drivers, and command frames to one of its drivers or their group
@@ -33,12 +33,12 @@ CAN log. Deciding what a fault means (latching, stopping) is the caller's job
 from __future__ import annotations
 
 import collections
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import can
 
+from systems.clock import Clock
 from systems.rmds_protocol import (
     ERROR_NAMES,
     MIN_COMMAND_INTERVAL_S,
@@ -81,14 +81,14 @@ class Feedback:
     current_mA: int
     velocity_rpm: int
     position_qc: int
-    received_s: float  # the host's monotonic clock
+    received_s: float  # the host's clock (``systems.clock``)
 
 
 @dataclass(frozen=True)
 class Fault:
     """Something the bus or a driver reported that stops a run."""
 
-    time_s: float  # the host's monotonic clock
+    time_s: float  # the host's clock (``systems.clock``)
     driver: int | None  # index in the host's address list; None for the bus itself
     reason: str
 
@@ -102,8 +102,7 @@ class RmdsHost:
         bus: can.BusABC,
         addresses: Sequence[Address],
         on_frame: Callable[[can.Message], None] | None = None,
-        clock: Callable[[], float] = time.monotonic,
-        sleep: Callable[[float], None] = time.sleep,
+        clock: Clock | None = None,
     ) -> None:
         if not addresses:
             raise ValueError("addresses: at least one driver is needed")
@@ -119,7 +118,7 @@ class RmdsHost:
         ]
         self._groups = {a.group for a in self.addresses}
         self._on_frame = on_frame
-        self._clock, self._sleep = clock, sleep
+        self.clock = clock or Clock()
         self._last_sent = [-1.0] * len(self.addresses)
         self.feedback: list[Feedback | None] = [None] * len(self.addresses)
         # Feedback frames of each driver in a row whose position stayed within
@@ -151,9 +150,9 @@ class RmdsHost:
         self.feedback_period_s = feedback_period_ms / 1000.0
         self._stopped = False
         self._send_all(Function.RESET)
-        self._sleep(wait_s)
+        self.clock.sleep(wait_s)
         self._send_all(Function.MODE_SELECT, mode=int(Mode.CURRENT_VELOCITY_POSITION))
-        self._sleep(wait_s)
+        self.clock.sleep(wait_s)
         self._send_all(Function.CONFIG, feedback_period_ms=feedback_period_ms, misc_period_ms=0)
 
     def check_online(self, *, timeout_s: float) -> list[int]:
@@ -161,9 +160,9 @@ class RmdsHost:
         ``timeout_s``."""
         self._echoed.clear()
         self._send_all(Function.ONLINE_CHECK)
-        end = self._clock() + timeout_s
-        while len(self._echoed) < len(self.addresses) and self._clock() < end:
-            self.poll(timeout_s=min(0.005, max(end - self._clock(), 0.0)))
+        end = self.clock.now() + timeout_s
+        while len(self._echoed) < len(self.addresses) and self.clock.now() < end:
+            self.poll(timeout_s=min(0.005, max(end - self.clock.now(), 0.0)))
         return [k for k in range(len(self.addresses)) if k not in self._echoed]
 
     def command(
@@ -213,9 +212,9 @@ class RmdsHost:
             self._reset(resetting)
             if self.feedback_period_s <= 0.0:
                 break
-            end = self._clock() + _CONFIRM_PERIODS * self.feedback_period_s
-            while self._clock() < end:
-                self._poll_quietly(timeout_s=min(0.005, max(end - self._clock(), 0.0)))
+            end = self.clock.now() + _CONFIRM_PERIODS * self.feedback_period_s
+            while self.clock.now() < end:
+                self._poll_quietly(timeout_s=min(0.005, max(end - self.clock.now(), 0.0)))
             resetting = self._still_reporting()
             if not resetting:
                 break
@@ -225,7 +224,7 @@ class RmdsHost:
         names = ", ".join(str(self.addresses[k]) for k in resetting)
         self.faults.append(
             Fault(
-                time_s=self._clock(),
+                time_s=self.clock.now(),
                 driver=resetting[0],
                 reason=f"still reporting after {1 + _RESET_ROUNDS} resets: {names}",
             )
@@ -247,8 +246,8 @@ class RmdsHost:
         try:
             self.poll(timeout_s=timeout_s)
         except Exception as error:
-            self.faults.append(Fault(time_s=self._clock(), driver=None, reason=f"bus: {error}"))
-            self._sleep(timeout_s)
+            self.faults.append(Fault(time_s=self.clock.now(), driver=None, reason=f"bus: {error}"))
+            self.clock.sleep(timeout_s)
 
     def _send_or_record(self, index: int, function: Function, **fields: int) -> None:
         for attempt in range(2):
@@ -259,15 +258,15 @@ class RmdsHost:
                 if attempt == 1:
                     self._send_failures += 1
                     reason = f"bus: {function.name} not sent: {type(error).__name__}: {error}"
-                    self.faults.append(Fault(time_s=self._clock(), driver=index, reason=reason))
+                    self.faults.append(Fault(time_s=self.clock.now(), driver=index, reason=reason))
                 else:
-                    self._sleep(_RETRY_WAIT_S)
+                    self.clock.sleep(_RETRY_WAIT_S)
 
     def poll(self, *, timeout_s: float = 0.0) -> int:
         """Handles the frames received so far, at most ``MAX_FRAMES_PER_POLL`` (waiting up
         to ``timeout_s`` for the first); returns how many."""
         count = 0
-        message = self.bus.recv(timeout=timeout_s)
+        message = self.clock.receive(self.bus, timeout_s=timeout_s)
         while message is not None:
             count += 1
             self._receive(message)
@@ -280,7 +279,7 @@ class RmdsHost:
     def _receive(self, message: can.Message) -> None:
         if self._on_frame is not None:
             self._on_frame(message)
-        now = self._clock()
+        now = self.clock.now()
         if message.is_error_frame:
             self.faults.append(Fault(time_s=now, driver=None, reason="CAN error frame"))
             return
@@ -368,11 +367,11 @@ class RmdsHost:
     def _transmit(self, index: int, function: Function, can_id: int, data: bytes) -> None:
         """Sends one encoded frame to driver ``index``, at least ``MIN_COMMAND_INTERVAL_S``
         after the previous one, and remembers it (echoes, resets, the CAN log)."""
-        wait = self._last_sent[index] + MIN_COMMAND_INTERVAL_S - self._clock()
+        wait = self._last_sent[index] + MIN_COMMAND_INTERVAL_S - self.clock.now()
         if wait > 0.0:
-            self._sleep(wait)
+            self.clock.sleep(wait)
         message = can.Message(
-            timestamp=time.time(),
+            timestamp=self.clock.timestamp(),
             arbitration_id=can_id,
             is_extended_id=False,
             data=data,
@@ -382,7 +381,7 @@ class RmdsHost:
         # leave its echo unknown (an unsent frame remembered does no harm).
         self._sent[index].append((function, data))
         self.bus.send(message)
-        self._last_sent[index] = self._clock()
+        self._last_sent[index] = self.clock.now()
         if function is Function.RESET:
             self._reset_at[index] = self._last_sent[index]
         if self._on_frame is not None:

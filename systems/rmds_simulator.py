@@ -20,10 +20,17 @@ The tests' peer and the ``--dry-run`` back end: it listens on its own bus (a pyt
   until it is reset (``raise_error`` faults one at once);
 - frames to one driver less than 1 ms apart are counted in ``interval_violations``.
 
+The motors are either the drives' own models (``CableDriveModel``, quasi-static: each
+holds against the tension ``set_load_tensions`` gives it), or, with ``arm``, the shafts of
+the digital twin (``systems.digital_twin.TwinArm``: the station's plant with its cables,
+springs, drives and screw, stepped with the drivers). Feedback carries the encoders'
+quantisation and, with ``current_noise_A``, Gaussian noise on the currents (``seed``).
+
 Fault injection per driver (``faults[k]``, a ``FeedbackFaults``): stop, drop (the next n
 frames), delay or corrupt its feedback, offset its position, or report a current. It
 runs in a thread of its own (``start`` ... ``close``, or ``with``); ``process`` steps it
-by hand instead.
+by hand instead, which is what a simulated clock (``systems.clock``) does whenever the
+host waits. Its times (resets, the frames' stamps, the 1 ms spacing) are its ``clock``'s.
 """
 
 from __future__ import annotations
@@ -31,13 +38,14 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import threading
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import can
 import numpy as np
 
+from systems.clock import Clock
 from systems.rmds_protocol import (
     ERROR_STALL,
     MIN_COMMAND_INTERVAL_S,
@@ -52,6 +60,9 @@ from systems.rmds_protocol import (
 from vdscsm_drake.cable_drive_model import CableDriveModel, quadrature_counts_per_rad
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.unit_conversions import A_TO_MA, RAD_PER_S_TO_RPM
+
+if TYPE_CHECKING:
+    from systems.digital_twin import TwinArm
 
 ERROR_PERIOD_S = 0.1
 # A motor counts as not turning below this fraction of its speed cap, and as at its
@@ -77,7 +88,7 @@ class FeedbackFaults:
 @dataclass
 class _Driver:
     address: Address
-    resetting_until_s: float  # bus time (the frames' timestamps, time.time())
+    resetting_until_s: float  # bus time (the frames' timestamps, ``clock.timestamp()``)
     mode: Mode | None = None
     mode_open: bool = True  # a mode select is taken (right after a reset)
     feedback_period_s: float = 0.0
@@ -93,7 +104,9 @@ class SimulatedRmds:
     ``drives[k]`` is driver k's motor and gearhead under its position loop (reflected to
     the gearhead's output); ``gear_ratios[k]`` and ``counts_per_turn`` turn its output
     angle into the driver's quadrature counts and motor rpm. ``initial_positions_qc`` are
-    the encoders' counts at power-up (incremental encoders start anywhere).
+    the encoders' counts at power-up (incremental encoders start anywhere). With ``arm``,
+    the shafts are the twin's (``drives`` then only matter for the caps of the frames) and
+    the motors step at its ``tick_s``.
     """
 
     def __init__(
@@ -108,7 +121,10 @@ class SimulatedRmds:
         reset_time_s: float = 0.5,
         stall_time_s: float = 0.5,
         tick_s: float = 0.001,
-        clock: Callable[[], float] = time.monotonic,
+        clock: Clock | None = None,
+        arm: TwinArm | None = None,
+        current_noise_A: float = 0.0,
+        seed: int | None = None,
     ) -> None:
         count = len(addresses)
         if not len(drives) == len(gear_ratios) == count:
@@ -117,11 +133,18 @@ class SimulatedRmds:
                 f" {len(gear_ratios)} gear ratios: give one of each per driver"
             )
         self.bus = bus
-        self._clock = clock
+        self.clock = clock = clock or Clock()
+        self._arm = arm
+        if arm is not None:
+            tick_s = arm.tick_s
         self._tick, self._reset_time, self._stall_time = tick_s, reset_time_s, stall_time_s
-        now = clock()
+        self._current_noise_mA = current_noise_A * A_TO_MA
+        self._rng = np.random.default_rng(seed)
+        now = clock.now()
+        self._started_s = now
         self._drivers = [
-            _Driver(address=a, resetting_until_s=time.time() + reset_time_s) for a in addresses
+            _Driver(address=a, resetting_until_s=clock.timestamp() + reset_time_s)
+            for a in addresses
         ]
         self._by_address = {(a.group, a.number): k for k, a in enumerate(addresses)}
         stacked = {
@@ -137,6 +160,7 @@ class SimulatedRmds:
         )
         offsets = np.zeros(count) if initial_positions_qc is None else initial_positions_qc
         self._angle = np.asarray(offsets, dtype=float) / self._qc_per_rad
+        self._start_angle = self._angle.copy()
         self._speed = np.zeros(count)
         self._current = np.zeros(count)
         self._target = self._angle.copy()
@@ -164,9 +188,10 @@ class SimulatedRmds:
         self.ignored_frames = 0
         self.motion_commands = [0] * count  # 0x9 frames with a speed cap above 0, per driver
         self._delayed: list[tuple[float, can.Message]] = []
+        self._scheduled: list[tuple[float, Callable[[SimulatedRmds], None]]] = []
         # The thread and the controls below (called from the test or the dry run) take
         # turns on the drivers' state.
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()  # a scheduled action (in a tick) takes it again
         self._next_tick = now
         self._stopping = threading.Event()
         self._thread: threading.Thread | None = None
@@ -175,7 +200,7 @@ class SimulatedRmds:
 
     def start(self) -> SimulatedRmds:
         """Runs the drivers in a thread of their own until ``close``."""
-        self._next_tick = self._clock()
+        self._next_tick = self.clock.now()
         self._thread = threading.Thread(target=self._run, name="simulated-rmds", daemon=True)
         self._thread.start()
         return self
@@ -204,18 +229,19 @@ class SimulatedRmds:
 
     def _run(self) -> None:
         while not self._stopping.is_set():
-            message = self.bus.recv(timeout=max(self._next_tick - self._clock(), 0.0))
+            message = self.bus.recv(timeout=max(self._next_tick - self.clock.now(), 0.0))
             if message is not None:
                 self.handle(message)
-            self.advance_to(self._clock())
+            self.advance_to(self.clock.now())
 
-    def process(self) -> None:
-        """Handles every frame received so far, then ``advance_to`` now (by hand)."""
+    def process(self, now_s: float | None = None) -> None:
+        """Handles every frame received so far, then ``advance_to`` ``now_s`` (by hand;
+        None: the clock's now). A simulated clock's world."""
         message = self.bus.recv(timeout=0.0)
         while message is not None:
             self.handle(message)
             message = self.bus.recv(timeout=0.0)
-        self.advance_to(self._clock())
+        self.advance_to(self.clock.now() if now_s is None else now_s)
 
     def advance_to(self, now_s: float) -> None:
         """Steps the motors tick by tick up to ``now_s`` and sends what is due."""
@@ -223,9 +249,12 @@ class SimulatedRmds:
             self._advance_to(now_s)
 
     def _advance_to(self, now_s: float) -> None:
-        if now_s - self._next_tick > _MAX_CATCH_UP_TICKS * self._tick:
+        # (the twin's plant runs every tick, however late)
+        if self._arm is None and now_s - self._next_tick > _MAX_CATCH_UP_TICKS * self._tick:
             self._next_tick = now_s
         while self._next_tick <= now_s:
+            while self._scheduled and self._scheduled[0][0] <= self._next_tick:
+                self._scheduled.pop(0)[1](self)
             self._step_motors()
             self._send_due(self._next_tick)
             self._next_tick += self._tick
@@ -237,10 +266,31 @@ class SimulatedRmds:
         with self._lock:
             self._load = np.asarray(tensions_N, dtype=float).copy()
 
+    def schedule(self, time_s: float, action: Callable[[SimulatedRmds], None]) -> None:
+        """Runs ``action(self)`` at the first tick at or after ``time_s`` (the clock's
+        time): fault injection in simulated time, the same in lockstep and paced runs."""
+        with self._lock:
+            self._scheduled.append((time_s, action))
+            self._scheduled.sort(key=lambda entry: entry[0])
+
+    def power_cycle(self, index: int) -> None:
+        """Driver ``index`` loses power and comes back (its supply glitched): it resets, and
+        its incremental encoder counts from 0 again."""
+        with self._lock:
+            driver = self._drivers[index]
+            self._reset(driver, index, self.clock.timestamp())
+            self._start_angle[index] -= self._angle[index]
+            self._angle[index] = self._target[index] = 0.0
+
     def raise_error(self, index: int, *, code: int = ERROR_STALL) -> None:
         """Driver ``index`` faults with ``code`` now (0xD frames every 100 ms)."""
         with self._lock:
-            self._fault(self._drivers[index], index, code=code, now_s=self._clock())
+            self._fault(self._drivers[index], index, code=code, now_s=self.clock.now())
+
+    @property
+    def arm(self) -> TwinArm | None:
+        """The twin's arm behind the drivers, or None (quasi-static drives)."""
+        return self._arm
 
     def position_qc(self, index: int) -> int:
         return round(self._angle[index] * self._qc_per_rad[index])
@@ -271,7 +321,7 @@ class SimulatedRmds:
             self.ignored_frames += 1
             return
         with self._lock:
-            now = self._clock()
+            now = self.clock.now()
             for index in targets:
                 self._handle(index, frame.function, dict(frame.fields), now, message.timestamp)
 
@@ -290,7 +340,7 @@ class SimulatedRmds:
             self._reset(driver, index, sent_s)
         elif function is Function.ONLINE_CHECK:
             if not resetting:
-                self._send(driver.address, Function.ONLINE_CHECK)
+                self._send(driver.address, Function.ONLINE_CHECK, now)
         elif resetting:
             self.ignored_frames += 1
         elif function is Function.MODE_SELECT:
@@ -331,17 +381,26 @@ class SimulatedRmds:
         self._speed[index] = self._current[index] = 0.0
 
     def _step_motors(self) -> None:
-        step = self._model.step(
-            angle_rad=self._angle,
-            speed_rad_per_s=self._speed,
-            target_angle_rad=self._target,
-            tension_N=self._load,
-            period_s=self._tick,
-        )
         powered = self._powered
-        self._angle = np.where(powered, step.angle_rad, self._angle)
-        self._speed = np.where(powered, step.speed_rad_per_s, 0.0)
-        self._current = np.where(powered, step.current_A, 0.0)
+        if self._arm is not None:
+            angle, self._speed, self._current = self._arm.step_to(
+                self._next_tick - self._started_s,
+                target_rad=self._target - self._start_angle,
+                speed_limit_rad_per_s=self._speed_limit,
+                powered=powered,
+            )
+            self._angle = self._start_angle + angle
+        else:
+            step = self._model.step(
+                angle_rad=self._angle,
+                speed_rad_per_s=self._speed,
+                target_angle_rad=self._target,
+                tension_N=self._load,
+                period_s=self._tick,
+            )
+            self._angle = np.where(powered, step.angle_rad, self._angle)
+            self._speed = np.where(powered, step.speed_rad_per_s, 0.0)
+            self._current = np.where(powered, step.current_A, 0.0)
         stalling = (
             powered
             & (np.abs(self._current) >= _STALL_CURRENT_FRACTION * self._current_limit)
@@ -358,14 +417,14 @@ class SimulatedRmds:
     def _send_due(self, now: float) -> None:
         for index, driver in enumerate(self._drivers):
             if driver.error is not None and now >= driver.next_error_s:
-                self._send(driver.address, Function.ERROR, error=driver.error)
+                self._send(driver.address, Function.ERROR, now, error=driver.error)
                 driver.next_error_s = now + ERROR_PERIOD_S
             feeding = driver.mode is not None and driver.feedback_period_s > 0.0
             if feeding and now >= driver.next_feedback_s:
                 driver.next_feedback_s += driver.feedback_period_s
                 self._send_feedback(index, driver, now)
         while self._delayed and self._delayed[0][0] <= now:
-            self._transmit(self._delayed.pop(0)[1])
+            self._transmit(self._delayed.pop(0)[1], now)
 
     def _send_feedback(self, index: int, driver: _Driver, now: float) -> None:
         faults = self.faults[index]
@@ -375,10 +434,13 @@ class SimulatedRmds:
         if faults.stopped:
             return
         rpm = self._speed[index] * self._gear[index] * RAD_PER_S_TO_RPM
+        current_mA = float(self._current[index]) * A_TO_MA
+        if self._current_noise_mA > 0.0:
+            current_mA += self._rng.normal(0.0, self._current_noise_mA)
         can_id, data = encode_fields(
             driver.address,
             Function.FEEDBACK,
-            current_mA=min(max(round(float(self._current[index]) * A_TO_MA), -32768), 32767)
+            current_mA=min(max(round(current_mA), -32768), 32767)
             if faults.current_mA is None
             else faults.current_mA,
             velocity_rpm=min(max(round(float(rpm)), -32768), 32767),
@@ -388,12 +450,14 @@ class SimulatedRmds:
         if faults.delay_s > 0.0:
             self._delayed.append((now + faults.delay_s, message))
         else:
-            self._transmit(message)
+            self._transmit(message, now)
 
-    def _send(self, address: Address, function: Function, **fields: int) -> None:
-        self._transmit(_message(*encode_fields(address, function, **fields)))
+    def _send(self, address: Address, function: Function, now: float, **fields: int) -> None:
+        self._transmit(_message(*encode_fields(address, function, **fields)), now)
 
-    def _transmit(self, message: can.Message) -> None:
+    def _transmit(self, message: can.Message, now: float) -> None:
+        """Sends ``message`` stamped at ``now`` (the clock's time) on the bus's time scale."""
+        message.timestamp = self.clock.timestamp() - self.clock.now() + now
         # A host that closed its end: a real driver's frame would go unanswered too.
         with contextlib.suppress(can.CanError):
             self.bus.send(message)

@@ -106,8 +106,9 @@ class StationSimulation:
     end.
 
     With ``interface`` (a connected ``systems.hardware.HardwareInterface``) it runs the
-    same diagram on the prototype instead, at real-time rate; the payload is then hung by
-    hand (``set_payload_mass`` refuses), and arming and closing stay the caller's.
+    same diagram on the prototype instead, at real-time rate (on a lockstep twin, as fast
+    as it goes: ``systems.clock``); the payload is then hung by hand
+    (``set_payload_mass`` refuses), and arming and closing stay the caller's.
     """
 
     def __init__(
@@ -144,7 +145,7 @@ class StationSimulation:
         self.context = self.simulator.get_mutable_context()
         if interface is None:
             self.set_payload_mass(mass_kg=params.station.payload_kg)
-        else:
+        elif interface.clock.real_time:
             self.simulator.set_target_realtime_rate(1.0)
         simulation = params.simulation
         self.command(

@@ -42,31 +42,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.geometry import Meshcat
-from pydrake.math import RigidTransform
 from pydrake.systems.framework import (
-    BasicVector,
     Context,
     Diagram,
     DiagramBuilder,
-    LeafSystem,
     OutputPort,
 )
-from pydrake.systems.primitives import MatrixGain, Multiplexer
 
-from systems.cable_actuation import CableActuation
-from systems.cable_drives import CableDrives
+from systems.arm_physics import add_arm_physics
 from systems.controller import ArmController
 from systems.encoder_estimates import EncoderEstimates
 from systems.hardware import ArmHardware, HardwareInterface, open_hardware
-from systems.variable_diameter_screw import VariableDiameterScrew
-from vdscsm_drake.cable_drive_model import CableDriveModel
-from vdscsm_drake.errors import InputError
 from vdscsm_drake.params import Params
-from vdscsm_drake.plant import ArmPlant, add_arm_plant, stable_time_step_s
-from vdscsm_drake.screw_mechanism import ScrewMechanism
+from vdscsm_drake.plant import ArmPlant
 
 INPUT_PORTS = ("segment_targets", "radius_target")
 OUTPUT_PORTS = (
@@ -77,12 +66,6 @@ OUTPUT_PORTS = (
     "motor_currents",
     "end_position",
 )
-# The plant step may use this fraction of the longest stable step at most (the linear
-# analysis holds near the straight pose; poses and tensions move it).
-_STABILITY_MARGIN = 0.8
-# Motor speed below which the screw motor counts as stopped [rad/s] (0.01 rpm: what is left
-# of the radius loop's command at its target is round-off).
-_SCREW_TURNING_RAD_PER_S = 1e-3
 
 
 @dataclass(frozen=True)
@@ -139,54 +122,15 @@ def build_station(
         except BaseException:
             opened.close()  # hold and reset the drivers it started
             raise
-    station = params.station
-    radius0 = params.unit.radius_m
-    arm_plant = add_arm_plant(builder, params=params, time_step_s=station.plant_time_step_s)
-    arm, plant = arm_plant.arm, arm_plant.plant
-    _check_time_step(arm_plant, params)
-    P = arm_plant.model_to_plant
-    to_model = builder.AddNamedSystem("to_model_order", MatrixGain(np.kron(np.eye(2), P.T)))
-    screw = builder.AddNamedSystem(
-        "screw",
-        VariableDiameterScrew(
-            screw=ScrewMechanism.from_params(params),
-            initial_radius_m=radius0,
-            period_s=station.control_period_s,
-        ),
+    physics = add_arm_physics(builder, params=params)
+    physics.connect_commands(
+        builder,
+        payout_targets=controller.payout_targets,
+        screw_motor_speed=controller.screw_motor_speed,
     )
-    initial_payouts = controller.payouts_m_for(np.zeros(2 * arm.num_segments), radius_m=radius0)
-    drives = builder.AddNamedSystem(
-        "drives",
-        CableDrives(
-            model=CableDriveModel.from_params(params),
-            initial_payouts_m=initial_payouts,
-            period_s=station.control_period_s,
-        ),
-    )
-    cables = builder.AddNamedSystem(
-        "cables", CableActuation(arm=arm, damping_N_s_per_m=station.cable_damping_N_s_per_m)
-    )
-    currents = builder.AddNamedSystem("currents", Multiplexer([arm.num_cables, 1]))
-    screw_current = builder.AddNamedSystem(
-        "screw_current", _ScrewCurrent(no_load_current_A=params.screw.motor.no_load_current_A)
-    )
-    end = builder.AddNamedSystem("end_position", _EndPosition(arm_plant=arm_plant))
-
-    state = plant.get_state_output_port()
-    builder.Connect(state, to_model.get_input_port())
-    builder.Connect(state, cables.plant_state)
-    builder.Connect(screw.radius, cables.radius)
-    builder.Connect(drives.spool_payouts, cables.spool_payouts)
-    builder.Connect(cables.tensions, drives.tensions)
-    builder.Connect(cables.generalized_force, plant.get_applied_generalized_force_input_port())
-    builder.Connect(controller.payout_targets, drives.payout_targets)
-    builder.Connect(controller.screw_motor_speed, screw.motor_speed_command)
-    builder.Connect(to_model.get_output_port(), controller.joint_state)
+    arm_plant, screw = physics.arm_plant, physics.screw
+    builder.Connect(physics.joint_state, controller.joint_state)
     builder.Connect(screw.radius, controller.radius)
-    builder.Connect(controller.screw_motor_speed, screw_current.get_input_port())
-    builder.Connect(drives.motor_currents, currents.get_input_port(0))
-    builder.Connect(screw_current.get_output_port(), currents.get_input_port(1))
-    builder.Connect(plant.get_body_poses_output_port(), end.get_input_port())
 
     if meshcat is not None:
         from systems.visualization import add_visualization
@@ -197,12 +141,12 @@ def build_station(
     diagram = _export(
         builder,
         controller,
-        joint_state=to_model.get_output_port(),
+        joint_state=physics.joint_state,
         radius_measured=screw.radius,
-        cable_tensions=cables.tensions,
-        spool_payouts_measured=drives.spool_payouts,
-        motor_currents=currents.get_output_port(),
-        end_position=end.get_output_port(),
+        cable_tensions=physics.cables.tensions,
+        spool_payouts_measured=physics.drives.spool_payouts,
+        motor_currents=physics.motor_currents,
+        end_position=physics.end_position,
     )
     return Station(diagram=diagram, arm_plant=arm_plant, controller=controller)
 
@@ -254,48 +198,3 @@ def _export(builder: DiagramBuilder, controller: ArmController, **outputs: Outpu
     diagram = builder.Build()
     diagram.set_name("vdscsm_station")
     return diagram
-
-
-def _check_time_step(arm_plant: ArmPlant, params: Params) -> None:
-    step = params.station.plant_time_step_s
-    stable = stable_time_step_s(arm_plant=arm_plant, params=params)
-    if step > _STABILITY_MARGIN * stable:
-        raise InputError(
-            f"station.plant_time_step_s = {step:g} s is too long for this arm: its cable-held"
-            f" modes are stable up to {stable:.3g} s (at unit.radius_max_m, with"
-            " station.joint_damping_N_m_s_per_rad ="
-            f" {params.station.joint_damping_N_m_s_per_rad:g}); use at most"
-            f" {_STABILITY_MARGIN * stable:.3g} s or more joint damping"
-        )
-
-
-class _ScrewCurrent(LeafSystem):
-    """The screw motor's current: its no-load current while it turns (the model has no load
-    on the screw), else zero [A]."""
-
-    def __init__(self, *, no_load_current_A: float) -> None:
-        super().__init__()
-        self._current = no_load_current_A
-        self._motor_speed = self.DeclareVectorInputPort("motor_speed", 1)
-        self.DeclareVectorOutputPort("current", 1, self._Calc)
-
-    def _Calc(self, context: Context, output: BasicVector) -> None:
-        speed = self._motor_speed.Eval(context)[0]
-        turning = abs(speed) > _SCREW_TURNING_RAD_PER_S
-        output.SetAtIndex(0, float(np.sign(speed)) * self._current if turning else 0.0)
-
-
-class _EndPosition(LeafSystem):
-    """The end point p_WE from the plant's body poses: the origin of the payload, which is
-    welded to the end frame (what the model's eq. (8)-(10) gives, checked in the tests)."""
-
-    def __init__(self, *, arm_plant: ArmPlant) -> None:
-        super().__init__()
-        self._body_index = int(arm_plant.payload.index())
-        self._body_poses = self.DeclareAbstractInputPort(
-            "body_poses", AbstractValue.Make([RigidTransform()])
-        )
-        self.DeclareVectorOutputPort("end_position", 3, self._Calc)
-
-    def _Calc(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._body_poses.Eval(context)[self._body_index].translation())

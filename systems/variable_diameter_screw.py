@@ -45,6 +45,14 @@ class VariableDiameterScrew(LeafSystem):
             "radius_rate", 1, self._CalcRadiusRate, prerequisites_of_calc=rod
         )
 
+    def rod_angle_rad(self, context: Context) -> float:
+        """The rod angle in ``context`` [rad]."""
+        return context.get_discrete_state(self._rod).GetAtIndex(0)
+
+    def rod_speed_rad_per_s(self, context: Context) -> float:
+        """The rod's speed over the last period in ``context`` [rad/s]."""
+        return context.get_discrete_state(self._rod).GetAtIndex(1)
+
     def _radius_at(self, rod_angle_rad: float) -> float:
         return float(self._screw.radius_at_rod_angle_m(rod_angle_rad=rod_angle_rad))
 
@@ -58,13 +66,13 @@ class VariableDiameterScrew(LeafSystem):
             radius[0] = self._radius_at(stopped)
 
     def _h(self, context: Context) -> float:
-        angle = context.get_discrete_state(self._rod).GetAtIndex(0)
-        return float(self._screw.h_m(rod_angle_rad=angle))
+        return float(self._screw.h_m(rod_angle_rad=self.rod_angle_rad(context)))
 
     def _CalcH(self, context: Context, output: BasicVector) -> None:
         output.SetAtIndex(0, self._h(context))
 
     def _CalcRadiusRate(self, context: Context, output: BasicVector) -> None:
-        rod_speed = context.get_discrete_state(self._rod).GetAtIndex(1)
-        rate = self._screw.radius_rate_m_per_s(h_m=self._h(context), rod_speed_rad_per_s=rod_speed)
+        rate = self._screw.radius_rate_m_per_s(
+            h_m=self._h(context), rod_speed_rad_per_s=self.rod_speed_rad_per_s(context)
+        )
         output.SetAtIndex(0, float(rate))

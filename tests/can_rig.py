@@ -31,7 +31,7 @@ from systems.lab_logs import FrameLog
 from systems.rmds_host import RmdsHost
 from systems.rmds_protocol import Address, Frame, FrameError, decode
 from systems.rmds_simulator import SimulatedRmds
-from vdscsm_drake.params import Params, load_params
+from vdscsm_drake.params import Params, SimulatedDrivers, load_params
 
 INTERFACE = os.environ.get("VDSCSM_CAN_INTERFACE", "virtual")
 REAL_BUS = INTERFACE != "virtual"
@@ -100,8 +100,12 @@ def rig() -> Iterator[Rig]:
     simulator = None
     if not REAL_BUS:
         simulator = simulated_drivers(
-            params, addresses=addresses, channel=channel, reset_time_s=SIMULATED_RESET_S
-        ).start()
+            params,
+            addresses=addresses,
+            channel=channel,
+            config=SimulatedDrivers(reset_time_s=SIMULATED_RESET_S, physics="quasi-static"),
+            threaded=True,
+        )
     rig = Rig(
         params=params, addresses=addresses, channel=channel, simulator=simulator, observer=None
     )

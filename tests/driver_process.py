@@ -7,7 +7,7 @@ channel, until their standard input closes: the far end of the signal tests.
 import sys
 
 from systems.hardware import rmds_addresses, simulated_drivers
-from vdscsm_drake.params import load_params
+from vdscsm_drake.params import SimulatedDrivers, load_params
 
 if __name__ == "__main__":
     params = load_params()
@@ -15,9 +15,10 @@ if __name__ == "__main__":
         params,
         addresses=rmds_addresses(params),
         channel=sys.argv[1],
-        reset_time_s=0.05,
         interface="udp_loopback",
-    ).start()
+        config=SimulatedDrivers(reset_time_s=0.05, physics="quasi-static"),
+        threaded=True,
+    )
     print("ready", flush=True)
     sys.stdin.read()
     simulator.close()

@@ -81,15 +81,17 @@ def test_hardware_station_exports_the_simulated_ports(rig) -> None:
 
 @simulated_only
 def test_build_station_opens_the_configured_hardware_itself() -> None:
-    """Without an interface it opens hardware.bus (here simulated drivers), started and
-    disarmed; the caller closes it."""
+    """Without an interface it opens hardware.bus (here simulated drivers on the host's
+    lockstep clock), started and disarmed; the caller closes it."""
     station = build_station(rig_params(), prototype=True)
     try:
         assert station.interface.home_qc is not None and not station.interface.motion_enabled
-        assert station.interface.simulator.running
+        assert station.interface.clock is station.interface.simulator.clock
+        assert not station.interface.clock.real_time
     finally:
         station.interface.close()
-    assert not station.interface.simulator.running
+    with pytest.raises(can.CanOperationError):
+        station.interface.simulator.bus.send(can.Message(arbitration_id=1))
 
 
 def test_build_station_refuses_mixed_arguments(rig) -> None:

@@ -13,7 +13,7 @@ import pytest
 from systems.hardware import rmds_addresses, simulated_drivers
 from systems.lab_logs import replay
 from tests.test_cli import run
-from vdscsm_drake.params import load_params
+from vdscsm_drake.params import SimulatedDrivers, load_params
 
 # Short steps with the simulated drivers' quick reset (the start-up then takes ~0.2 s).
 FAST = [
@@ -21,6 +21,8 @@ FAST = [
     "hardware={bus: !SimulatedDrivers {reset_time_s: 0.05}, startup_wait_s: 0.06,"
     " feedback_timeout_s: 0.3, deadline_s: 0.5}",
 ]
+# The same with the drives' models holding the statics' tensions (no plant).
+QUASI_STATIC = [FAST[0], FAST[1].replace("0.05}", "0.05, physics: quasi-static}")]
 STEPS = [
     "--set",
     "lab={steps: [{duration_s: 0.6, radius_m: [0.0395], payload_kg: [0.2]},"
@@ -50,7 +52,8 @@ def test_dry_run_writes_logs_that_replay_into_the_same_positions(capsys, tmp_pat
     )
     assert code == 0, err
     assert data["fault"] is None and [s["step"] for s in data["steps"]] == [1, 2]
-    assert all(s["completed"] and s["dry_run_equilibrium"]["converged"] for s in data["steps"])
+    # The twin's plant holds the payloads (no quasi-static equilibrium).
+    assert all(s["completed"] and "dry_run_equilibrium" not in s for s in data["steps"])
     heavier, lighter = data["steps"][1], data["steps"][0]
     assert heavier["largest_tension_N"] > 2 * lighter["largest_tension_N"]
     assert heavier["largest_cable_current_A"] > lighter["largest_cable_current_A"]
@@ -85,8 +88,12 @@ def test_without_arming_the_prototype_is_started_checked_and_left_still(capsys, 
     params = load_params()
     channel = uuid.uuid4().hex
     simulator = simulated_drivers(
-        params, addresses=rmds_addresses(params), channel=channel, reset_time_s=0.05
-    ).start()
+        params,
+        addresses=rmds_addresses(params),
+        channel=channel,
+        config=SimulatedDrivers(reset_time_s=0.05, physics="quasi-static"),
+        threaded=True,
+    )
     try:
         bus = f"hardware={{bus: !CanDriver {{interface: virtual, channel: {channel}}},"
         code, _, err = run(
@@ -105,7 +112,7 @@ def test_without_arming_the_prototype_is_started_checked_and_left_still(capsys, 
 def test_an_overload_latches_a_fault_and_exits_1(capsys, tmp_path) -> None:
     """8 kg pulls the cables off the spools at the current cap: the following error trips."""
     overload = ["--set", "lab={steps: [{duration_s: 3, payload_kg: [8.0]}, {duration_s: 1}]}"]
-    code, data, _ = run(capsys, "lab", "--log", str(tmp_path), "--json", *FAST, *overload)
+    code, data, _ = run(capsys, "lab", "--log", str(tmp_path), "--json", *QUASI_STATIC, *overload)
     assert code == 1
     assert "beyond hardware.following_error_m = 5 mm" in data["fault"]
     (step,) = data["steps"]

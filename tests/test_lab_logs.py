@@ -45,16 +45,20 @@ def _names_its_run(folder, run_id: str) -> None:
         assert all(None not in row.values() for row in rows)  # no torn row
     if (folder / "summary.json").exists():
         assert json.loads((folder / "summary.json").read_text())["run_id"] == run_id
-    if (folder / "station.csv").exists():
-        with (folder / "station.csv").open() as file:
-            assert all(row["run_id"] == run_id for row in csv.DictReader(file))
+    for name in ("station.csv", "mocap.csv"):
+        if (folder / name).exists():
+            with (folder / name).open() as file:
+                assert all(row["run_id"] == run_id for row in csv.DictReader(file))
 
 
 def test_every_file_names_the_run_and_a_rerun_moves_the_old_one_aside(capsys, tmp_path) -> None:
     assert run(capsys, "lab", "--dry-run", "--log", str(tmp_path), *FAST, *SHORT)[0] == 0
     first = _run_id_of(tmp_path)
     _names_its_run(tmp_path, first)
-    code, _, err = run(capsys, "lab", "--dry-run", "--log", str(tmp_path), *FAST, *SHORT)
+    # Another seed, another run (a lockstep run's id is a digest of its parameters).
+    code, _, err = run(
+        capsys, "lab", "--dry-run", "--log", str(tmp_path), "--seed", "1", *FAST, *SHORT
+    )
     assert code == 0 and f"superseded-{first}" in err
     second = _run_id_of(tmp_path)
     assert second != first
@@ -64,6 +68,7 @@ def test_every_file_names_the_run_and_a_rerun_moves_the_old_one_aside(capsys, tm
         "run.json",
         "frames.asc",
         "state.csv",
+        "mocap.csv",
         "station.csv",
         "summary.json",
     }

@@ -15,7 +15,7 @@ from systems.rmds_host import RmdsHost
 from systems.rmds_protocol import Function
 from tests.can_rig import run_cycles
 from tests.test_signals import Observer, _stopped_every_driver
-from vdscsm_drake.params import load_params
+from vdscsm_drake.params import SimulatedDrivers, load_params
 
 
 @pytest.fixture
@@ -33,9 +33,10 @@ def bus_rig():
         params,
         addresses=rmds_addresses(params),
         channel=channel,
-        reset_time_s=0.05,
         interface="udp_loopback",
-    ).start()
+        config=SimulatedDrivers(reset_time_s=0.05, physics="quasi-static"),
+        threaded=True,
+    )
     observer = Observer(channel)
     yield params, drivers, observer, channel
     observer.close()

@@ -81,6 +81,17 @@ def output_folder(text: str) -> Path:
     return path
 
 
+def seed(text: str) -> int:
+    """The argparse type of a random seed: a whole number in [0, 2^32 - 1]."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= 2**32 - 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: a seed is a whole number in [0, 4294967295]")
+    return value
+
+
 def _check_writable_folder(text: str, folder: Path) -> None:
     """Raises ArgumentTypeError naming ``text`` (the path as typed) unless files can be
     created in ``folder``, or in the nearest folder above it that exists."""

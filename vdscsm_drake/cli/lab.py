@@ -1,24 +1,26 @@
 """``vdscsm lab | replay``: scripted runs on the prototype over CAN, and their frame logs.
 
-``lab`` opens ``hardware.bus`` (``--dry-run``: simulated drivers instead), runs the
-start-up and the online check, and, when armed (``--arm``; simulated drivers arm
-themselves), runs ``lab.steps``. The drivers are held and reset on every way out: the end
-of the run, a latched fault or a hardware error (exit 1), Ctrl-C (exit 130), SIGTERM
-(143), SIGHUP (129) or SIGQUIT (131); for SIGKILL, the supervisor process
-(``systems.supervisor``). The log folder is checked and locked before any frame is sent.
+``lab`` opens ``hardware.bus`` (``--dry-run``: simulated drivers with the digital twin
+behind them, in lockstep unless ``--paced``), runs the start-up and the online check, and,
+when armed (``--arm``; simulated drivers arm themselves), runs ``lab.steps``. The drivers
+are held and reset on every way out: the end of the run, a latched fault or a hardware
+error (exit 1), Ctrl-C (exit 130), SIGTERM (143), SIGHUP (129) or SIGQUIT (131); for
+SIGKILL, the supervisor process (``systems.supervisor``). The log folder is checked and
+locked before any frame is sent.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import sys
 from pathlib import Path
 
 from vdscsm_drake import interrupts
-from vdscsm_drake.cli.common import ProgressLine, emit, output_file, output_folder
-from vdscsm_drake.errors import HardwareError
+from vdscsm_drake.cli.common import ProgressLine, emit, output_file, output_folder, seed
+from vdscsm_drake.errors import HardwareError, InputError
 from vdscsm_drake.interrupts import Interrupted
-from vdscsm_drake.params import Params, SimulatedDrivers, lab_steps
+from vdscsm_drake.params import Params, SimulatedDrivers, dump_params, lab_steps
 from vdscsm_drake.unit_conversions import A_TO_MA, KG_TO_G, M_TO_MM
 
 
@@ -32,6 +34,16 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
         "--dry-run",
         action="store_true",
         help="simulated RMDS drivers on a virtual bus instead of a !CanDriver hardware.bus",
+    )
+    sub.add_argument(
+        "--paced",
+        action="store_true",
+        help="simulated drivers on the wall clock, with the real-time deadline (default: lockstep)",
+    )
+    sub.add_argument(
+        "--seed",
+        type=seed,
+        help="seed of the simulated drivers' sensor noise (default: hardware.bus.seed)",
     )
     sub.add_argument(
         "--arm", action="store_true", help="allow the prototype to move (not needed with --dry-run)"
@@ -57,14 +69,27 @@ def _say(text: str) -> None:
 
 def run_lab_command(args: argparse.Namespace, params: Params) -> int:
     from analysis.lab_runs import lab_summary, run_lab, write_lab_results
+    from systems.digital_twin import MotionCapture
     from systems.hardware import open_hardware
     from systems.lab_logs import LogFolder
 
     if args.dry_run and not isinstance(params.hardware.bus, SimulatedDrivers):
         params.hardware.bus = SimulatedDrivers()
-    log = interface = None
+    drivers = params.hardware.bus
+    simulated = isinstance(drivers, SimulatedDrivers)
+    if (args.paced or args.seed is not None) and not simulated:
+        raise InputError("--paced and --seed are for simulated drivers: add --dry-run")
+    if args.paced:
+        drivers.timing = "paced"
+    if args.seed is not None:
+        drivers.seed = args.seed
+    # A lockstep run is a function of its parameters: so is its id (the same run twice).
+    run_id = None
+    if simulated and drivers.timing == "lockstep":
+        run_id = hashlib.sha256(dump_params(params).encode()).hexdigest()[:12]
+    log = interface = mocap = None
     try:
-        log = None if args.log is None else LogFolder(args.log)
+        log = None if args.log is None else LogFolder(args.log, run_id=run_id)
         if log is not None and log.superseded is not None:
             _say(f"the earlier run in {args.log} was moved to {log.superseded}")
         interface = open_hardware(params, log=log)
@@ -74,7 +99,16 @@ def run_lab_command(args: argparse.Namespace, params: Params) -> int:
             return 0
         total = sum(step.duration_s for step in lab_steps(params))
         _say(f"armed: {len(lab_steps(params))} steps, {total:g} s")
-        run = run_lab(params, interface=interface, report=_say)
+        twin = None if interface.simulator is None else interface.simulator.arm
+        if log is not None and twin is not None:
+            mocap = MotionCapture(
+                log.path / "mocap.csv",
+                period_s=params.station.control_period_s,
+                noise_m=drivers.mocap_noise_m,
+                seed=drivers.seed,
+                run_id=log.run_id,
+            )
+        run = run_lab(params, interface=interface, report=_say, mocap=mocap)
         if log is not None:
             write_lab_results(run, folder=log.path, run_id=log.run_id)
         summary = lab_summary(run)
@@ -104,6 +138,8 @@ def run_lab_command(args: argparse.Namespace, params: Params) -> int:
             interface.close()  # stops the drivers (if not yet), deferring stop signals
             if interrupts.received:
                 _say(f"{len(interrupts.received)} more stop signals while stopping: ignored")
+        if mocap is not None:
+            mocap.close()
         if log is not None:
             log.close()
 

@@ -83,6 +83,19 @@ def non_negative(unit: str = "") -> Range:
 
 
 @dataclass(frozen=True)
+class OneOf:
+    """One of a few names."""
+
+    choices: tuple[str, ...]
+
+    def check(self, *, name: str, value: object, params: Params) -> None:
+        if value not in self.choices:
+            raise InputError(
+                f"{name} = {value!r} is not one of {', '.join(map(repr, self.choices))}"
+            )
+
+
+@dataclass(frozen=True)
 class SegmentBends:
     """2m segment bends [phi_1, psi_1, ..., phi_m, psi_m] within the joint limit, or none."""
 

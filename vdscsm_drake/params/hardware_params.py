@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from vdscsm_drake.errors import InputError
-from vdscsm_drake.params.domains import Range, Rule, domain
+from vdscsm_drake.params.domains import OneOf, Range, Rule, domain, non_negative
 
 if TYPE_CHECKING:
     from vdscsm_drake.params.root import Params
@@ -34,16 +34,46 @@ class CanDriver:
     )
 
 
+def _overrides_load(name: str, overrides: object, params: "Params") -> None:
+    """YAML overrides that load (on the defaults): keys, types and domains checked."""
+    from vdscsm_drake.params.loader import load_params
+
+    try:
+        load_params(overrides=list(overrides))  # type: ignore[call-overload]
+    except (InputError, TypeError) as error:
+        raise InputError(f"{name}: {error}") from None
+
+
 @dataclass
 class SimulatedDrivers:
     """Simulated RMDS drivers on a python-can ``virtual`` bus in this process (the dry-run
-    back end and the tests' peer; ``systems.rmds_simulator``)."""
+    back end and the tests' peer; ``systems.rmds_simulator``), with the digital twin's arm
+    behind them (``systems.digital_twin``)."""
 
     # Name of the virtual channel; empty: a fresh one for every run.
     channel: str = ""
     # Time a simulated driver takes to reset before it accepts a mode [s].
     # 0.5 s, what the manual's start-up waits allow for.
     reset_time_s: float = field(default=0.5, metadata=domain(Range(low=0.0, high=10.0, unit="s")))
+    # What turns the drivers' shafts: "plant", the station's arm (plant, cables, springs,
+    # drives, screw: the digital twin); "quasi-static", each drive's model holding the
+    # tension of the arm's equilibrium at each lab step.
+    physics: str = field(default="plant", metadata=domain(OneOf(("plant", "quasi-static"))))
+    # The host's clock: "lockstep", simulated time that the host, the drivers and the arm
+    # advance together (deterministic, immune to the host's load); "paced", the wall
+    # clock, with the real-time deadline check.
+    timing: str = field(default="lockstep", metadata=domain(OneOf(("lockstep", "paced"))))
+    # Seed of the sensor noise (currents, motion capture) [-].
+    seed: int = field(default=0, metadata=domain(Range(low=0, high=2**32 - 1)))
+    # Standard deviation of the noise on every reported coil current [A]. Assumed: 2 mA
+    # (the frames carry whole mA).
+    current_noise_A: float = field(default=0.002, metadata=domain(non_negative("A")))
+    # Standard deviation of the motion-capture noise on each coordinate of the end point
+    # [m] (``mocap.csv`` beside the logs, physics "plant"). Assumed: 0.5 mm.
+    mocap_noise_m: float = field(default=0.0005, metadata=domain(non_negative("m")))
+    # The twin's "true" arm: YAML overrides of the host's parameters (``--set`` syntax,
+    # e.g. "springs: {stiffness_N_per_m: 450}"); empty: the host's model is the truth.
+    true_arm: list[str] = field(default_factory=list, metadata=domain(Rule(_overrides_load)))
 
 
 @dataclass

@@ -1,0 +1,168 @@
+"""The digital twin: simulated RMDS drivers in front of the station's plant, on a lockstep
+(simulated) clock: deterministic logs, immune to the host's load, the simulated
+station's physics, and faults latched at reproducible times."""
+
+import multiprocessing
+import os
+
+import numpy as np
+import pytest
+
+from analysis.lab_runs import run_lab
+from systems.clock import LockstepClock
+from systems.hardware import open_hardware
+from systems.simulation import StationSimulation
+from tests.test_cli import run
+from vdscsm_drake.params import load_params
+
+TWIN = "hardware: {bus: !SimulatedDrivers {reset_time_s: 0.05}, startup_wait_s: 0.06}"
+SHORT_STEPS = (
+    "lab={steps: [{duration_s: 0.5, payload_kg: [0.2]}, {duration_s: 0.3, payload_kg: [0.5]}]}"
+)
+
+
+def test_the_lockstep_clock_moves_only_when_the_host_waits() -> None:
+    times = []
+    clock = LockstepClock(world=times.append, step_s=0.005)
+    assert clock.now() == 0.0 and not clock.real_time
+    clock.sleep(0.012)
+    clock.advance_to(0.010)  # never backwards
+    assert clock.now() == pytest.approx(0.012)
+    assert times == [pytest.approx(0.012), pytest.approx(0.012)]
+
+
+def _dry_run(capsys, folder, *extra: str) -> None:
+    code, _, err = run(
+        capsys, "lab", "--dry-run", "--log", str(folder), "--set", TWIN.replace(": ", "=", 1),
+        "--set", SHORT_STEPS, *extra,
+    )  # fmt: skip
+    assert code == 0, err
+
+
+def test_two_lockstep_runs_with_one_seed_write_the_same_files(capsys, tmp_path) -> None:
+    for name, seed in (("a", "7"), ("b", "7"), ("c", "8")):
+        _dry_run(capsys, tmp_path / name, "--seed", seed)
+    for file in ("frames.asc", "state.csv", "mocap.csv", "station.csv", "summary.json"):
+        assert (tmp_path / "a" / file).read_bytes() == (tmp_path / "b" / file).read_bytes(), file
+    # Another seed: other sensor noise in the currents and the motion capture.
+    for file in ("frames.asc", "mocap.csv"):
+        assert (tmp_path / "a" / file).read_bytes() != (tmp_path / "c" / file).read_bytes(), file
+    mocap = np.genfromtxt(tmp_path / "a" / "mocap.csv", delimiter=",", skip_header=1)
+    assert mocap.shape[0] >= 80  # 0.8 s at 100 Hz
+    assert np.allclose(np.diff(mocap[:, 1]), 0.01)
+
+
+def _spin() -> None:
+    while True:
+        pass
+
+
+def test_a_lockstep_dry_run_is_immune_to_a_busy_machine(capsys, tmp_path) -> None:
+    """Two busy processes per core, and the default real-time bounds (deadline 50 ms,
+    feedback watchdog 50 ms): the run still completes without a fault."""
+    busy = [multiprocessing.Process(target=_spin, daemon=True) for _ in range(2 * os.cpu_count())]
+    for process in busy:
+        process.start()
+    try:
+        code, _, err = run(
+            capsys, "lab", "--dry-run", "--log", str(tmp_path),
+            "--set", "hardware.bus=!SimulatedDrivers {reset_time_s: 0.05}",
+            "--set", "hardware.startup_wait_s=0.06", "--set", SHORT_STEPS,
+        )  # fmt: skip
+    finally:
+        for process in busy:
+            process.kill()
+    assert code == 0, err
+    assert "fault" not in err
+
+
+def _twin_station(*overrides: str):
+    params = load_params(overrides=[TWIN, *overrides])
+    interface = open_hardware(params)
+    return params, interface
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="open (issue 13): the simulated station's controller sees the true sag and"
+    " removes it, the host over the twin sees only the encoders; the comparison needs the"
+    " simulated station fed by the same estimates",
+)
+def test_the_twin_holds_the_load_test_like_the_simulated_station() -> None:
+    """Settled under each load, the host's estimated tensions and measured currents over
+    the twin match the simulated station's within 2 %."""
+    for payload in (0.2, 1.0):
+        params, interface = _twin_station(
+            f"lab: {{steps: [{{duration_s: 4.0, payload_kg: [{payload}]}}]}}",
+            f"station: {{payload_kg: {payload}}}",
+        )
+        with interface:
+            twin = run_lab(params, interface=interface, report=lambda text: None)
+        assert twin.fault is None
+        simulated = StationSimulation(params)
+        assert simulated.settle(timeout_s=10.0)
+        expected = simulated.snapshot()
+        got = twin.steps[-1].final
+        for name in ("cable_tensions_N", "motor_currents_A"):
+            want, have = getattr(expected, name)[:9], getattr(got, name)[:9]
+            scale = np.abs(want).max()
+            assert np.abs(have - want).max() <= 0.02 * scale, (name, payload, have, want)
+
+
+def _stop_feedback(drivers) -> None:
+    drivers.faults[2].stopped = True
+
+
+def _corrupt(drivers) -> None:
+    drivers.faults[2].corrupt = True
+
+
+def _jump(drivers) -> None:
+    drivers.faults[2].position_offset_qc = 5000
+
+
+def _driver_error(drivers) -> None:
+    drivers.raise_error(3)
+
+
+def _power_cycle(drivers) -> None:
+    drivers.power_cycle(4)
+
+
+W, F, T = 0.05, 0.01, 0.01  # the defaults: watchdog, feedback and control periods [s]
+
+
+@pytest.mark.parametrize(
+    ("inject", "reason", "bound_s"),
+    [
+        (_stop_feedback, "no feedback for", W + F + T),
+        (_power_cycle, "no feedback for", W + F + T),  # a reset driver falls silent
+        (_corrupt, "corrupt frame", T + F),
+        (_jump, "position jumped", T + F),
+        (_driver_error, "driver error 0x", T + F),
+    ],
+)
+def test_faults_latch_at_their_bound_in_lockstep(inject, reason, bound_s) -> None:
+    """Injected in simulated time right after a control cycle, each fault of the table
+    latches within its documented bound, no earlier than a feedback and a control period
+    before it (where the fault falls between the frames and the cycles), at the same time
+    in two runs; after it, no motion command."""
+    latencies = []
+    for _ in range(2):
+        params, interface = _twin_station()
+        with interface:
+            simulation = StationSimulation(params, interface=interface)
+            interface.enable_motion()
+            simulation.advance(duration_s=0.3)
+            injected_s = interface.clock.now()
+            interface.simulator.schedule(injected_s, inject)
+            commands = list(interface.simulator.motion_commands)
+            simulation.advance(duration_s=0.3)
+            assert interface.fault is not None and reason in interface.fault.reason
+            latencies.append(interface.fault.time_s - injected_s)
+            # No motion command after the latch: one per cycle before it, none after.
+            after = interface.simulator.motion_commands
+            cycles_before_latch = round(latencies[-1] / T)
+            assert max(a - c for a, c in zip(after, commands, strict=True)) <= cycles_before_latch
+    assert latencies[0] == latencies[1]
+    assert bound_s - F - T - 1e-9 <= latencies[0] <= bound_s + 1e-9, latencies
