@@ -129,7 +129,17 @@ def build_station(
         screw_motor_speed=controller.screw_motor_speed,
     )
     arm_plant, screw = physics.arm_plant, physics.screw
-    builder.Connect(physics.joint_state, controller.joint_state)
+    if params.station.controller_feedback == "encoders":
+        estimates = _add_encoder_estimates(
+            builder,
+            params,
+            spool_payouts=physics.drives.spool_payouts,
+            motor_currents=physics.motor_currents,
+            radius=screw.radius,
+        )
+        builder.Connect(estimates.joint_state, controller.joint_state)
+    else:
+        builder.Connect(physics.joint_state, controller.joint_state)
     builder.Connect(screw.radius, controller.radius)
 
     if meshcat is not None:
@@ -159,14 +169,15 @@ def _hardware_station(
     hardware = builder.AddNamedSystem(
         "arm_hardware", ArmHardware(interface=interface, period_s=period)
     )
-    estimates = builder.AddNamedSystem(
-        "estimates", EncoderEstimates(params=params, period_s=period)
+    estimates = _add_encoder_estimates(
+        builder,
+        params,
+        spool_payouts=hardware.spool_payouts,
+        motor_currents=hardware.motor_currents,
+        radius=hardware.radius,
     )
     builder.Connect(controller.payout_targets, hardware.payout_targets)
     builder.Connect(controller.screw_motor_speed, hardware.screw_motor_speed)
-    builder.Connect(hardware.spool_payouts, estimates.spool_payouts)
-    builder.Connect(hardware.motor_currents, estimates.motor_currents)
-    builder.Connect(hardware.radius, estimates.radius)
     builder.Connect(estimates.joint_state, controller.joint_state)
     builder.Connect(hardware.radius, controller.radius)
     diagram = _export(
@@ -186,6 +197,24 @@ def _hardware_station(
         interface=interface,
         arm_hardware=hardware,
     )
+
+
+def _add_encoder_estimates(
+    builder: DiagramBuilder,
+    params: Params,
+    *,
+    spool_payouts: OutputPort,
+    motor_currents: OutputPort,
+    radius: OutputPort,
+) -> EncoderEstimates:
+    """The prototype's estimates (``EncoderEstimates``) from these measurements."""
+    estimates = builder.AddNamedSystem(
+        "estimates", EncoderEstimates(params=params, period_s=params.station.control_period_s)
+    )
+    builder.Connect(spool_payouts, estimates.spool_payouts)
+    builder.Connect(motor_currents, estimates.motor_currents)
+    builder.Connect(radius, estimates.radius)
+    return estimates
 
 
 def _export(builder: DiagramBuilder, controller: ArmController, **outputs: OutputPort) -> Diagram:

@@ -4,6 +4,7 @@ station's physics, and faults latched at reproducible times."""
 
 import multiprocessing
 import os
+import time
 
 import numpy as np
 import pytest
@@ -82,25 +83,20 @@ def _twin_station(*overrides: str):
     return params, interface
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="open (issue 13): the simulated station's controller sees the true sag and"
-    " removes it, the host over the twin sees only the encoders; the comparison needs the"
-    " simulated station fed by the same estimates",
-)
 def test_the_twin_holds_the_load_test_like_the_simulated_station() -> None:
     """Settled under each load, the host's estimated tensions and measured currents over
-    the twin match the simulated station's within 2 %."""
+    the twin match the simulated station's within 2 %, its controller fed as the
+    prototype's is (``station.controller_feedback: encoders``: blind to the sag)."""
     for payload in (0.2, 1.0):
         params, interface = _twin_station(
             f"lab: {{steps: [{{duration_s: 4.0, payload_kg: [{payload}]}}]}}",
-            f"station: {{payload_kg: {payload}}}",
+            f"station: {{payload_kg: {payload}, controller_feedback: encoders}}",
         )
         with interface:
             twin = run_lab(params, interface=interface, report=lambda text: None)
         assert twin.fault is None
         simulated = StationSimulation(params)
-        assert simulated.settle(timeout_s=10.0)
+        simulated.advance(duration_s=4.0)  # the step's time, as on the twin
         expected = simulated.snapshot()
         got = twin.steps[-1].final
         for name in ("cable_tensions_N", "motor_currents_A"):
@@ -166,3 +162,101 @@ def test_faults_latch_at_their_bound_in_lockstep(inject, reason, bound_s) -> Non
             assert max(a - c for a, c in zip(after, commands, strict=True)) <= cycles_before_latch
     assert latencies[0] == latencies[1]
     assert bound_s - F - T - 1e-9 <= latencies[0] <= bound_s + 1e-9, latencies
+
+
+def _step_response(params, *, interface=None) -> tuple[np.ndarray, np.ndarray]:
+    """q (K, 4m) and p_WE (K, 3) of the true arm every 10 ms for 2 s after a bend step,
+    from a settled start: the simulated station's, or with ``interface``, the twin's."""
+    simulation = StationSimulation(params, interface=interface)
+    if interface is not None:
+        interface.enable_motion()
+    simulation.advance(duration_s=1.0)
+    simulation.command(segment_targets_rad=[0.05, 0.0, 0.0, -0.03], radius_m=0.04)
+    q, p = [], []
+    for _ in range(200):
+        simulation.advance(duration_s=0.01)
+        if interface is None:
+            now = simulation.snapshot()
+            q.append(now.q_rad), p.append(now.end_position_m)
+        else:
+            twin = interface.simulator.arm
+            q.append(twin.joint_state()[:8]), p.append(twin.end_position_m())
+    return np.array(q), np.array(p)
+
+
+def _step_responses():
+    params, interface = _twin_station(
+        "station: {controller_feedback: encoders}",
+        "hardware: {bus: !SimulatedDrivers {reset_time_s: 0.05, current_noise_A: 0.0}}",
+    )
+    with interface:
+        twin = _step_response(params, interface=interface)
+        assert interface.fault is None
+    return _step_response(params), twin
+
+
+def test_the_twin_settles_where_the_simulated_station_does() -> None:
+    """The same bend step on the simulated station (fed by the encoders, as the prototype
+    is) and on the hardware station over the twin: once settled, the true joint angles
+    within 1 mrad and the end points within 1 mm."""
+    (q_sim, p_sim), (q_twin, p_twin) = _step_responses()
+    settled = slice(150, None)  # 1.5 s to 2 s after the step
+    assert np.abs(q_twin[settled] - q_sim[settled]).max() < 1e-3
+    assert np.linalg.norm(p_twin[settled] - p_sim[settled], axis=1).max() < 1e-3
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="open (issue 13): over the twin the step arrives about two control periods later"
+    " (the prototype build's I/O stages: ArmHardware's measurement, then its command), so"
+    " the transients differ by up to ~48 mrad; the simulated station does not model them",
+)
+def test_the_twin_follows_the_simulated_station_through_the_transient() -> None:
+    (q_sim, p_sim), (q_twin, p_twin) = _step_responses()
+    assert np.abs(q_twin - q_sim).max() < 1e-3
+    assert np.linalg.norm(p_twin - p_sim, axis=1).max() < 1e-3
+
+
+def test_a_paced_twin_runs_on_the_wall_clock_and_a_stalled_host_is_late(capsys, tmp_path) -> None:
+    """``--paced``: the twin on the machine's clock at real time; a host that stops
+    cycling for longer than ``hardware.deadline_s`` latches the late-cycle fault."""
+    _dry_run(capsys, tmp_path / "paced", "--paced")
+    params, interface = _twin_station(
+        "hardware: {bus: !SimulatedDrivers {reset_time_s: 0.05, timing: paced},"
+        " deadline_s: 0.05, feedback_timeout_s: 0.3}"
+    )
+    with interface:
+        assert interface.clock.real_time
+        simulation = StationSimulation(params, interface=interface)
+        interface.enable_motion()
+        started = time.monotonic()
+        simulation.advance(duration_s=0.3)
+        assert time.monotonic() - started >= 0.29  # real time, not faster
+        original = interface.cycle
+
+        def stalled(**kwargs):
+            time.sleep(0.2)  # the host hangs once
+            interface.cycle = original
+            return original(**kwargs)
+
+        interface.cycle = stalled
+        simulation.advance(duration_s=0.3)
+        assert interface.fault is not None and "late" in interface.fault.reason
+
+
+def test_the_twins_true_arm_may_differ_from_the_hosts_model() -> None:
+    """``true_arm``: the drivers' arm has softer springs than the host believes; the host
+    cannot see it (its estimate stays), the end point sags farther (what a motion-capture
+    system sees, and calibration must find)."""
+    ends, estimates = [], []
+    for truth in ("[]", '["springs: {axial_stiffness_N_per_m: 2500}"]'):
+        params, interface = _twin_station(
+            f"hardware: {{bus: !SimulatedDrivers {{reset_time_s: 0.05, true_arm: {truth}}}}}",
+            "lab: {steps: [{duration_s: 1.5, payload_kg: [0.5]}]}",
+        )
+        with interface:
+            run = run_lab(params, interface=interface, report=lambda text: None)
+            ends.append(interface.simulator.arm.end_position_m())
+        estimates.append(run.steps[-1].final.end_position_m)
+    np.testing.assert_allclose(estimates[0], estimates[1], atol=1e-3)
+    assert ends[1][2] < ends[0][2] - 0.005  # softer springs: at least 5 mm lower

@@ -16,11 +16,12 @@ Two kinds of line are not run verbatim, and the test says so in its output:
 - ``vdscsm lab`` commands. A lab command without ``--dry-run`` is for the real prototype
   (``examples/lab.yaml`` names the SocketCAN bus ``can0``), which CI does not have: the
   test appends ``--set 'hardware.bus=!SimulatedDrivers {}'``, the simulated drivers of
-  ``--dry-run``. Every lab command, the dry run too, also gets the largest real-time
-  bounds the parameters allow (``hardware.deadline_s`` and ``hardware.feedback_timeout_s``
-  1 s, appended as ``--set``): a shared CI machine is no real-time host. On a loaded 2-core
-  VM the dry run latched "the control cycle ran ... late" with the prototype's 50 ms, and
-  once with 0.5 s (677 ms late). The test checks the command lines, scenarios and logs, not
+  ``--dry-run``. Every lab command also gets the largest real-time bounds the parameters
+  allow (``hardware.deadline_s`` and ``hardware.feedback_timeout_s`` 1 s, appended as
+  ``--set``): a shared CI machine is no real-time host, and a ``--paced`` dry run runs on
+  its wall clock (a lockstep one, the default, ignores them). On a loaded 2-core VM a
+  wall-clock dry run latched "the control cycle ran ... late" with the prototype's 50 ms,
+  and once with 0.5 s (677 ms late). The test checks the command lines, scenarios and logs, not
   the machine's scheduling; the fault checks are tested in ``tests/test_fault_matrix.py``.
 
 ``console`` blocks are not run: ``docs/performance.md`` keeps the benchmark runs there

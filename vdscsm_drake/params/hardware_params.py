@@ -72,7 +72,7 @@ class SimulatedDrivers:
     # [m] (``mocap.csv`` beside the logs, physics "plant"). Assumed: 0.5 mm.
     mocap_noise_m: float = field(default=0.0005, metadata=domain(non_negative("m")))
     # The twin's "true" arm: YAML overrides of the host's parameters (``--set`` syntax,
-    # e.g. "springs: {stiffness_N_per_m: 450}"); empty: the host's model is the truth.
+    # e.g. "springs: {axial_stiffness_N_per_m: 4500}"); empty: the host's model is the truth.
     true_arm: list[str] = field(default_factory=list, metadata=domain(Rule(_overrides_load)))
 
 

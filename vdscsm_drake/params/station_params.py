@@ -12,6 +12,7 @@ from vdscsm_drake.errors import InputError
 from vdscsm_drake.params.domains import (
     MAX_DURATION_S,
     MAX_END_MASS_KG,
+    OneOf,
     Range,
     Rule,
     SegmentBends,
@@ -68,6 +69,11 @@ class StationParams:
     )
     # Viscous damping of a cable along its length [N s/m]. Assumed: 0.
     cable_damping_N_s_per_m: float = field(default=0.0, metadata=domain(non_negative("N s/m")))
+    # What the simulated station's controller reads its joint state from: "plant", the
+    # simulation's true state; "encoders", the prototype's estimates from the drives'
+    # pay-outs and currents (``EncoderEstimates``: blind to the springs' sag, as on the
+    # prototype and the digital twin).
+    controller_feedback: str = field(default="plant", metadata=domain(OneOf(("plant", "encoders"))))
     # Tension the controller keeps in every cable on top of what holds the pose [N].
     # Assumed: 5 N, enough to keep every cable taut in the straight pose.
     pretension_N: float = field(default=5.0, metadata=domain(non_negative("N")))
