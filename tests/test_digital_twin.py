@@ -109,6 +109,18 @@ def _stop_feedback(drivers) -> None:
     drivers.faults[2].stopped = True
 
 
+def _drop(drivers) -> None:
+    drivers.faults[2].drop_next = 10
+
+
+def _delay(drivers) -> None:
+    drivers.faults[2].delay_s = 0.2
+
+
+def _overcurrent(drivers) -> None:
+    drivers.faults[2].current_mA = 3000
+
+
 def _corrupt(drivers) -> None:
     drivers.faults[2].corrupt = True
 
@@ -132,6 +144,9 @@ W, F, T = 0.05, 0.01, 0.01  # the defaults: watchdog, feedback and control perio
     ("inject", "reason", "bound_s"),
     [
         (_stop_feedback, "no feedback for", W + F + T),
+        (_drop, "no feedback for", W + F + T),
+        (_delay, "no feedback for", W + F + T),
+        (_overcurrent, "beyond hardware.current_fault_A", T + F),
         (_power_cycle, "no feedback for", W + F + T),  # a reset driver falls silent
         (_corrupt, "corrupt frame", T + F),
         (_jump, "position jumped", T + F),
@@ -260,3 +275,19 @@ def test_the_twins_true_arm_may_differ_from_the_hosts_model() -> None:
         estimates.append(run.steps[-1].final.end_position_m)
     np.testing.assert_allclose(estimates[0], estimates[1], atol=1e-3)
     assert ends[1][2] < ends[0][2] - 0.005  # softer springs: at least 5 mm lower
+
+
+@pytest.mark.parametrize(
+    ("arguments", "says"),
+    [
+        (["--paced"], "--paced and --seed are for simulated drivers: add --dry-run"),
+        (["--dry-run", "--seed", "-1"], "a seed is a whole number in [0, 4294967295]"),
+        (
+            ["--dry-run", "--set", "hardware.bus=!SimulatedDrivers {timing: fast}"],
+            "hardware.bus.timing = 'fast' is not one of 'lockstep', 'paced'",
+        ),
+    ],
+)
+def test_bad_twin_options_are_one_line_and_exit_2(capsys, arguments, says) -> None:
+    code, _, err = run(capsys, "lab", *arguments)
+    assert code == 2 and says in err and len(err.strip().splitlines()) == 1, err
