@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import time
 import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -26,6 +25,7 @@ import can
 import numpy as np
 import pytest
 
+from systems.clock import Clock
 from systems.hardware import HardwareInterface, rmds_addresses, simulated_drivers
 from systems.lab_logs import FrameLog
 from systems.rmds_host import RmdsHost
@@ -63,19 +63,25 @@ class Rig:
     channel: str
     simulator: SimulatedRmds | None
     observer: can.BusABC
+    # The host's clock: None, the machine's (the drivers in their thread); or the
+    # simulated drivers' lockstep clock (``lockstep_rig_on``: always a virtual bus).
+    clock: Clock | None = None
 
     def bus(self) -> can.BusABC:
-        if REAL_BUS:
+        if REAL_BUS and self.clock is None:
             bitrate = int(os.environ.get("VDSCSM_CAN_BITRATE", "1000000"))
             return can.Bus(interface=INTERFACE, channel=self.channel, bitrate=bitrate)
-        return can.Bus(interface="virtual", channel=self.channel)
+        lockstep = self.clock is not None
+        return can.Bus(interface="virtual", channel=self.channel, preserve_timestamps=lockstep)
 
     def host(self, *, addresses: list[Address] | None = None) -> RmdsHost:
-        return RmdsHost(bus=self.bus(), addresses=addresses or self.addresses)
+        return RmdsHost(bus=self.bus(), addresses=addresses or self.addresses, clock=self.clock)
 
     def interface(self, params: Params | None = None, *, frame_log: FrameLog | None = None):
         """A connected HardwareInterface on the rig (the caller closes it)."""
-        host = RmdsHost(bus=self.bus(), addresses=self.addresses, on_frame=frame_log)
+        host = RmdsHost(
+            bus=self.bus(), addresses=self.addresses, on_frame=frame_log, clock=self.clock
+        )
         interface = HardwareInterface(params=params or self.params, host=host, frame_log=frame_log)
         interface.connect()
         return interface
@@ -116,6 +122,33 @@ def rig() -> Iterator[Rig]:
         simulator.close()
 
 
+@contextlib.contextmanager
+def lockstep_rig_on() -> Iterator[Rig]:
+    """The rig on simulated time: the drivers (quasi-static) run whenever the host's
+    lockstep clock moves, so that every latch time is exact and reproducible."""
+    params = rig_params()
+    addresses = rmds_addresses(params)
+    channel = uuid.uuid4().hex
+    simulator = simulated_drivers(
+        params,
+        addresses=addresses,
+        channel=channel,
+        config=SimulatedDrivers(reset_time_s=SIMULATED_RESET_S, physics="quasi-static"),
+    )
+    rig = Rig(
+        params=params,
+        addresses=addresses,
+        channel=channel,
+        simulator=simulator,
+        observer=None,
+        clock=simulator.clock,
+    )
+    rig.observer = rig.bus()
+    yield rig
+    rig.observer.shutdown()
+    simulator.close()
+
+
 def run_cycles(
     interface: HardwareInterface,
     *,
@@ -123,10 +156,10 @@ def run_cycles(
     period_s: float = 0.01,
     payout_targets_m: np.ndarray | None = None,
 ) -> None:
-    """Control cycles at ``period_s`` for ``duration_s``, to ``payout_targets_m`` (default:
-    the start-up pose)."""
-    end = time.monotonic() + duration_s
-    while time.monotonic() < end:
+    """Control cycles at ``period_s`` for ``duration_s`` of the interface's clock, to
+    ``payout_targets_m`` (default: the start-up pose)."""
+    end = interface.clock.now() + duration_s
+    while interface.clock.now() < end - 1e-9:
         one_cycle(interface, period_s=period_s, payout_targets_m=payout_targets_m)
 
 
@@ -137,7 +170,7 @@ def one_cycle(
     payout_targets_m: np.ndarray | None = None,
     screw_motor_speed_rad_per_s: float = 0.0,
 ) -> None:
-    """One control cycle on time, then a wait of ``period_s``."""
+    """One control cycle on time, then a wait of ``period_s`` (on the interface's clock)."""
     targets = interface.initial_payouts_m if payout_targets_m is None else payout_targets_m
     interface.cycle(
         time_s=0.0,
@@ -146,4 +179,4 @@ def one_cycle(
         period_s=period_s,
         lateness_s=0.0,
     )
-    time.sleep(period_s)
+    interface.clock.sleep(period_s)

@@ -291,3 +291,21 @@ def test_the_twins_true_arm_may_differ_from_the_hosts_model() -> None:
 def test_bad_twin_options_are_one_line_and_exit_2(capsys, arguments, says) -> None:
     code, _, err = run(capsys, "lab", *arguments)
     assert code == 2 and says in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_force_on_the_twins_end_moves_the_plant_not_the_encoders() -> None:
+    """``TwinArm.set_end_force``: 2 N upwards lifts the end of the held arm (the payload's
+    weight is about 2 N), while the spools, held by their drives, hardly turn."""
+    params, interface = _twin_station()
+    with interface:
+        simulation = StationSimulation(params, interface=interface)
+        interface.enable_motion()
+        simulation.advance(duration_s=1.0)
+        twin = interface.simulator.arm
+        before, payouts = twin.end_position_m(), simulation.snapshot().spool_payouts_m
+        twin.set_end_force(force_W_N=[0.0, 0.0, 2.0])
+        simulation.advance(duration_s=1.0)
+        after = twin.end_position_m()
+        assert interface.fault is None
+    assert after[2] > before[2] + 0.005
+    np.testing.assert_allclose(simulation.snapshot().spool_payouts_m, payouts, atol=5e-4)

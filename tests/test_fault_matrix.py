@@ -1,6 +1,7 @@
-"""The fault matrix of ``docs/safety.md`` on the virtual bus: every fault is latched (or
-the command refused) within its documented bound, nothing but hold and reset is sent after
-it, and every driver gets both."""
+"""The fault matrix of ``docs/safety.md`` on the virtual bus, on the wall clock and in
+lockstep (simulated time): every fault is latched (or the command refused) within its
+documented bound, nothing but hold and reset is sent after it, and every driver gets
+both; in lockstep at the same time in two runs."""
 
 import time
 from collections.abc import Callable
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 
 from systems.rmds_protocol import Address, Function, encode_fields
-from tests.can_rig import one_cycle, rig_params, run_cycles, simulated_only
+from tests.can_rig import lockstep_rig_on, one_cycle, rig_params, run_cycles, simulated_only
 from vdscsm_drake.errors import HardwareError
 
 HOST_FUNCTIONS = {Function.CURRENT_VELOCITY_POSITION, Function.RESET}
@@ -297,7 +298,25 @@ def _check_stop(rig, latched_wall: float) -> None:
 @simulated_only
 @pytest.mark.parametrize("kind", list(FAULTS))
 def test_every_fault_latches_in_its_bound_and_stops_every_driver(kind, rig) -> None:
-    case = FAULTS[kind]
+    """On the wall clock: the drivers in their thread, the bound plus ``SLACK_S`` for a
+    busy machine."""
+    _latch_and_stop(rig, FAULTS[kind], slack_s=SLACK_S)
+
+
+@pytest.mark.parametrize("kind", list(FAULTS))
+def test_every_fault_latches_in_its_bound_in_lockstep_at_one_time(kind) -> None:
+    """In lockstep (simulated time): within the bound itself, at the same time in two
+    runs (``docs/hardware-and-lab.md`` has the latch times)."""
+    latencies = []
+    for _ in range(2):
+        with lockstep_rig_on() as rig:
+            latencies.append(_latch_and_stop(rig, FAULTS[kind], slack_s=1e-9))
+    assert latencies[0] == latencies[1]
+
+
+def _latch_and_stop(rig, case: "Case", *, slack_s: float) -> float:
+    """Injects ``case`` after 0.1 s of cycles, checks its latch (reason, bound) and the
+    stop after it; returns the latch's delay after the injection on the host's clock [s]."""
     settings = f"feedback_timeout_s: {WATCHDOG_S}" + (f", {case.settings}" if case.settings else "")
     interface = rig.interface(rig_params(f"hardware: {{{settings}}}"))
     try:
@@ -306,11 +325,11 @@ def test_every_fault_latches_in_its_bound_and_stops_every_driver(kind, rig) -> N
         assert interface.fault is None
         rig.observed()
         REFUSED.clear()
-        injected = time.monotonic()
+        injected = interface.clock.now()
         case.inject(rig, interface)
         commanded = None if case.targets is None else case.targets(rig, interface)
         cycles = 0
-        while interface.fault is None and time.monotonic() < injected + 2.0:
+        while interface.fault is None and interface.clock.now() < injected + 2.0:
             cycles += 1
             if case.tick is not None:
                 case.tick(rig, interface)
@@ -319,15 +338,15 @@ def test_every_fault_latches_in_its_bound_and_stops_every_driver(kind, rig) -> N
                 payout_targets_m=commanded,
                 screw_motor_speed_rad_per_s=case.screw_speed_rad_per_s,
             )
-        latched_wall = time.time()
+        latched_wall = interface.clock.timestamp()
         assert interface.fault is not None, "no fault latched"
         assert case.reason in interface.fault.reason
         if case.bound_cycles is None:
-            assert interface.fault.time_s - injected <= case.bound_s + SLACK_S
+            assert interface.fault.time_s - injected <= case.bound_s + slack_s
         else:
             assert cycles <= case.bound_cycles
         assert not interface.motion_enabled
-        time.sleep(0.02)  # the drivers' thread handles the stop's frames
+        interface.clock.sleep(0.02)  # the drivers handle the stop's frames
         commands_at_stop = list(rig.simulator.motion_commands)
         run_cycles(interface, duration_s=0.2, payout_targets_m=commanded)
         _check_stop(rig, latched_wall)
@@ -338,6 +357,7 @@ def test_every_fault_latches_in_its_bound_and_stops_every_driver(kind, rig) -> N
             interface.enable_motion()
     finally:
         interface.close()
+    return interface.fault.time_s - injected
 
 
 def _commanded_positions(rig, index: int) -> list[int]:
