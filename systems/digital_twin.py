@@ -73,6 +73,9 @@ class TwinArm:
         self.set_end_force(force_W_N=np.zeros(3))
         self._hold(powered=np.zeros(self._cables + 1, dtype=bool), target_rad=None, speed=None)
         self._mocap: MotionCapture | None = None
+        # Whether the last step raised inside the Simulator (a stop signal in one of its
+        # Python systems): the host's stop then still steps the arm.
+        self._cut_short = False
         self._simulator.Initialize()
 
     @property
@@ -120,7 +123,11 @@ class TwinArm:
         start [rad], its speed [rad/s] and its motor's current [A] (0 unpowered)."""
         self._hold(powered=powered, target_rad=target_rad, speed=speed_limit_rad_per_s)
         if time_s > self.time_s:
+            if self._cut_short:  # a step that an exception (Ctrl-C) left: go on from here
+                self._simulator.Initialize()
+            self._cut_short = True
             self._simulator.AdvanceTo(time_s)
+            self._cut_short = False
         if self._mocap is not None:
             self._mocap.sample(time_s=self.time_s, p_WE_m=self._end_position.Eval(self._context))
         drives, screw = self._physics.drives, self._physics.screw

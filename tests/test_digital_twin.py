@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from analysis.lab_runs import run_lab
+from systems import cable_actuation
 from systems.clock import LockstepClock
 from systems.hardware import open_hardware
 from systems.simulation import StationSimulation
@@ -309,3 +310,29 @@ def test_a_force_on_the_twins_end_moves_the_plant_not_the_encoders() -> None:
         assert interface.fault is None
     assert after[2] > before[2] + 0.005
     np.testing.assert_allclose(simulation.snapshot().spool_payouts_m, payouts, atol=5e-4)
+
+
+def test_a_stop_signal_inside_the_twins_step_still_stops_the_drivers(monkeypatch) -> None:
+    """Ctrl-C that lands inside the twin's plant step (in one of its Python systems) cuts
+    that step short; the host's stop, which runs the twin on, still holds and resets every
+    driver."""
+    params, interface = _twin_station()
+    simulation = StationSimulation(params, interface=interface)
+    interface.enable_motion()
+    simulation.advance(duration_s=0.2)
+    original, raised = cable_actuation._forces_into, []
+
+    def interrupted(*arguments):
+        if not raised:
+            raised.append(True)
+            raise KeyboardInterrupt
+        return original(*arguments)
+
+    monkeypatch.setattr(cable_actuation, "_forces_into", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        simulation.advance(duration_s=0.2)
+    interface.close()
+    assert raised and interface.fault is None
+    drivers = interface.simulator
+    assert all(drivers.mode(k) is None for k in range(len(interface.host.addresses)))
+    assert not interface.host.faults  # every hold and reset went out
