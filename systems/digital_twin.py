@@ -13,7 +13,8 @@ Each driver's output shaft is a shaft of the arm:
   frames, and it reports the rod angle and the screw motor's current.
 
 A driver that is not powered (no command yet, reset, faulted) holds its shaft where it
-is. Angles are counted from the twin's start, the straight arm at rest at
+was when it lost power (its gearhead's friction, as in the quasi-static model). Angles
+are counted from the twin's start, the straight arm at rest at
 ``unit.radius_m`` with the drives holding the pre-tension (the pose the host's start-up
 expects). The twin's ``params`` may differ from the host's: the "true" arm behind the
 drivers against the host's model of it. Payload steps and forces on the end act on the
@@ -144,13 +145,13 @@ class TwinArm:
     def _hold(
         self, *, powered: np.ndarray, target_rad: np.ndarray | None, speed: np.ndarray | None
     ) -> None:
-        """The commands of the drives and the screw: the targets of the powered shafts,
-        where they are for the others."""
+        """The commands of the drives and the screw: the drivers' targets (an unpowered
+        driver's is where its shaft was when it lost power: it holds still); the screw
+        turns only while powered."""
         c = self._cables
-        payouts = self._physics.drives.payouts(self._drives_context)
+        payouts = self._payout0
         if target_rad is not None:
-            targets = self._payout0 - self._spool_radius * np.asarray(target_rad[:c])
-            payouts = np.where(powered[:c], targets, payouts)
+            payouts = self._payout0 - self._spool_radius * np.asarray(target_rad[:c])
         self._payout_targets.FixValue(self._context, payouts)
         rod_speed = 0.0
         if target_rad is not None and powered[c]:

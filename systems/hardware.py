@@ -395,9 +395,10 @@ class HardwareInterface:
     ) -> None:
         """Moves the pay-out references towards the targets at the cable speed limit and
         the rod target at the commanded speed, capped at the rated speed, in the range."""
-        step = self.params.hardware.cable_speed_limit_m_per_s * period_s
-        self._reference_m = self._reference_m + np.minimum(
-            np.maximum(payout_targets_m - self._reference_m, -step), step
+        self._reference_m = ramp_payout_references(
+            references_m=self._reference_m,
+            targets_m=payout_targets_m,
+            step_m=self.params.hardware.cable_speed_limit_m_per_s * period_s,
         )
         cap = self._rod_speed_cap_rad_per_s
         rod_speed = min(max(screw_speed_rad_per_s / self.params.screw.motor.gear_ratio, -cap), cap)
@@ -642,6 +643,14 @@ def _close_open_interfaces() -> None:
             _logger.error("closing the hardware at exit: %s", error)
 
 
+def ramp_payout_references(
+    *, references_m: np.ndarray, targets_m: np.ndarray, step_m: float
+) -> np.ndarray:
+    """The pay-out references one cycle on: each moved towards its target by at most
+    ``step_m`` (the cable speed limit times the period) [m]."""
+    return references_m + np.minimum(np.maximum(targets_m - references_m, -step_m), step_m)
+
+
 def hold_current_limits_mA(params: Params) -> list[int]:
     """The current cap of every driver's frames, holds included [mA]."""
     return [round(params.station.drive_current_limit_A * A_TO_MA)] * (
@@ -820,7 +829,9 @@ class ArmHardware(LeafSystem):
       first cycle (or ``restart_pacing``); on a real-time clock run it under a Simulator
       at real-time rate 1, and restart both the Simulator's pacing (``ResetStatistics``)
       and this one's after a pause between ``AdvanceTo`` calls, or the Simulator runs the
-      missed cycles back to back. A lockstep clock is never late.
+      missed cycles back to back. A lockstep clock is never late, and its first cycle
+      waits for the next whole control period of the clock (the twin's drives run on that
+      grid, as the simulated station's systems share theirs).
     """
 
     def __init__(self, *, interface: HardwareInterface, period_s: float) -> None:
@@ -859,7 +870,10 @@ class ArmHardware(LeafSystem):
         time_s = context.get_time()
         clock = self.interface.clock
         if self._clock_offset_s is None:
-            self._clock_offset_s = clock.now() - time_s
+            start = clock.now()
+            if not clock.real_time:  # simulated: the cycles on the twin's period grid
+                start = math.ceil(start / self._period - 1e-9) * self._period
+            self._clock_offset_s = start - time_s
         due = self._clock_offset_s + time_s
         clock.advance_to(due)  # a simulated clock: the drivers and the twin run up to now
         measured = self.interface.cycle(

@@ -378,6 +378,7 @@ class SimulatedRmds:
     def _fault(self, driver: _Driver, index: int, *, code: int, now_s: float) -> None:
         driver.error, driver.next_error_s = code, now_s
         self._powered[index] = False
+        self._target[index] = self._angle[index]  # it stops where it is
         self._speed[index] = self._current[index] = 0.0
 
     def _step_motors(self) -> None:

@@ -54,6 +54,7 @@ from systems.arm_physics import add_arm_physics
 from systems.controller import ArmController
 from systems.encoder_estimates import EncoderEstimates
 from systems.hardware import ArmHardware, HardwareInterface, open_hardware
+from systems.prototype_host_path import PrototypeHostPath
 from vdscsm_drake.params import Params
 from vdscsm_drake.plant import ArmPlant
 
@@ -123,23 +124,36 @@ def build_station(
             opened.close()  # hold and reset the drivers it started
             raise
     physics = add_arm_physics(builder, params=params)
-    physics.connect_commands(
-        builder,
-        payout_targets=controller.payout_targets,
-        screw_motor_speed=controller.screw_motor_speed,
-    )
     arm_plant, screw = physics.arm_plant, physics.screw
+    payout_targets = controller.payout_targets
     if params.station.controller_feedback == "encoders":
+        host = builder.AddNamedSystem(
+            "prototype_host_path",
+            PrototypeHostPath(
+                initial_payouts_m=physics.drives.payouts(physics.drives.CreateDefaultContext()),
+                initial_radius_m=params.unit.radius_m,
+                cable_speed_limit_m_per_s=params.hardware.cable_speed_limit_m_per_s,
+                period_s=params.station.control_period_s,
+            ),
+        )
+        builder.Connect(controller.payout_targets, host.payout_targets)
+        builder.Connect(physics.drives.spool_payouts, host.spool_payouts_in)
+        builder.Connect(physics.motor_currents, host.motor_currents_in)
+        builder.Connect(screw.radius, host.radius_in)
+        payout_targets = host.payout_references
         estimates = _add_encoder_estimates(
             builder,
             params,
-            spool_payouts=physics.drives.spool_payouts,
-            motor_currents=physics.motor_currents,
-            radius=screw.radius,
+            spool_payouts=host.spool_payouts,
+            motor_currents=host.motor_currents,
+            radius=host.radius,
         )
         builder.Connect(estimates.joint_state, controller.joint_state)
     else:
         builder.Connect(physics.joint_state, controller.joint_state)
+    physics.connect_commands(
+        builder, payout_targets=payout_targets, screw_motor_speed=controller.screw_motor_speed
+    )
     builder.Connect(screw.radius, controller.radius)
 
     if meshcat is not None:

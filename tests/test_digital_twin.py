@@ -180,55 +180,52 @@ def test_faults_latch_at_their_bound_in_lockstep(inject, reason, bound_s) -> Non
     assert bound_s - F - T - 1e-9 <= latencies[0] <= bound_s + 1e-9, latencies
 
 
-def _step_response(params, *, interface=None) -> tuple[np.ndarray, np.ndarray]:
-    """q (K, 4m) and p_WE (K, 3) of the true arm every 10 ms for 2 s after a bend step,
-    from a settled start: the simulated station's, or with ``interface``, the twin's."""
+def _step_response(params, *, interface=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Times [s], q (K, 4m) and p_WE (K, 3) of the true arm every 10 ms for 2 s after a
+    bend step at 1 s, from a settled start: the simulated station's, or with
+    ``interface``, the twin's. A station over the twin has run its cycles up to the last
+    one before its time: the twin (and the host's clock) is there, a period back."""
     simulation = StationSimulation(params, interface=interface)
     if interface is not None:
         interface.enable_motion()
     simulation.advance(duration_s=1.0)
     simulation.command(segment_targets_rad=[0.05, 0.0, 0.0, -0.03], radius_m=0.04)
-    q, p = [], []
+    t, q, p = [], [], []
     for _ in range(200):
         simulation.advance(duration_s=0.01)
         if interface is None:
             now = simulation.snapshot()
-            q.append(now.q_rad), p.append(now.end_position_m)
+            t.append(now.time_s), q.append(now.q_rad), p.append(now.end_position_m)
         else:
             twin = interface.simulator.arm
+            t.append(simulation.time_s - params.station.control_period_s)
             q.append(twin.joint_state()[:8]), p.append(twin.end_position_m())
-    return np.array(q), np.array(p)
+    return np.array(t), np.array(q), np.array(p)
 
 
-def _step_responses():
+def _step_responses() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """q and p of the simulated station (fed as the prototype is) and of the twin after
+    the same bend step, at the same times: (q_sim, p_sim, q_twin, p_twin)."""
     params, interface = _twin_station(
         "station: {controller_feedback: encoders}",
         "hardware: {bus: !SimulatedDrivers {reset_time_s: 0.05, current_noise_A: 0.0}}",
     )
     with interface:
-        twin = _step_response(params, interface=interface)
+        t_twin, q_twin, p_twin = _step_response(params, interface=interface)
         assert interface.fault is None
-    return _step_response(params), twin
+    t_sim, q_sim, p_sim = _step_response(params)
+    np.testing.assert_allclose(t_twin[1:], t_sim[:-1], atol=1e-9)
+    return q_sim[:-1], p_sim[:-1], q_twin[1:], p_twin[1:]
 
 
-def test_the_twin_settles_where_the_simulated_station_does() -> None:
-    """The same bend step on the simulated station (fed by the encoders, as the prototype
-    is) and on the hardware station over the twin: once settled, the true joint angles
-    within 1 mrad and the end points within 1 mm."""
-    (q_sim, p_sim), (q_twin, p_twin) = _step_responses()
-    settled = slice(150, None)  # 1.5 s to 2 s after the step
-    assert np.abs(q_twin[settled] - q_sim[settled]).max() < 1e-3
-    assert np.linalg.norm(p_twin[settled] - p_sim[settled], axis=1).max() < 1e-3
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="open (issue 13): over the twin the step arrives about two control periods later"
-    " (the prototype build's I/O stages: ArmHardware's measurement, then its command), so"
-    " the transients differ by up to ~48 mrad; the simulated station does not model them",
-)
 def test_the_twin_follows_the_simulated_station_through_the_transient() -> None:
-    (q_sim, p_sim), (q_twin, p_twin) = _step_responses()
+    """The same bend step on the simulated station fed as the prototype is (the host's
+    ramp and feedback sample, the encoders' estimates: ``controller_feedback: encoders``)
+    and on the hardware station over the twin, in lockstep: the true joint angles within
+    1 mrad and the end points within 1 mm at every 10 ms of the transient (the step
+    moves a joint by 0.1 rad)."""
+    q_sim, p_sim, q_twin, p_twin = _step_responses()
+    assert np.abs(q_sim - q_sim[0]).max() > 0.05
     assert np.abs(q_twin - q_sim).max() < 1e-3
     assert np.linalg.norm(p_twin - p_sim, axis=1).max() < 1e-3
 

@@ -70,9 +70,10 @@ class StationParams:
     # Viscous damping of a cable along its length [N s/m]. Assumed: 0.
     cable_damping_N_s_per_m: float = field(default=0.0, metadata=domain(non_negative("N s/m")))
     # What the simulated station's controller reads its joint state from: "plant", the
-    # simulation's true state; "encoders", the prototype's estimates from the drives'
-    # pay-outs and currents (``EncoderEstimates``: blind to the springs' sag, as on the
-    # prototype and the digital twin).
+    # simulation's true state; "encoders", the prototype's estimates (``EncoderEstimates``:
+    # blind to the springs' sag) of the drives' measurements, through the host's path as
+    # on the prototype and the digital twin (``PrototypeHostPath``: the pay-out ramp and
+    # the feedback of the previous cycle).
     controller_feedback: str = field(default="plant", metadata=domain(OneOf(("plant", "encoders"))))
     # Tension the controller keeps in every cable on top of what holds the pose [N].
     # Assumed: 5 N, enough to keep every cable taut in the straight pose.
