@@ -9,8 +9,8 @@ and frame timestamps read.
 - ``PacedClock``: the twin on the wall clock (a rehearsal of the real-time path): time is
   the machine's, and every wait also runs the twin up to now.
 
-A simulated clock's ``timestamp`` (the frames' stamps, the CAN log's times) counts from a
-fixed epoch, so that two lockstep runs write the same log.
+A lockstep clock's ``timestamp`` (the frames' stamps, the CAN log's times) counts from a
+fixed epoch, so that two lockstep runs write the same log; a paced one's is the wall time.
 """
 
 from __future__ import annotations
@@ -91,6 +91,7 @@ class PacedClock(Clock):
         self.world = world
         self._step = step_s
         self._origin = time.monotonic()
+        self._origin_wall = time.time()
 
     def now(self) -> float:
         return time.monotonic() - self._origin
@@ -100,7 +101,8 @@ class PacedClock(Clock):
         self.advance_to(self.now())
 
     def advance_to(self, time_s: float) -> None:
-        """Runs the world up to now (a cycle that is late stays late)."""
+        """Runs the world up to now, whatever ``time_s`` (the wall clock does not wait for
+        a cycle, and a cycle that is late stays late)."""
         if self.world is not None:
             self.world(self.now())
 
@@ -114,4 +116,6 @@ class PacedClock(Clock):
             super().sleep(min(self._step, max(end - self.now(), 0.0)))
 
     def timestamp(self) -> float:
-        return SIMULATED_EPOCH_S + self.now()
+        """The wall time [s since 1970], on the clock's scale: the start's wall time plus
+        the time since."""
+        return self._origin_wall + self.now()

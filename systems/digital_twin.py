@@ -119,9 +119,10 @@ class TwinArm:
         speed_limit_rad_per_s: np.ndarray,
         powered: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Runs the arm to ``time_s`` towards the drivers' target angles (from the start)
-        with their speed caps [rad/s] (at the shafts); returns each shaft's angle from the
-        start [rad], its speed [rad/s] and its motor's current [A] (0 unpowered)."""
+        """Runs the arm to ``time_s`` towards the drivers' target angles (from the start);
+        the screw's speed cap [rad/s] (at its shaft) bounds its rod (the cable drives'
+        loops have the caps of the station's drive model); returns each shaft's angle from
+        the start [rad], its speed [rad/s] and its motor's current [A] (0 unpowered)."""
         self._hold(powered=powered, target_rad=target_rad, speed=speed_limit_rad_per_s)
         if time_s > self.time_s:
             if self._cut_short:  # a step that an exception (Ctrl-C) left: go on from here

@@ -292,8 +292,11 @@ class HardwareInterface:
                 return
             self._closed = True
             self.motion_enabled = False
-            if self._started and not self._stopped:
-                self._stop()
+            try:
+                if self._started and not self._stopped:
+                    self._stop()
+            except Exception as error:  # the logs, the bus and the rest are still closed
+                _logger.error("stopping the drivers: %s: %s", type(error).__name__, error)
             released = self._stopped or not self._started
             closers = [
                 self._frame_log and self._frame_log.close,
@@ -875,6 +878,12 @@ class ArmHardware(LeafSystem):
                 start = math.ceil(start / self._period - 1e-9) * self._period
             self._clock_offset_s = start - time_s
         due = self._clock_offset_s + time_s
+        if not clock.real_time and due < clock.now():
+            # The host's simulated clock moved on between two runs of the Simulator (a
+            # script that waited): the cycles go on from its next period, never late.
+            periods = math.ceil((clock.now() - due) / self._period - 1e-9)
+            self._clock_offset_s += periods * self._period
+            due = self._clock_offset_s + time_s
         clock.advance_to(due)  # a simulated clock: the drivers and the twin run up to now
         measured = self.interface.cycle(
             time_s=time_s,

@@ -33,6 +33,7 @@ CAN log. Deciding what a fault means (latching, stopping) is the caller's job
 from __future__ import annotations
 
 import collections
+import contextlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -247,7 +248,8 @@ class RmdsHost:
             self.poll(timeout_s=timeout_s)
         except Exception as error:
             self.faults.append(Fault(time_s=self.clock.now(), driver=None, reason=f"bus: {error}"))
-            self.clock.sleep(timeout_s)
+            with contextlib.suppress(Exception):  # the stop goes on
+                self.clock.sleep(timeout_s)
 
     def _send_or_record(self, index: int, function: Function, **fields: int) -> None:
         for attempt in range(2):
@@ -260,7 +262,8 @@ class RmdsHost:
                     reason = f"bus: {function.name} not sent: {type(error).__name__}: {error}"
                     self.faults.append(Fault(time_s=self.clock.now(), driver=index, reason=reason))
                 else:
-                    self.clock.sleep(_RETRY_WAIT_S)
+                    with contextlib.suppress(Exception):  # the retry goes out all the same
+                        self.clock.sleep(_RETRY_WAIT_S)
 
     def poll(self, *, timeout_s: float = 0.0) -> int:
         """Handles the frames received so far, at most ``MAX_FRAMES_PER_POLL`` (waiting up
@@ -369,7 +372,10 @@ class RmdsHost:
         after the previous one, and remembers it (echoes, resets, the CAN log)."""
         wait = self._last_sent[index] + MIN_COMMAND_INTERVAL_S - self.clock.now()
         if wait > 0.0:
-            self.clock.sleep(wait)
+            # A clock whose wait fails (a simulated world that raised) must not keep the
+            # frame, a stop's above all, from the bus.
+            with contextlib.suppress(Exception):
+                self.clock.sleep(wait)
         message = can.Message(
             timestamp=self.clock.timestamp(),
             arbitration_id=can_id,

@@ -144,9 +144,11 @@ def lockstep_rig_on() -> Iterator[Rig]:
         clock=simulator.clock,
     )
     rig.observer = rig.bus()
-    yield rig
-    rig.observer.shutdown()
-    simulator.close()
+    try:
+        yield rig
+    finally:
+        rig.observer.shutdown()
+        simulator.close()
 
 
 def run_cycles(

@@ -2,6 +2,7 @@
 (simulated) clock: deterministic logs, immune to the host's load, the simulated
 station's physics, and faults latched at reproducible times."""
 
+import json
 import multiprocessing
 import os
 import time
@@ -46,12 +47,21 @@ def test_two_lockstep_runs_with_one_seed_write_the_same_files(capsys, tmp_path) 
         _dry_run(capsys, tmp_path / name, "--seed", seed)
     for file in ("frames.asc", "state.csv", "mocap.csv", "station.csv", "summary.json"):
         assert (tmp_path / "a" / file).read_bytes() == (tmp_path / "b" / file).read_bytes(), file
-    # Another seed: other sensor noise in the currents and the motion capture.
+    # Another seed: other sensor noise in the currents and the motion capture (compared
+    # without the run ids, which name the parameters and so the seed too).
     for file in ("frames.asc", "mocap.csv"):
-        assert (tmp_path / "a" / file).read_bytes() != (tmp_path / "c" / file).read_bytes(), file
+        a, c = (_without_run_id(tmp_path / name / file) for name in ("a", "c"))
+        assert a != c, file
     mocap = np.genfromtxt(tmp_path / "a" / "mocap.csv", delimiter=",", skip_header=1)
     assert mocap.shape[0] >= 80  # 0.8 s at 100 Hz
     assert np.allclose(np.diff(mocap[:, 1]), 0.01)
+
+
+def _without_run_id(path) -> list[str]:
+    """The lines of a log with the run's id taken out."""
+    text = path.read_text()
+    run_id = json.loads((path.parent / "run.json").read_text())["run_id"]
+    return [line for line in text.replace(run_id, "").splitlines() if "vdscsm run_id" not in line]
 
 
 def _spin() -> None:
@@ -233,7 +243,13 @@ def test_the_twin_follows_the_simulated_station_through_the_transient() -> None:
 def test_a_paced_twin_runs_on_the_wall_clock_and_a_stalled_host_is_late(capsys, tmp_path) -> None:
     """``--paced``: the twin on the machine's clock at real time; a host that stops
     cycling for longer than ``hardware.deadline_s`` latches the late-cycle fault."""
-    _dry_run(capsys, tmp_path / "paced", "--paced")
+    relaxed = "hardware={bus: !SimulatedDrivers {reset_time_s: 0.05}, startup_wait_s: 0.06,"
+    relaxed += " deadline_s: 1.0, feedback_timeout_s: 1.0}"  # no real-time host here
+    code, _, err = run(
+        capsys, "lab", "--dry-run", "--paced", "--log", str(tmp_path / "paced"),
+        "--set", relaxed, "--set", SHORT_STEPS,
+    )  # fmt: skip
+    assert code == 0, err
     params, interface = _twin_station(
         "hardware: {bus: !SimulatedDrivers {reset_time_s: 0.05, timing: paced},"
         " deadline_s: 0.05, feedback_timeout_s: 0.3}"
@@ -245,6 +261,7 @@ def test_a_paced_twin_runs_on_the_wall_clock_and_a_stalled_host_is_late(capsys, 
         started = time.monotonic()
         simulation.advance(duration_s=0.3)
         assert time.monotonic() - started >= 0.29  # real time, not faster
+        assert interface.fault is None, interface.fault
         original = interface.cycle
 
         def stalled(**kwargs):
@@ -333,3 +350,41 @@ def test_a_stop_signal_inside_the_twins_step_still_stops_the_drivers(monkeypatch
     drivers = interface.simulator
     assert all(drivers.mode(k) is None for k in range(len(interface.host.addresses)))
     assert not interface.host.faults  # every hold and reset went out
+
+
+def test_a_script_that_waits_between_advances_is_never_late_in_lockstep() -> None:
+    """The host's lockstep clock moves on while a script waits between two advances: the
+    cycles go on from the clock's next period (the twin does not rewind), never late."""
+    params, interface = _twin_station()
+    with interface:
+        simulation = StationSimulation(params, interface=interface)
+        interface.enable_motion()
+        simulation.advance(duration_s=0.1)
+        interface.clock.sleep(0.08)  # longer than hardware.deadline_s
+        simulation.advance(duration_s=0.1)
+        assert interface.fault is None, interface.fault
+        # The clock ran 0.2 s of cycles and the 0.08 s wait (to within a period).
+        assert abs(interface.simulator.arm.time_s - interface.clock.now()) < 0.011
+
+
+def test_a_failing_twin_does_not_keep_the_stop_from_the_drivers() -> None:
+    """An exception of the simulated world while the host stops (it runs the twin on in
+    its waits) is not the end of the stop: every driver is still held and reset."""
+    params, interface = _twin_station()
+    simulation = StationSimulation(params, interface=interface)
+    interface.enable_motion()
+    simulation.advance(duration_s=0.1)
+
+    world, failures = interface.clock.world, []
+
+    def broken_at_first(now_s: float) -> None:
+        if len(failures) < 3:  # the first waits of the stop: the holds' 1 ms spacing
+            failures.append(now_s)
+            raise RuntimeError("the twin broke")
+        world(now_s)
+
+    interface.clock.world = broken_at_first
+    interface.close()
+    assert len(failures) == 3
+    drivers = interface.simulator
+    assert all(drivers.mode(k) is None for k in range(len(interface.host.addresses)))
