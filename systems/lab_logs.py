@@ -133,13 +133,16 @@ class _ClockedASCWriter(can.ASCWriter):
 
 class FrameLog:
     """Every frame given to it, into an ASC file (a frame-log callback for ``RmdsHost``),
-    flushed after every frame; dated by ``clock`` (``systems.clock``; None: the machine's)."""
+    flushed after every frame. With ``clock`` (``systems.clock``, the simulated drivers'),
+    dated by it and every frame on channel 1 (a virtual channel's name is random); without,
+    dated by the machine and each frame on its interface's channel."""
 
     def __init__(self, path: Path, *, run_id: str = "", clock: Clock | None = None) -> None:
         if path.suffix.lower() != ".asc":
             raise InputError(f"frame log {path}: only .asc is written (it can be flushed)")
         self.path = path
         started = datetime.datetime.fromtimestamp((clock or Clock()).timestamp())
+        self._one_channel = clock is not None
         # The file appears complete with its header and run id, or not at all.
         with atomic_path(path) as temporary:
             file = temporary.open("w", encoding="utf-8")
@@ -149,7 +152,7 @@ class FrameLog:
             file.flush()
 
     def __call__(self, message: can.Message) -> None:
-        if message.channel is not None:  # one bus: every frame on the log's channel 1
+        if self._one_channel and message.channel is not None:
             message = copy.copy(message)
             message.channel = None
         self._writer.on_message_received(message)
