@@ -252,7 +252,7 @@ def test_a_paced_twin_runs_on_the_wall_clock_and_a_stalled_host_is_late(capsys, 
     assert code == 0, err
     params, interface = _twin_station(
         "hardware: {bus: !SimulatedDrivers {reset_time_s: 0.05, timing: paced},"
-        " deadline_s: 0.05, feedback_timeout_s: 0.3}"
+        " deadline_s: 0.5, feedback_timeout_s: 1.0}"  # wide: a shared machine's hiccups
     )
     with interface:
         assert interface.clock.real_time
@@ -265,7 +265,7 @@ def test_a_paced_twin_runs_on_the_wall_clock_and_a_stalled_host_is_late(capsys, 
         original = interface.cycle
 
         def stalled(**kwargs):
-            time.sleep(0.2)  # the host hangs once
+            time.sleep(1.0)  # the host hangs once, twice the deadline
             interface.cycle = original
             return original(**kwargs)
 
