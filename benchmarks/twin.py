@@ -13,13 +13,14 @@ reported at its largest radius (as in the station suite).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 
 from benchmarks.timing import figure
-from systems.hardware import HardwareInterface, open_hardware
+from systems.hardware import HardwareInterface, Measurement, open_hardware
 from systems.simulation import StationSimulation
-from vdscsm_drake.params import load_params
+from vdscsm_drake.params import Params, load_params
 
 SIMULATED_S = 2.0
 TWIN = "hardware: {bus: !SimulatedDrivers {reset_time_s: 0.05}, startup_wait_s: 0.06}"
@@ -71,7 +72,7 @@ def run(*, quick: bool) -> list[dict]:
     return results
 
 
-def _one_run(params, duration_s: float) -> tuple[float, list[float]]:
+def _one_run(params: Params, duration_s: float) -> tuple[float, list[float]]:
     """The real-time factor of one armed run and the host's cycle times in it [us]."""
     interface = open_hardware(params)
     cycles: list[float] = []
@@ -88,11 +89,11 @@ def _one_run(params, duration_s: float) -> tuple[float, list[float]]:
     return factor, cycles
 
 
-def _timed_cycles(interface: HardwareInterface, cycles: list[float]):
+def _timed_cycles(interface: HardwareInterface, cycles: list[float]) -> Callable[[], None]:
     """Times every ``interface.cycle`` into ``cycles``; returns the undo."""
     original = interface.cycle
 
-    def cycle(**kwargs):
+    def cycle(**kwargs: object) -> Measurement:
         started = time.perf_counter_ns()
         measured = original(**kwargs)
         cycles.append((time.perf_counter_ns() - started) / 1e3)

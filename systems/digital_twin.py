@@ -113,8 +113,8 @@ class TwinArm:
 
     def step_to(
         self,
-        time_s: float,
         *,
+        time_s: float,
         target_rad: np.ndarray,
         speed_limit_rad_per_s: np.ndarray,
         powered: np.ndarray,
@@ -169,7 +169,7 @@ class MotionCapture:
     flushed as it goes. Times count from ``start``."""
 
     def __init__(
-        self, path: Path, *, period_s: float, noise_m: float, seed: int, run_id: str = ""
+        self, *, path: Path, period_s: float, noise_m: float, seed: int, run_id: str = ""
     ) -> None:
         self.path = path
         self._period, self._noise = period_s, noise_m

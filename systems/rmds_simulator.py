@@ -266,7 +266,7 @@ class SimulatedRmds:
         with self._lock:
             self._load = np.asarray(tensions_N, dtype=float).copy()
 
-    def schedule(self, time_s: float, action: Callable[[SimulatedRmds], None]) -> None:
+    def schedule(self, *, time_s: float, action: Callable[[SimulatedRmds], None]) -> None:
         """Runs ``action(self)`` at the first tick at or after ``time_s`` (the clock's
         time): fault injection in simulated time, the same in lockstep and paced runs."""
         with self._lock:
@@ -385,7 +385,7 @@ class SimulatedRmds:
         powered = self._powered
         if self._arm is not None:
             angle, self._speed, self._current = self._arm.step_to(
-                self._next_tick - self._started_s,
+                time_s=self._next_tick - self._started_s,
                 target_rad=self._target - self._start_angle,
                 speed_limit_rad_per_s=self._speed_limit,
                 powered=powered,

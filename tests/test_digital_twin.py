@@ -177,7 +177,7 @@ def test_faults_latch_at_their_bound_in_lockstep(inject, reason, bound_s) -> Non
             interface.enable_motion()
             simulation.advance(duration_s=0.3)
             injected_s = interface.clock.now()
-            interface.simulator.schedule(injected_s, inject)
+            interface.simulator.schedule(time_s=injected_s, action=inject)
             commands = list(interface.simulator.motion_commands)
             simulation.advance(duration_s=0.3)
             assert interface.fault is not None and reason in interface.fault.reason

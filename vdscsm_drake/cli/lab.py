@@ -102,7 +102,7 @@ def run_lab_command(args: argparse.Namespace, params: Params) -> int:
         twin = None if interface.simulator is None else interface.simulator.arm
         if log is not None and twin is not None:
             mocap = MotionCapture(
-                log.path / "mocap.csv",
+                path=log.path / "mocap.csv",
                 period_s=params.station.control_period_s,
                 noise_m=drivers.mocap_noise_m,
                 seed=drivers.seed,
