@@ -1,17 +1,18 @@
 """Scripted experiments on the prototype (``vdscsm lab``): the station's diagram on the
 prototype build, stepped through ``lab.steps``.
 
-Each step sets its commands (radius, segment bends) and payload, then runs for its
+Each step sets its commands (radius, segment bends or end target) and payload, then runs
+for its
 duration at real time while the hardware interface logs every frame and every control
 cycle. On the prototype a payload change is the operator's: the run prints what to hang.
 With simulated drivers (``!SimulatedDrivers``, a dry run) the payload is hung on the
 digital twin's plant (physics "plant"; with ``mocap``, its end point is sampled as a
 motion-capture system would), or (physics "quasi-static") every step gives the drivers
 the cable tensions of the arm's equilibrium (``vdscsm_drake.forward_statics``) with the
-step's pay-outs (those the controller commands for its bends and radius) and payload:
-what the drives of the prototype would hold, as the simulated station's settled load
-test does. Their encoders see only their motors, so the estimated pose stays the
-commanded one; the equilibrium's sagged end point is in the step's result.
+step's pay-outs (those the controller commands for its bends or its end target and
+radius) and payload: what the drives of the prototype would hold, as the simulated
+station's settled load test does. The host's estimates (``StaticsEstimates``) see that
+equilibrium, sag included; its sagged end point is in the step's result.
 
 A run stops within a tenth of a second of the first latched fault; the step it stopped
 in is marked not completed. The station's logged outputs are written to ``station.csv``
@@ -33,6 +34,7 @@ from systems.simulation import Log, Snapshot, StationSimulation
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.atomic import write_text_atomic
 from vdscsm_drake.cables import spool_payouts_m, unstretched_lengths_from_payout_m
+from vdscsm_drake.end_hold import hold_end, horizontal_end_target_m
 from vdscsm_drake.forward_statics import Equilibrium, forward_statics
 from vdscsm_drake.params import LabStep, Params, lab_steps
 from vdscsm_drake.statics import Loads
@@ -79,21 +81,45 @@ def run_lab(
     if twin is not None and mocap is not None:
         twin.record_motion_capture(mocap)  # its times are the station's
     targets = np.zeros(2 * arm.num_segments)
+    end_target = np.array(params.simulation.end_target_m or horizontal_end_target_m(arm=arm))
+    end_mode = params.station.control_target == "end_position"
     radius, payload = params.unit.radius_m, params.station.payload_kg
     interface.enable_motion()
     results: list[StepResult] = []
     for index, step in enumerate(steps):
         targets = np.array(step.segment_targets_rad) if step.segment_targets_rad else targets
+        end_target = np.array(step.end_target_m) if step.end_target_m else end_target
         radius = step.radius_m[0] if step.radius_m else radius
         payload = step.payload_kg[0] if step.payload_kg else payload
         report(_describe(index, len(steps), step, radius_m=radius, payload_kg=payload))
-        simulation.command(segment_targets_rad=targets, radius_m=radius)
+        simulation.set_expected_payload(mass_kg=payload)
+        simulation.command(
+            segment_targets_rad=targets,
+            end_target_m=end_target if end_mode else None,
+            radius_m=radius,
+        )
         equilibrium = None
         if twin is not None:
             twin.set_payload_mass(mass_kg=payload)
         elif interface.simulator is not None:
+            loads = Loads.with_hanging_mass(mass_kg=payload)
+            if end_mode:
+                payouts = hold_end(
+                    arm=arm,
+                    p_AE_target_m=end_target,
+                    radius_m=radius,
+                    loads=loads,
+                    tension_min_N=params.station.pretension_N,
+                ).payouts_m
+            else:
+                payouts = spool_payouts_m(
+                    segment_bends_rad=targets,
+                    radius_m=radius,
+                    pretension_N=params.station.pretension_N,
+                    arm=arm,
+                )
             equilibrium = _load_simulated_drivers(
-                interface, arm=arm, targets=targets, radius_m=radius, payload_kg=payload
+                interface, arm=arm, payouts_m=payouts, radius_m=radius, loads=loads
             )
         elif step.payload_kg:
             report(f"operator: hang {payload * KG_TO_G:.0f} g at the end now")
@@ -123,6 +149,8 @@ def run_lab(
 
 def _describe(index: int, count: int, step: LabStep, *, radius_m: float, payload_kg: float) -> str:
     bends = f", bends {step.segment_targets_rad} rad" if step.segment_targets_rad else ""
+    if step.end_target_m:
+        bends += f", end target {[round(x * M_TO_MM, 1) for x in step.end_target_m]} mm"
     return (
         f"step {index + 1}/{count}: radius {radius_m * M_TO_MM:.1f} mm,"
         f" payload {payload_kg * KG_TO_G:.0f} g{bends}, {step.duration_s:g} s"
@@ -133,23 +161,17 @@ def _load_simulated_drivers(
     interface: HardwareInterface,
     *,
     arm: Arm,
-    targets: np.ndarray,
+    payouts_m: np.ndarray,
     radius_m: float,
-    payload_kg: float,
+    loads: Loads,
 ) -> Equilibrium:
-    """Gives the simulated drivers the tensions of the arm's equilibrium at the pay-outs
-    the controller commands for ``targets`` and ``radius_m``, with ``payload_kg`` hung."""
-    payouts = spool_payouts_m(
-        segment_bends_rad=targets,
-        radius_m=radius_m,
-        pretension_N=interface.params.station.pretension_N,
-        arm=arm,
-    )
+    """Gives the simulated drivers the tensions of the arm's equilibrium under ``loads`` at
+    the pay-outs the controller commands for the step (``payouts_m``) and ``radius_m``."""
     equilibrium = forward_statics(
         arm=arm,
         radius_m=radius_m,
-        unstretched_lengths_m=unstretched_lengths_from_payout_m(payout_m=payouts, arm=arm),
-        loads=Loads.with_hanging_mass(mass_kg=payload_kg),
+        unstretched_lengths_m=unstretched_lengths_from_payout_m(payout_m=payouts_m, arm=arm),
+        loads=loads,
     )
     interface.simulator.set_load_tensions([*equilibrium.cable_tensions_N[0], 0.0])
     return equilibrium

@@ -7,7 +7,7 @@ twin (``systems.digital_twin``) puts simulated RMDS drivers in front of it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -52,6 +52,19 @@ class ArmPhysics:
     joint_state: OutputPort  # [q; v] in model order (8m)
     motor_currents: OutputPort  # the cable drives' (3m), then the screw motor's (1) [A]
     end_position: OutputPort  # p_WE [m]
+    # The radius each plant context's units were last set for (``follow_radius``) [m].
+    _inertia_radius_m: dict[int, float] = field(default_factory=dict, compare=False)
+
+    def follow_radius(self, root: Context) -> None:
+        """Sets the units' inertia in ``root`` (the root context of the diagram this arm is
+        in) for the screw's radius now (``ArmPlant.set_unit_radius``), if it moved since the
+        last call. The simulations call it every control period: a Drake system cannot
+        change another one's parameters, and the plant's inertias are parameters."""
+        radius = float(self.screw.radius.Eval(self.screw.GetMyContextFromRoot(root))[0])
+        plant_context = self.arm_plant.plant.GetMyMutableContextFromRoot(root)
+        if self._inertia_radius_m.get(id(plant_context)) != radius:
+            self.arm_plant.set_unit_radius(plant_context, radius_m=radius)
+            self._inertia_radius_m[id(plant_context)] = radius
 
     def connect_commands(
         self,

@@ -1,6 +1,10 @@
-"""``ArmController``: segment-bend and radius targets in, cable pay-outs and screw speed out.
+"""``ArmController``: segment-bend or end-position targets and a radius target in, cable
+pay-outs and screw speed out, every ``period_s`` (the CAN loop, 100 Hz by default).
 
-Every ``period_s`` (the CAN loop, 100 Hz by default):
+``station.control_target`` chooses what it holds, on the simulated and the prototype
+build alike.
+
+"segment_bends" (input ``segment_targets``):
 
 - the measured bend of segment s is the mean of its two joints' (phi, psi);
 - the commanded bend is target + K_p e + K_i integral(e), e = target - measured, within
@@ -9,25 +13,47 @@ Every ``period_s`` (the CAN loop, 100 Hz by default):
   4m angles, and the springs alone hold the difference);
 - the pay-out targets are the cables' lengths at that bend (equal in a segment's two
   joints, eq. 3-5 at the measured radius), shortened by the stretch of the pre-tension:
-  u = L / (1 + T_pre / E A), pay-out = u - straight length;
-- the screw: the rod angle that gives the radius target, against the one of the measured
-  radius; the rod speed is the radius gain times their difference, and the motor speed
-  that, within the screw motor's rated speed.
+  u = L / (1 + T_pre / E A), pay-out = u - straight length. The segment loop and the
+  pay-outs are one compiled call per period (``_segment_loop_into``).
+
+"end_position" (input ``end_target``, with the measured or estimated ``end_position``,
+the ``payload`` estimate and ``estimate_converged``; ``vdscsm_drake.end_hold``):
+
+- feedforward: the stable least-tension pose that holds the end at the corrected target
+  c = target + integral under the estimated payload at the measured radius (statics-
+  constrained IK, every cable at least ``station.pretension_N``), and the pay-outs of the
+  cables' unstretched lengths at that pose. A new target is solved afresh by Newton's
+  method (milliseconds); then every period one warm-started Newton step tracks c, the
+  radius and the payload (a fresh solve only when the step cannot keep the pose held);
+- feedback: integral += h K_i (target - end_position) (``station.end_ki_per_s``), within
+  +-``END_CORRECTION_LIMIT_M`` on each axis;
+- a target that cannot be held (out of reach, beyond the tension bounds or the joint
+  limits, or held only by a pose that buckles) is refused: the controller keeps its
+  previous pay-out targets and reports the reason (output ``end_target_status``), and it
+  does the same while ``estimate_converged`` is 0 (on the prototype that is also a
+  latched fault, ``ArmHardware``).
+
+Both modes share the screw: the rod angle that gives the radius target, against the one
+of the measured radius; the rod speed is the radius gain times their difference, and the
+motor speed that, within the screw motor's rated speed.
 
 Holding: while the context's ``holding`` parameter (``set_holding``) is on, the
 controller keeps its last pay-out targets and stops the screw, so the drives hold the
 spools where they are (the eq. (23) stiffness measurement loads an arm held this way).
 
-Outputs are discrete state groups (the integral is a third), so the controller adds no
-feedthrough (a command acts one period after the measurement it answers, as over CAN). The
-segment loop and the pay-outs are one compiled call per period (``_segment_loop_into``).
+Outputs are state, so the controller adds no feedthrough (a command acts one period after
+the measurement it answers, as over CAN).
 
 Ports:
 - input ``segment_targets`` (2m) [rad]: [phi_1, psi_1, ..., phi_m, psi_m];
+- input ``end_target`` (3) [m]: the end point in the arm frame;
 - input ``radius_target`` (1) [m];
-- input ``joint_state`` (8m): the model's [q; v] (measured);
+- input ``joint_state`` (8m): the model's [q; v] (measured or estimated; segment mode);
 - input ``radius`` (1) [m] (measured);
-- output ``payout_targets`` (3m) [m]; output ``screw_motor_speed`` (1) [rad/s].
+- inputs ``end_position`` (3) [m], ``payload`` (1) [kg], ``estimate_converged`` (1)
+  (end mode);
+- output ``payout_targets`` (3m) [m]; output ``screw_motor_speed`` (1) [rad/s];
+- output ``end_target_status`` (abstract ``EndTargetStatus``; end mode).
 """
 
 from __future__ import annotations
@@ -42,6 +68,7 @@ from pydrake.systems.framework import (
     Context,
     DiscreteValues,
     LeafSystem,
+    State,
     ValueProducer,
 )
 
@@ -54,8 +81,22 @@ from vdscsm_drake.cables import (
     straight_cable_lengths_m,
 )
 from vdscsm_drake.compiled import kernel
+from vdscsm_drake.end_hold import (
+    held_pose_payouts_m,
+    hold_end,
+    horizontal_end_target_m,
+    track_held_pose,
+)
 from vdscsm_drake.params import Params
 from vdscsm_drake.screw_mechanism import ScrewMechanism
+from vdscsm_drake.statics import Loads
+
+# The end loop's correction of the target, on each axis [m]: enough for the model errors
+# the loop is for, small enough that a wrong measurement cannot walk the arm away.
+END_CORRECTION_LIMIT_M = 0.01
+# A tracking step this far from held [mm, N m] (a jump of the payload estimate) is
+# replaced by a fresh solve.
+_RESOLVE_RESIDUAL = 1.0
 
 
 @dataclass
@@ -69,8 +110,18 @@ class _RodAngles:
     measured_rad: float = math.nan
 
 
+@dataclass(frozen=True)
+class EndTargetStatus:
+    """What the end-position mode holds, and what it refused."""
+
+    held_target_m: tuple[float, ...] = ()  # the accepted end target [m], () before one
+    refused_target_m: tuple[float, ...] = ()  # the latest refused target [m], or ()
+    reason: str = "no end target yet"  # why it was refused, or what holds the target
+
+
 class ArmController(LeafSystem):
-    """Segment-angle PI through the cable model, and the radius loop of the screw."""
+    """Segment-angle PI or end-position hold through the cable model, and the radius loop
+    of the screw."""
 
     def __init__(self, *, params: Params, period_s: float, initial_radius_m: float) -> None:
         super().__init__()
@@ -78,9 +129,12 @@ class ArmController(LeafSystem):
         self._screw = ScrewMechanism.from_params(params)
         self._gear_ratio = float(self._screw.motor_gear_ratio)
         station = params.station
+        self._period = float(period_s)
         self._pretension = station.pretension_N
         self._speed_limit = params.screw.motor.rated_speed_rad_per_s
         self._radius_gain = station.radius_gain_per_s
+        self._end_ki = station.end_ki_per_s
+        self._end_mode = station.control_target == "end_position"
         ki = station.segment_ki_per_s
         # _segment_loop_into's arguments after the measured radius's hole radius, up to
         # its outputs: the period, the gains and limits (the integral never asks for more
@@ -101,16 +155,28 @@ class ArmController(LeafSystem):
         )
         bends = 2 * arm.num_segments  # [phi_s, psi_s] per segment
         initial = self.payouts_m_for(np.zeros(bends), radius_m=initial_radius_m)
-        integral = self.DeclareDiscreteState(bends)  # of the segment error [rad s]
+        # Of the segment error [rad s], or of the end error [m s] in the end mode.
+        integral = self.DeclareDiscreteState(3 if self._end_mode else bends)
         payout_targets = self.DeclareDiscreteState(initial)  # [m]
         motor_speed = self.DeclareDiscreteState(1)  # of the screw [rad/s]
-        self._groups = [int(group) for group in (integral, payout_targets, motor_speed)]
+        # The end mode's held pose [q [rad]; T [N]], NaN before the first.
+        pose = self.DeclareDiscreteState(np.full(arm.num_angles + arm.num_cables, np.nan))
+        self._groups = [int(group) for group in (integral, payout_targets, motor_speed, pose)]
+        self._status = self.DeclareAbstractState(AbstractValue.Make(EndTargetStatus()))
         self._holding = self.DeclareNumericParameter(BasicVector([0.0]))
-        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._Update)
+        if self._end_mode:
+            self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._UpdateEnd)
+            self.DeclareForcedUnrestrictedUpdateEvent(self._UpdateEnd)  # for warm_up
+        else:
+            self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._Update)
         self.segment_targets = self.DeclareVectorInputPort("segment_targets", bends)
+        self.end_target = self.DeclareVectorInputPort("end_target", 3)
         self.radius_target = self.DeclareVectorInputPort("radius_target", 1)
         self.joint_state = self.DeclareVectorInputPort("joint_state", 2 * arm.num_angles)
         self.radius = self.DeclareVectorInputPort("radius", 1)
+        self.end_position = self.DeclareVectorInputPort("end_position", 3)
+        self.payload = self.DeclareVectorInputPort("payload", 1)
+        self.estimate_converged = self.DeclareVectorInputPort("estimate_converged", 1)
         self._rod_angles = self.DeclareCacheEntry(
             "rod angles of the radius target and of the measured radius",
             ValueProducer(
@@ -120,13 +186,24 @@ class ArmController(LeafSystem):
         )
         self.payout_targets = self.DeclareStateOutputPort("payout_targets", payout_targets)
         self.screw_motor_speed = self.DeclareStateOutputPort("screw_motor_speed", motor_speed)
+        self.end_target_status = self.DeclareAbstractOutputPort(
+            "end_target_status",
+            lambda: AbstractValue.Make(EndTargetStatus()),
+            self._CalcStatus,
+            prerequisites_of_calc={self.abstract_state_ticket(self._status)},
+        )
+        horizontal = horizontal_end_target_m(arm=arm)
         warm_up(
             self,
             inputs={
                 "segment_targets": np.zeros(bends),
+                "end_target": horizontal,
                 "radius_target": [initial_radius_m],
                 "joint_state": np.zeros(2 * arm.num_angles),
                 "radius": [initial_radius_m],
+                "end_position": horizontal,
+                "payload": [params.station.payload_kg],
+                "estimate_converged": [1.0],
             },
         )
 
@@ -156,18 +233,29 @@ class ArmController(LeafSystem):
             angles.measured_rad = float(screw.rod_angle_for_radius_rad(radius_m=radius))
             angles.radius_m = radius
 
-    def _Update(self, context: Context, discrete: DiscreteValues) -> None:
-        """One period: on entry ``discrete`` holds the current state, updated in place."""
-        integral, payout_targets, motor_speed = (
-            discrete.get_mutable_value(group) for group in self._groups
-        )
-        if context.get_numeric_parameter(self._holding).GetAtIndex(0):
-            motor_speed[0] = 0.0
-            return
+    def _CalcStatus(self, context: Context, output: AbstractValue) -> None:
+        output.set_value(context.get_abstract_state(self._status).get_value())
+
+    def _screw_speed(self, context: Context) -> tuple[float, _RodAngles]:
+        """The screw motor's speed command [rad/s], and the rod angles it came from."""
         angles: _RodAngles = self._rod_angles.Eval(context)
         rod_speed = self._radius_gain * (angles.target_rad - angles.measured_rad)
         limit = self._speed_limit
-        motor_speed[0] = min(max(rod_speed * self._gear_ratio, -limit), limit)
+        return min(max(rod_speed * self._gear_ratio, -limit), limit), angles
+
+    def _holding_now(self, context: Context) -> bool:
+        return bool(context.get_numeric_parameter(self._holding).GetAtIndex(0))
+
+    def _Update(self, context: Context, discrete: DiscreteValues) -> None:
+        """One period of the segment mode: on entry ``discrete`` holds the current state,
+        updated in place."""
+        integral, payout_targets, motor_speed, _ = (
+            discrete.get_mutable_value(group) for group in self._groups
+        )
+        if self._holding_now(context):
+            motor_speed[0] = 0.0
+            return
+        motor_speed[0], angles = self._screw_speed(context)
         _segment_loop_into(
             self.segment_targets.Eval(context),
             self.joint_state.Eval(context),
@@ -175,6 +263,95 @@ class ArmController(LeafSystem):
             *self._loop_constants,
             integral,
             payout_targets,
+        )
+
+    def _UpdateEnd(self, context: Context, state: State) -> None:
+        """One period of the end mode (module docstring): on entry ``state`` holds the
+        current state, updated in place."""
+        discrete = state.get_mutable_discrete_state()
+        integral, payout_targets, motor_speed, pose = (
+            discrete.get_mutable_value(group) for group in self._groups
+        )
+        if self._holding_now(context):
+            motor_speed[0] = 0.0
+            return
+        motor_speed[0], angles = self._screw_speed(context)
+        status_value = state.get_mutable_abstract_state(self._status)
+        status: EndTargetStatus = status_value.get_value()
+        if self.estimate_converged.Eval(context)[0] < 0.5:
+            status_value.set_value(
+                EndTargetStatus(
+                    status.held_target_m,
+                    status.refused_target_m,
+                    "the estimate did not converge: the pay-outs are held",
+                )
+            )
+            return
+        arm, n = self._arm, self._arm.num_angles
+        radius = angles.radius_m
+        loads = Loads.with_hanging_mass(mass_kg=max(float(self.payload.Eval(context)[0]), 0.0))
+        target = tuple(float(x) for x in self.end_target.Eval(context))
+        if target != status.held_target_m:
+            if target == status.refused_target_m:
+                return  # refused already: keep holding what it held
+            warm = {}
+            if np.all(np.isfinite(pose)):
+                warm = {"q_initial_rad": pose[:n], "cable_tensions_initial_N": pose[n:]}
+            held = hold_end(
+                arm=arm,
+                p_AE_target_m=np.array(target),
+                radius_m=radius,
+                loads=loads,
+                tension_min_N=self._pretension,
+                solver="newton",
+                **warm,
+            )
+            if not held.held:
+                status_value.set_value(EndTargetStatus(status.held_target_m, target, held.reason))
+                return
+            integral[:] = 0.0
+            pose[:n], pose[n:] = held.q_rad, held.cable_tensions_N
+            payout_targets[:] = held.payouts_m
+            status_value.set_value(EndTargetStatus(target, (), held.reason))
+            return
+        error = np.array(target) - self.end_position.Eval(context)
+        limit = END_CORRECTION_LIMIT_M
+        integral[:] = np.clip(integral + self._period * self._end_ki * error, -limit, limit)
+        corrected = np.array(target) + integral
+        step = track_held_pose(
+            arm=arm,
+            q_rad=pose[:n],
+            cable_tensions_N=pose[n:],
+            p_AE_target_m=corrected,
+            radius_m=radius,
+            loads=loads,
+            tension_min_N=self._pretension,
+        )
+        q, tensions = step.q_rad, step.cable_tensions_N
+        if not step.held or step.residual > _RESOLVE_RESIDUAL:
+            held = hold_end(
+                arm=arm,
+                p_AE_target_m=corrected,
+                radius_m=radius,
+                loads=loads,
+                tension_min_N=self._pretension,
+                q_initial_rad=pose[:n],
+                cable_tensions_initial_N=pose[n:],
+                solver="newton",
+            )
+            if not held.held:
+                status_value.set_value(
+                    EndTargetStatus(
+                        status.held_target_m,
+                        status.refused_target_m,
+                        f"cannot hold the target any more: {held.reason}; the pay-outs are held",
+                    )
+                )
+                return
+            q, tensions = held.q_rad, held.cable_tensions_N
+        pose[:n], pose[n:] = q, tensions
+        payout_targets[:] = held_pose_payouts_m(
+            arm=arm, q_rad=q, cable_tensions_N=tensions, radius_m=radius
         )
 
 

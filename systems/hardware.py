@@ -354,13 +354,15 @@ class HardwareInterface:
         screw_motor_speed_rad_per_s: float,
         period_s: float,
         lateness_s: float,
+        estimate_fault: str | None = None,
     ) -> Measurement:
         """One control cycle: read, check, command (when armed and not faulted), log.
 
         ``time_s`` is only logged; ``period_s`` advances the pay-out references and the
         screw's target; ``lateness_s`` is how far the cycle runs behind real time. A bus
-        that fails to send or receive, with any exception, and a command outside what the
-        module docstring allows, are faults like any other.
+        that fails to send or receive, with any exception, a command outside what the
+        module docstring allows, and ``estimate_fault`` (the host's estimates of the pose
+        did not converge: the commands answer nothing) are faults like any other.
         """
         bus_error = None
         try:
@@ -374,6 +376,8 @@ class HardwareInterface:
                 found = (None, bus_error)
             if found is None:
                 found = self._check_commands(payout_targets_m, screw_motor_speed_rad_per_s)
+            if found is None and estimate_fault is not None:
+                found = (None, estimate_fault)
             if found is not None:
                 self._latch(*found)
         if self.motion_enabled:
@@ -811,6 +815,8 @@ class ArmHardware(LeafSystem):
 
     Ports:
     - input ``payout_targets`` (3m) [m]; input ``screw_motor_speed`` (1) [rad/s];
+    - optional input ``estimate_converged`` (1): 0 is a fault (the host's estimates that
+      the commands answer did not converge, ``StaticsEstimates``);
     - output ``spool_payouts`` (3m) [m]; ``motor_currents`` (3m + 1) [A]; ``radius`` (1) [m],
       from the latest cycle's measurement.
 
@@ -848,6 +854,7 @@ class ArmHardware(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._Update)
         self.payout_targets = self.DeclareVectorInputPort("payout_targets", cables)
         self.screw_motor_speed = self.DeclareVectorInputPort("screw_motor_speed", 1)
+        self.estimate_converged = self.DeclareVectorInputPort("estimate_converged", 1)
         ticket = {self.xd_ticket()}
         self.spool_payouts = self.DeclareVectorOutputPort(
             "spool_payouts", cables, self._CalcPayouts, prerequisites_of_calc=ticket
@@ -885,12 +892,19 @@ class ArmHardware(LeafSystem):
             self._clock_offset_s += periods * self._period
             due = self._clock_offset_s + time_s
         clock.advance_to(due)  # a simulated clock: the drivers and the twin run up to now
+        converged = self.estimate_converged
+        estimate_fault = None
+        if converged.HasValue(context) and converged.Eval(context)[0] < 0.5:
+            estimate_fault = (
+                "estimates: the pose estimate of the measured pay-outs did not converge"
+            )
         measured = self.interface.cycle(
             time_s=time_s,
             payout_targets_m=self.payout_targets.Eval(context),
             screw_motor_speed_rad_per_s=float(self.screw_motor_speed.Eval(context)[0]),
             period_s=self._period,
             lateness_s=clock.now() - due,
+            estimate_fault=estimate_fault,
         )
         discrete.get_mutable_vector(self._state).SetFromVector(self._pack(measured))
 

@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,14 +20,17 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
+from systems.controller import EndTargetStatus
 from systems.hardware import HardwareInterface
 from systems.station import INPUT_PORTS, OUTPUT_PORTS, build_station
 from systems.visualization import localhost_meshcat
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.atomic import atomic_path, write_text_atomic
-from vdscsm_drake.errors import check_in_range
-from vdscsm_drake.params import Params, check_segment_bends
+from vdscsm_drake.end_hold import hold_end, horizontal_end_target_m
+from vdscsm_drake.errors import InputError, check_in_range
+from vdscsm_drake.params import Params, check_end_target, check_segment_bends
 from vdscsm_drake.progress import Progress
+from vdscsm_drake.statics import Loads
 
 # Simulated time per call of the simulator between progress reports and settling checks [s].
 _CHUNK_S = 0.1
@@ -122,6 +126,7 @@ class StationSimulation:
         check_in_range("log_period_s", log_period_s, low=0.0, unit="s", low_open=True)
         self.params = params
         self._arm = Arm.from_params(params)
+        self._payload_kg = params.station.payload_kg  # hung now, as far as the host knows
         self.station = build_station(
             params, meshcat=meshcat, prototype=interface is not None, interface=interface
         )
@@ -148,17 +153,41 @@ class StationSimulation:
         elif interface.clock.real_time:
             self.simulator.set_target_realtime_rate(1.0)
         simulation = params.simulation
+        radius = (simulation.radius_target_m or [params.unit.radius_m])[0]
+        self.diagram.GetInputPort("end_target").FixValue(
+            self.context, horizontal_end_target_m(arm=self._arm)
+        )
         self.command(
             segment_targets_rad=simulation.segment_targets_rad or None,
-            radius_m=(simulation.radius_target_m or [params.unit.radius_m])[0],
+            end_target_m=simulation.end_target_m or None,
+            radius_m=radius,
         )
         self.simulator.Initialize()
 
+    @property
+    def end_target_status(self) -> EndTargetStatus:
+        """What the end-position mode holds, and what it refused (``ArmController``)."""
+        root = self.station.diagram.GetMyContextFromRoot(self.context)
+        return self.station.diagram.GetOutputPort("end_target_status").Eval(root)
+
     def command(
-        self, *, segment_targets_rad: np.ndarray | None = None, radius_m: float | None = None
+        self,
+        *,
+        segment_targets_rad: np.ndarray | None = None,
+        end_target_m: np.ndarray | None = None,
+        radius_m: float | None = None,
     ) -> None:
-        """Sets the commands; ``segment_targets_rad`` None is the straight arm."""
+        """Sets the commands; ``segment_targets_rad`` None is the straight arm.
+
+        ``end_target_m`` (3,) [m], for ``station.control_target`` "end_position", is
+        checked first: a target that the arm cannot hold at the commanded radius under
+        ``station.payload_kg`` (``end_hold.hold_end``, SNOPT included) raises InputError
+        with the reason, and nothing is commanded. (The controller refuses on its own too,
+        at the measured radius and payload estimate, and keeps holding what it held.)
+        """
         arm = self._arm
+        if end_target_m is not None:
+            self._check_end_target(np.asarray(end_target_m, dtype=float), radius_m=radius_m)
         targets = (
             np.zeros(2 * arm.num_segments) if segment_targets_rad is None else segment_targets_rad
         )
@@ -174,6 +203,38 @@ class StationSimulation:
         if radius_m is not None:
             arm.unit.check_radius(radius_m, name="radius_m")
             self.diagram.GetInputPort("radius_target").FixValue(self.context, [radius_m])
+        if end_target_m is not None:
+            self.diagram.GetInputPort("end_target").FixValue(self.context, end_target_m)
+
+    def _check_end_target(self, target: np.ndarray, *, radius_m: float | None) -> None:
+        """InputError with the reason unless the arm can hold ``target``."""
+        arm = self._arm
+        if self.params.station.control_target != "end_position":
+            raise InputError(
+                "end_target_m is the end-position mode's target: set station.control_target"
+                " to end_position"
+            )
+        check_end_target("end_target_m", target, reach_m=arm.arm_length_m, allow_empty=False)
+        radius = self.params.unit.radius_m if radius_m is None else radius_m
+        arm.unit.check_radius(radius, name="radius_m")
+        held = hold_end(
+            arm=arm,
+            p_AE_target_m=target,
+            radius_m=radius,
+            loads=Loads.with_hanging_mass(mass_kg=self._payload_kg),
+            tension_min_N=self.params.station.pretension_N,
+        )
+        if not held.held:
+            raise InputError(
+                f"end_target_m = {np.round(target, 6).tolist()} m at radius {radius:g} m:"
+                f" {held.reason}"
+            )
+
+    def set_expected_payload(self, *, mass_kg: float) -> None:
+        """The payload that ``command`` checks an end target with [kg] (on the prototype,
+        the mass the operator hangs; ``set_payload_mass`` sets it on the simulated arm)."""
+        check_in_range("mass_kg", mass_kg, low=0.0, unit="kg")
+        self._payload_kg = mass_kg
 
     def set_payload_mass(self, *, mass_kg: float) -> None:
         """Hangs ``mass_kg`` at the end (from now on)."""
@@ -183,6 +244,7 @@ class StationSimulation:
         self.station.arm_plant.set_payload_mass(
             self.station.plant_context(self.context), mass_kg=mass_kg
         )
+        self.set_expected_payload(mass_kg=mass_kg)
 
     def hold(self, *, holding: bool) -> None:
         """Holds the spools and the screw where they are (True), or resumes control."""
@@ -203,9 +265,22 @@ class StationSimulation:
             self.station.arm_hardware.restart_pacing()
         end = self.time_s + duration_s
         while self.time_s < end - 1e-12:
-            self.simulator.AdvanceTo(min(self.time_s + _CHUNK_S, end))
+            self._advance_to(min(self.time_s + _CHUNK_S, end))
             if progress is not None:
                 progress(self.time_s, end)
+
+    def _advance_to(self, time_s: float) -> None:
+        """``AdvanceTo``; on the simulated build one control period at a time, the units'
+        inertia following the screw's radius after each (``ArmPhysics.follow_radius``)."""
+        physics = self.station.physics
+        if physics is None:
+            self.simulator.AdvanceTo(time_s)
+            return
+        period = self.params.station.control_period_s
+        while self.time_s < time_s - 1e-12:
+            periods = math.floor(self.time_s / period + 1e-9) + 1
+            self.simulator.AdvanceTo(min(periods * period, time_s))
+            physics.follow_radius(self.context)
 
     def settle(
         self,
@@ -222,7 +297,7 @@ class StationSimulation:
         end = self.time_s + timeout_s
         previous = self.snapshot().q_rad
         while self.time_s < end - 1e-12:
-            self.simulator.AdvanceTo(min(self.time_s + _CHUNK_S, end))
+            self._advance_to(min(self.time_s + _CHUNK_S, end))
             if progress is not None:
                 progress(self.time_s, end)
             now = self.snapshot()

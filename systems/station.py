@@ -50,15 +50,15 @@ from pydrake.systems.framework import (
     OutputPort,
 )
 
-from systems.arm_physics import add_arm_physics
+from systems.arm_physics import ArmPhysics, add_arm_physics
 from systems.controller import ArmController
-from systems.encoder_estimates import EncoderEstimates
 from systems.hardware import ArmHardware, HardwareInterface, open_hardware
 from systems.prototype_host_path import PrototypeHostPath
+from systems.statics_estimates import StaticsEstimates
 from vdscsm_drake.params import Params
 from vdscsm_drake.plant import ArmPlant
 
-INPUT_PORTS = ("segment_targets", "radius_target")
+INPUT_PORTS = ("segment_targets", "end_target", "radius_target")
 OUTPUT_PORTS = (
     "joint_state",
     "radius_measured",
@@ -78,6 +78,10 @@ class Station:
     controller: ArmController
     interface: HardwareInterface | None = None  # the prototype's CAN interface, or None
     arm_hardware: ArmHardware | None = None  # the system that talks to it, or None
+    # The estimates from the drives' measurements, where the station has them (the
+    # prototype build, the "encoders" feedback, the end-position mode), or None.
+    estimates: StaticsEstimates | None = None
+    physics: ArmPhysics | None = None  # the simulated arm, None on the prototype build
 
     def plant_context(self, root: Context) -> Context:
         """The plant's context inside a context of the station's diagram."""
@@ -126,14 +130,16 @@ def build_station(
     physics = add_arm_physics(builder, params=params)
     arm_plant, screw = physics.arm_plant, physics.screw
     payout_targets = controller.payout_targets
-    if params.station.controller_feedback == "encoders":
+    station = params.station
+    estimates = None
+    if station.controller_feedback == "encoders":
         host = builder.AddNamedSystem(
             "prototype_host_path",
             PrototypeHostPath(
                 initial_payouts_m=physics.drives.payouts(physics.drives.CreateDefaultContext()),
                 initial_radius_m=params.unit.radius_m,
                 cable_speed_limit_m_per_s=params.hardware.cable_speed_limit_m_per_s,
-                period_s=params.station.control_period_s,
+                period_s=station.control_period_s,
             ),
         )
         builder.Connect(controller.payout_targets, host.payout_targets)
@@ -141,7 +147,7 @@ def build_station(
         builder.Connect(physics.motor_currents, host.motor_currents_in)
         builder.Connect(screw.radius, host.radius_in)
         payout_targets = host.payout_references
-        estimates = _add_encoder_estimates(
+        estimates = _add_estimates(
             builder,
             params,
             spool_payouts=host.spool_payouts,
@@ -151,6 +157,21 @@ def build_station(
         builder.Connect(estimates.joint_state, controller.joint_state)
     else:
         builder.Connect(physics.joint_state, controller.joint_state)
+        if station.control_target == "end_position":
+            estimates = _add_estimates(
+                builder,
+                params,
+                spool_payouts=physics.drives.spool_payouts,
+                motor_currents=physics.motor_currents,
+                radius=screw.radius,
+            )
+    if estimates is not None:
+        _connect_end_inputs(
+            builder,
+            controller,
+            estimates,
+            end_position=(physics.end_position if station.controller_feedback == "plant" else None),
+        )
     physics.connect_commands(
         builder, payout_targets=payout_targets, screw_motor_speed=controller.screw_motor_speed
     )
@@ -165,6 +186,7 @@ def build_station(
     diagram = _export(
         builder,
         controller,
+        estimates,
         joint_state=physics.joint_state,
         radius_measured=screw.radius,
         cable_tensions=physics.cables.tensions,
@@ -172,18 +194,24 @@ def build_station(
         motor_currents=physics.motor_currents,
         end_position=physics.end_position,
     )
-    return Station(diagram=diagram, arm_plant=arm_plant, controller=controller)
+    return Station(
+        diagram=diagram,
+        arm_plant=arm_plant,
+        controller=controller,
+        estimates=estimates,
+        physics=physics,
+    )
 
 
 def _hardware_station(
     builder: DiagramBuilder, controller: ArmController, params: Params, interface: HardwareInterface
 ) -> Station:
-    """The controller on the prototype: ``ArmHardware`` and ``EncoderEstimates``."""
+    """The controller on the prototype: ``ArmHardware`` and ``StaticsEstimates``."""
     period = params.station.control_period_s
     hardware = builder.AddNamedSystem(
         "arm_hardware", ArmHardware(interface=interface, period_s=period)
     )
-    estimates = _add_encoder_estimates(
+    estimates = _add_estimates(
         builder,
         params,
         spool_payouts=hardware.spool_payouts,
@@ -192,11 +220,14 @@ def _hardware_station(
     )
     builder.Connect(controller.payout_targets, hardware.payout_targets)
     builder.Connect(controller.screw_motor_speed, hardware.screw_motor_speed)
+    builder.Connect(estimates.estimate_converged, hardware.estimate_converged)
     builder.Connect(estimates.joint_state, controller.joint_state)
+    _connect_end_inputs(builder, controller, estimates, end_position=None)
     builder.Connect(hardware.radius, controller.radius)
     diagram = _export(
         builder,
         controller,
+        estimates,
         joint_state=estimates.joint_state,
         radius_measured=hardware.radius,
         cable_tensions=estimates.cable_tensions,
@@ -210,20 +241,21 @@ def _hardware_station(
         controller=controller,
         interface=interface,
         arm_hardware=hardware,
+        estimates=estimates,
     )
 
 
-def _add_encoder_estimates(
+def _add_estimates(
     builder: DiagramBuilder,
     params: Params,
     *,
     spool_payouts: OutputPort,
     motor_currents: OutputPort,
     radius: OutputPort,
-) -> EncoderEstimates:
-    """The prototype's estimates (``EncoderEstimates``) from these measurements."""
+) -> StaticsEstimates:
+    """The estimates from the drives' measurements (``StaticsEstimates``)."""
     estimates = builder.AddNamedSystem(
-        "estimates", EncoderEstimates(params=params, period_s=params.station.control_period_s)
+        "estimates", StaticsEstimates(params=params, period_s=params.station.control_period_s)
     )
     builder.Connect(spool_payouts, estimates.spool_payouts)
     builder.Connect(motor_currents, estimates.motor_currents)
@@ -231,13 +263,39 @@ def _add_encoder_estimates(
     return estimates
 
 
-def _export(builder: DiagramBuilder, controller: ArmController, **outputs: OutputPort) -> Diagram:
-    """Exports the controller's inputs and ``outputs`` under the station's port names."""
+def _connect_end_inputs(
+    builder: DiagramBuilder,
+    controller: ArmController,
+    estimates: StaticsEstimates,
+    *,
+    end_position: OutputPort | None,
+) -> None:
+    """The end mode's inputs: the payload and the convergence of the estimates, and the end
+    position from ``end_position`` (the plant's) or, when None, from the estimates."""
+    builder.Connect(estimates.payload, controller.payload)
+    builder.Connect(estimates.estimate_converged, controller.estimate_converged)
+    builder.Connect(end_position or estimates.end_position, controller.end_position)
+
+
+def _export(
+    builder: DiagramBuilder,
+    controller: ArmController,
+    estimates: StaticsEstimates | None,
+    **outputs: OutputPort,
+) -> Diagram:
+    """Exports the controller's inputs and status, ``outputs`` under the station's port
+    names and, where there are estimates, their payload and their optional input of a
+    measured end position."""
     builder.ExportInput(controller.segment_targets, "segment_targets")
+    builder.ExportInput(controller.end_target, "end_target")
     builder.ExportInput(controller.radius_target, "radius_target")
     assert tuple(outputs) == OUTPUT_PORTS
     for name, port in outputs.items():
         builder.ExportOutput(port, name)
+    builder.ExportOutput(controller.end_target_status, "end_target_status")
+    if estimates is not None:
+        builder.ExportInput(estimates.end_position_measured, "end_position_measured")
+        builder.ExportOutput(estimates.payload, "payload_estimate")
     diagram = builder.Build()
     diagram.set_name("vdscsm_station")
     return diagram

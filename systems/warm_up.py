@@ -16,13 +16,16 @@ from pydrake.systems.framework import LeafSystem
 
 
 def warm_up(system: LeafSystem, *, inputs: dict[str, np.ndarray]) -> None:
-    """Evaluates every output port of ``system`` and its unique periodic discrete update
-    (if it has discrete state) once, on a scratch context with every input port fixed to
-    ``inputs[name]``."""
+    """Evaluates every output port of ``system`` and its updates once, on a scratch context
+    with every input port fixed to ``inputs[name]``: its forced unrestricted updates, twice (a
+    system with a periodic unrestricted update declares it as a forced one too) and its
+    unique periodic discrete update, if it has them."""
     context = system.CreateDefaultContext()
     for name, value in inputs.items():
         system.GetInputPort(name).FixValue(context, np.asarray(value, dtype=float))
-    if context.num_discrete_state_groups():
+    for _ in range(2):  # the first update may take another branch than the steady ones
+        system.CalcForcedUnrestrictedUpdate(context, context.get_mutable_state())
+    if system.GetUniquePeriodicDiscreteUpdateAttribute() is not None:
         system.EvalUniquePeriodicDiscreteUpdate(context)
     for index in range(system.num_output_ports()):
         system.get_output_port(index).Eval(context)

@@ -7,16 +7,13 @@ import time
 import can
 import numpy as np
 import pytest
-from pydrake.systems.framework import DiagramBuilder
 
-from systems.encoder_estimates import EncoderEstimates
 from systems.rmds_protocol import Address, Function
 from systems.simulation import StationSimulation
 from systems.station import INPUT_PORTS, OUTPUT_PORTS, build_station
 from tests.can_rig import rig_params, run_cycles, simulated_only
 from vdscsm_drake.arm import Arm
-from vdscsm_drake.cable_drive_model import CableDriveModel
-from vdscsm_drake.cables import equal_bend_matrix, spool_payouts_m
+from vdscsm_drake.cables import equal_bend_matrix
 from vdscsm_drake.errors import HardwareError
 from vdscsm_drake.kinematics import forward_kinematics
 
@@ -240,32 +237,3 @@ def test_offline_driver_is_a_hardware_error_naming_it(rig) -> None:
     rig.addresses[-1] = Address(group=0, number=12)  # no driver there
     with pytest.raises(HardwareError, match=r"screw driver \(group 0, number 12\)"):
         rig.interface()
-
-
-def test_encoder_estimates_invert_the_controllers_pay_outs(params) -> None:
-    """q from the pay-outs is the controller's commanded bend; tension inverts the holding
-    current; the end point is FK(q); v is the backward difference."""
-    arm = Arm.from_params(params)
-    builder = DiagramBuilder()
-    estimates = builder.AddSystem(EncoderEstimates(params=params, period_s=0.01))
-    context = estimates.CreateDefaultContext()
-    bends = np.array([0.1, -0.05, -0.08, 0.12])
-    payouts = spool_payouts_m(
-        segment_bends_rad=bends, radius_m=0.045, pretension_N=params.station.pretension_N, arm=arm
-    )
-    drive = CableDriveModel.from_params(params)
-    tensions = np.linspace(3.0, 40.0, arm.num_cables)
-    currents = tensions * drive.spool_radius_m / drive.torque_per_amp_N_m_per_A
-    estimates.spool_payouts.FixValue(context, payouts)
-    estimates.radius.FixValue(context, [0.045])
-    estimates.motor_currents.FixValue(context, [*currents, 0.03])
-    q = equal_bend_matrix(arm=arm) @ bends
-    state = estimates.joint_state.Eval(context)
-    np.testing.assert_allclose(state[: arm.num_angles], q, atol=1e-10)
-    np.testing.assert_allclose(estimates.cable_tensions.Eval(context), tensions, rtol=1e-12)
-    pose = forward_kinematics(q_rad=q, arm=arm)
-    np.testing.assert_allclose(
-        estimates.end_position.Eval(context), pose.p_AE.reshape(3), atol=1e-9
-    )
-    updated = estimates.EvalUniquePeriodicDiscreteUpdate(context).get_vector().get_value()
-    np.testing.assert_allclose(updated[arm.num_angles :], q / 0.01, atol=1e-7)

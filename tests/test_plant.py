@@ -67,18 +67,21 @@ def test_drawn_cable_spans_have_the_model_span_lengths(rng) -> None:
         np.testing.assert_allclose(drawn, spans, atol=1e-12)
 
 
+def _port_sizes(diagram) -> tuple[dict[str, int], dict[str, int]]:
+    """{name: size} of the inputs and of the outputs (0 for an abstract one)."""
+    return tuple(
+        {port(i).get_name(): port(i).size() for i in range(count)}
+        for port, count in (
+            (diagram.get_input_port, diagram.num_input_ports()),
+            (diagram.get_output_port, diagram.num_output_ports()),
+        )
+    )
+
+
 def test_station_exports_the_documented_ports(params) -> None:
-    diagram = build_station(params).diagram
-    inputs = {
-        diagram.get_input_port(i).get_name(): diagram.get_input_port(i).size()
-        for i in range(diagram.num_input_ports())
-    }
-    outputs = {
-        diagram.get_output_port(i).get_name(): diagram.get_output_port(i).size()
-        for i in range(diagram.num_output_ports())
-    }
+    inputs, outputs = _port_sizes(build_station(params).diagram)
     m = params.chain.num_segments
-    assert inputs == {"segment_targets": 2 * m, "radius_target": 1}
+    assert inputs == {"segment_targets": 2 * m, "end_target": 3, "radius_target": 1}
     assert outputs == {
         "joint_state": 8 * m,
         "radius_measured": 1,
@@ -86,8 +89,16 @@ def test_station_exports_the_documented_ports(params) -> None:
         "spool_payouts_measured": 3 * m,
         "motor_currents": 3 * m + 1,
         "end_position": 3,
+        "end_target_status": 0,
     }
-    assert set(inputs) == set(INPUT_PORTS) and set(outputs) == set(OUTPUT_PORTS)
+    assert set(inputs) == set(INPUT_PORTS)
+    assert set(outputs) == {*OUTPUT_PORTS, "end_target_status"}
+    # With estimates (the end-position mode here; the prototype build always): their
+    # payload out and their optional end-position measurement in.
+    end_mode = load_params(overrides=["station: {control_target: end_position}"])
+    with_estimates, estimated = _port_sizes(build_station(end_mode).diagram)
+    assert with_estimates == {**inputs, "end_position_measured": 4}
+    assert estimated == {**outputs, "payload_estimate": 1}
 
 
 def test_stable_time_step_needs_damping_and_is_checked() -> None:

@@ -3,10 +3,14 @@ physics).
 
 ``tests/data/station_trajectories.npz`` holds, for each case of ``CASES``, every output the
 station logs (``StationSimulation.log``, one sample per 10 ms control period) over
-``DURATION_S`` of the payload-holding load test. It was recorded from commit
+``DURATION_S`` of the payload-holding load test. It was first recorded from commit
 15668259b71df067218b38d81053b268eddeba62 (before the fused cable-and-spring kernel) by
 running this file as a script against that checkout:
 ``cd /tmp/before && PYTHONPATH=/tmp/before python /work/main/tests/test_station_trajectory.py``.
+Issue 14 changed the physics on purpose (the units' inertia follows the radius,
+``vdscsm_drake.unit_inertia``), so it was recorded again (``PYTHONPATH=. python
+tests/test_station_trajectory.py``) after checking that, with the old fixed inertia
+patched back in, every case still matched the first recording to 1e-9.
 """
 
 from pathlib import Path

@@ -13,11 +13,11 @@ in that joint's own frame. Drake's positions are therefore the model's q' of ``j
 q'_plant = P q with the signed permutation P of ``Arm.span_angle_index/sign``, and
 velocities and generalized forces map the same way (P is orthogonal).
 
-Mass and inertia: each unit is a solid cylinder of the unit's mass, of radius
-``unit.radius_m`` and length j, with its centre of mass ``unit.com_fraction`` of the pitch
-from its joint. They are held fixed when the radius changes in a simulation (the corner
-blocks, a few tens of grams, move by at most 30 mm; the bending inertia is dominated by
-the units' distances from the joints). A payload body is welded at the end point; its mass
+Mass and inertia: each unit has the unit's mass with its centre of mass
+``unit.com_fraction`` of the pitch from its joint and the inertia of its fixed part, its
+corner blocks and its rods at the radius (``unit_inertia``), built at ``unit.radius_m``
+and a context parameter after that (``set_unit_radius``: the simulations set it every
+control period as the screw turns). A payload body is welded at the end point; its mass
 is a context parameter (``set_payload_mass``).
 """
 
@@ -32,8 +32,8 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import (
     FixedOffsetFrame,
     RigidBody,
+    RotationalInertia,
     SpatialInertia,
-    UnitInertia,
     UniversalJoint,
     WeldJoint,
 )
@@ -45,6 +45,7 @@ from vdscsm_drake.errors import InputError
 from vdscsm_drake.kinematics import R_AH0
 from vdscsm_drake.params import Params
 from vdscsm_drake.statics import STANDARD_GRAVITY_M_PER_S2, Loads, statics_terms
+from vdscsm_drake.unit_inertia import UnitMasses, unit_central_inertia_kg_m2
 
 # The payload: a small sphere whose mass the context sets [m].
 _PAYLOAD_RADIUS_M = 0.01
@@ -65,6 +66,7 @@ class ArmPlant:
     # plant's positions are [phi'_1, psi'_1, phi'_2, ...], joint by joint, so that
     # reshaping them to (2m, 2) gives ``cables.chain_forces_into`` its q'.
     model_to_plant: np.ndarray
+    masses: UnitMasses
 
     def plant_positions(self, q_rad: np.ndarray) -> np.ndarray:
         """The plant's positions for model angles q (4m,)."""
@@ -82,6 +84,24 @@ class ArmPlant:
         """Sets the payload's mass in a plant context (a parameter of the context)."""
         self.payload.SetMass(context, max(mass_kg, 1e-9))
 
+    def set_unit_radius(self, context: Context, *, radius_m: float) -> None:
+        """Sets every unit's inertia for corner-block radius ``radius_m`` in a plant
+        context (parameters of the context)."""
+        inertia = unit_spatial_inertia(masses=self.masses, arm=self.arm, radius_m=radius_m)
+        for body in self.units:
+            body.SetSpatialInertiaInBodyFrame(context, inertia)
+
+
+def unit_spatial_inertia(*, masses: UnitMasses, arm: Arm, radius_m: float) -> SpatialInertia:
+    """A unit's spatial inertia about its body origin (the joint centre before it), in its
+    frame (z along the unit), at ``radius_m`` (``unit_inertia``)."""
+    axial, transverse = unit_central_inertia_kg_m2(masses=masses, radius_m=radius_m)
+    return SpatialInertia.MakeFromCentralInertia(
+        masses.mass_kg,
+        [0.0, 0.0, arm.com_fraction * arm.joint_pitch_m],
+        RotationalInertia(transverse, transverse, axial),
+    )
+
 
 def add_arm_plant(builder: DiagramBuilder, *, params: Params, time_step_s: float) -> ArmPlant:
     """Adds the arm's MultibodyPlant (discrete, ``time_step_s``) and a SceneGraph."""
@@ -92,11 +112,8 @@ def add_arm_plant(builder: DiagramBuilder, *, params: Params, time_step_s: float
     plant.SetUseSampledOutputPorts(False)
     plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -STANDARD_GRAVITY_M_PER_S2])
     pitch = arm.joint_pitch_m
-    inertia = SpatialInertia.MakeFromCentralInertia(
-        arm.unit_mass_kg,
-        [0.0, 0.0, arm.com_fraction * pitch],
-        arm.unit_mass_kg * UnitInertia.SolidCylinder(params.unit.radius_m, pitch, [0.0, 0.0, 1.0]),
-    )
+    masses = UnitMasses.from_params(params)
+    inertia = unit_spatial_inertia(masses=masses, arm=arm, radius_m=params.unit.radius_m)
     damping = params.station.joint_damping_N_m_s_per_rad
     units, joints = [], []
     parent_frame, X_parent_joint = (
@@ -135,6 +152,7 @@ def add_arm_plant(builder: DiagramBuilder, *, params: Params, time_step_s: float
         units=units,
         payload=payload,
         model_to_plant=_model_to_plant(arm, plant, joints),
+        masses=masses,
     )
 
 
@@ -184,14 +202,16 @@ def stable_time_step_s(*, arm_plant: ArmPlant, params: Params) -> float:
         (M + h C) v' = (M - h D) v - h K q,    q' = q + h v',
 
     stable while the spectral radius of that map is at most 1. The largest radius has the
-    stiffest cables (K grows with r_c^2 while the inertia is held fixed). Returns the
-    largest stable h [s], found to 1 %, at most 0.05 s. Raises InputError if the straight
+    stiffest cables (K grows with r_c^2, the inertia far less: the units' distances from
+    the joints dominate it). Returns the largest stable h [s], found to 1 %, at most
+    0.05 s. Raises InputError if the straight
     arm is statically unstable (K not positive definite): no step can fix that.
     """
     arm, station = arm_plant.arm, params.station
     radius = params.unit.radius_max_m
     context = arm_plant.plant.CreateDefaultContext()
     arm_plant.set_payload_mass(context, mass_kg=station.payload_kg)
+    arm_plant.set_unit_radius(context, radius_m=radius)
     P = arm_plant.model_to_plant
     M = P.T @ arm_plant.plant.CalcMassMatrix(context) @ P
     q = np.zeros(arm.num_angles)

@@ -16,7 +16,8 @@ be held. Objective: the least sum of squared tensions, sum (T / T_max)^2.
 Newton's method (``solver="auto"``, the default) is ``statics_ik_newton``; SNOPT
 (``statics_ik_program``) runs when no Newton answer is accepted (a target that cannot be
 held; an answer with a joint at its limit, or a cable at T_max that step 2 does not run
-into from a vertex) or with ``solver="SNOPT"``. A warm start (``q_initial_rad`` with
+into from a vertex) or with ``solver="SNOPT"``; ``solver="newton"`` never runs SNOPT (a
+control loop's budget: see ``end_hold``). A warm start (``q_initial_rad`` with
 ``cable_tensions_initial_N``, e.g. the last answer for a nearby target) starts Newton's
 step 2 there and skips step 1 unless that fails.
 
@@ -47,7 +48,7 @@ from vdscsm_drake.statics import Loads, tension_upper_bound_N
 from vdscsm_drake.statics_ik_newton import newton
 from vdscsm_drake.statics_ik_program import Checks, Problem, snopt
 
-Solver = Literal["auto", "SNOPT"]
+Solver = Literal["auto", "newton", "SNOPT"]
 
 
 @dataclass(frozen=True)
@@ -91,8 +92,9 @@ def statics_ik(
             counts as the first).
         q_initial_rad, cable_tensions_initial_N: a warm start for Newton's method, (4m,)
             [rad] and (3m,) [N], both or neither: e.g. the answer for a nearby target.
-        solver: "auto" (Newton's method, SNOPT if no Newton answer is accepted) or
-            "SNOPT" (SNOPT alone).
+        solver: "auto" (Newton's method, SNOPT if no Newton answer is accepted),
+            "newton" (Newton's method alone: milliseconds, for a control loop) or "SNOPT"
+            (SNOPT alone).
     """
     target = np.asarray(p_AE_target_m, dtype=float)
     if target.shape != (3,):
@@ -101,8 +103,8 @@ def statics_ik(
     arm.unit.check_radius(radius_m)
     upper = tension_upper_bound_N(arm=arm, tension_min_N=tension_min_N, tension_max_N=tension_max_N)
     start = _warm_start(arm, q_initial_rad, cable_tensions_initial_N)
-    if solver not in ("auto", "SNOPT"):
-        raise InputError(f"solver is {solver!r}: expected 'auto' or 'SNOPT'")
+    if solver not in ("auto", "newton", "SNOPT"):
+        raise InputError(f"solver is {solver!r}: expected 'auto', 'newton' or 'SNOPT'")
     if np.linalg.norm(target) > arm.arm_length_m:
         return _infeasible(
             arm,
@@ -118,13 +120,21 @@ def statics_ik(
         tension_max_N=upper,
     )
     iterations = 0
-    if solver == "auto":
+    if solver != "SNOPT":
         answer, iterations = newton(problem, start)
         if answer is not None:
             if progress is not None:
                 progress(1, 1 + restarts)
             q, tensions, checks = answer
             return _result(problem, q, tensions, checks, "newton", "converged", True, iterations)
+        if solver == "newton":
+            return _infeasible(
+                arm,
+                "Newton's method found no pose that holds the target under the load with"
+                f" tensions in [{tension_min_N:g}, {upper:.4g}] N strictly inside the joint"
+                " limits",
+                iterations=iterations,
+            )
     q, tensions, checks, name, status, reached = snopt(
         problem, restarts=restarts, seed=seed, progress=progress
     )
@@ -209,7 +219,7 @@ def _result(
     )
 
 
-def _infeasible(arm: Arm, reason: str) -> StaticsIkResult:
+def _infeasible(arm: Arm, reason: str, *, iterations: int = 0) -> StaticsIkResult:
     return StaticsIkResult(
         q_rad=np.zeros(arm.num_angles),
         cable_tensions_N=np.zeros(arm.num_cables),
@@ -221,5 +231,5 @@ def _infeasible(arm: Arm, reason: str) -> StaticsIkResult:
         equilibrium_residual_N_m=float("nan"),
         tensions_within_bounds=False,
         within_limits=False,
-        newton_iterations=0,
+        newton_iterations=iterations,
     )

@@ -27,6 +27,7 @@ from vdscsm_drake.params.domains import (
     MAX_END_TORQUE_N_M,
     MAX_GRAVITY_M_PER_S2,
     Range,
+    check_end_target,
     check_segment_bends,
     validate_params,
 )
@@ -79,6 +80,7 @@ __all__ = [
     "SpringParams",
     "StationParams",
     "UnitParams",
+    "check_end_target",
     "check_segment_bends",
     "driver_addresses",
     "dump_params",

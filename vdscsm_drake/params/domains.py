@@ -109,6 +109,19 @@ class SegmentBends:
 
 
 @dataclass(frozen=True)
+class EndTarget:
+    """An end point [x, y, z] [m] within the arm's reach, or none."""
+
+    def check(self, *, name: str, value: object, params: Params) -> None:
+        chain = params.chain
+        check_end_target(
+            name,
+            value,  # type: ignore[arg-type]
+            reach_m=2 * chain.num_segments * (chain.d_a_m + chain.d_b_m),
+        )
+
+
+@dataclass(frozen=True)
 class Rule:
     """A check that is not a range (e.g. a relation between fields): ``function(name,
     value, params)`` raises InputError."""
@@ -142,6 +155,25 @@ def _validate(node: object, *, prefix: str, params: Params) -> None:
             for index, entry in enumerate(value):
                 if dataclasses.is_dataclass(entry):
                     _validate(entry, prefix=f"{name}[{index}].", params=params)
+
+
+def check_end_target(
+    name: str, values: Sequence[float], *, reach_m: float, allow_empty: bool = True
+) -> None:
+    """InputError unless ``values`` are an end point [x, y, z] in the arm frame no farther
+    than ``reach_m`` from the first joint (or none, when ``allow_empty``) [m]."""
+    shape = np.shape(values)
+    if shape != (3,) and (not allow_empty or shape not in ((0,), ())):
+        raise InputError(
+            f"{name} has shape {shape}: expected 3 values [x, y, z] [m]"
+            f"{' or none' if allow_empty else ''}"
+        )
+    check_in_range(name, values, unit="m")
+    if len(values) and np.linalg.norm(values) > reach_m:
+        raise InputError(
+            f"{name} = {list(values)} m is {np.linalg.norm(values) * 1e3:.1f} mm from the first"
+            f" joint: beyond the arm's reach of {reach_m * 1e3:.1f} mm"
+        )
 
 
 def check_segment_bends(

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 from vdscsm_drake.params.domains import (
     MAX_DURATION_S,
     MAX_END_MASS_KG,
+    EndTarget,
     Range,
     SegmentBends,
     domain,
@@ -35,6 +36,10 @@ class LabStep:
     # Segment bends [phi_1, psi_1, ..., phi_m, psi_m] [rad], within the joint limit; empty:
     # unchanged (the run starts straight).
     segment_targets_rad: list[float] = field(default_factory=list, metadata=domain(SegmentBends()))
+    # End target [x, y, z] in the arm frame [m] for station.control_target "end_position";
+    # empty: unchanged (the run starts at the horizontal hold,
+    # ``end_hold.horizontal_end_target_m``, or at simulation.end_target_m).
+    end_target_m: list[float] = field(default_factory=list, metadata=domain(EndTarget()))
     # Mass hung at the end from this step on [kg]; empty: unchanged. On the prototype the
     # run tells the operator to hang it; in a dry run the simulated drivers then hold the
     # tensions that hold the commanded pose with it (statics).

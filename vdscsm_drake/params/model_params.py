@@ -54,6 +54,18 @@ class ChainParams:
     )
 
 
+def _moving_parts_fit(name: str, value: object, params: "Params") -> None:
+    """The corner blocks and the rods are part of the unit's mass, less than all of it."""
+    unit = params.unit
+    moving = 3 * unit.corner_block_mass_kg + 12 * unit.rod_mass_kg
+    if moving >= unit.mass_kg:
+        raise InputError(
+            f"{name} = {value:g} kg: the three corner blocks and the twelve rods"
+            f" ({moving:g} kg) must weigh less than the whole unit, unit.mass_kg ="
+            f" {unit.mass_kg:g} kg"
+        )
+
+
 @dataclass
 class UnitParams:
     """One umbrella-skeleton variable-diameter unit (Section II.B, eq. 1)."""
@@ -110,8 +122,19 @@ class UnitParams:
         metadata=domain(Range(low=0.0, high=MAX_UNIT_MASS_KG, unit="kg", low_open=True)),
     )
     # Centre of mass of a unit along its axis, from the joint centre before it, as a
-    # fraction of the joint pitch [-]. Assumed: 0.5 (symmetric unit).
+    # fraction of the joint pitch [-]; the corner blocks sit in that plane.
+    # Assumed: 0.5 (symmetric unit).
     com_fraction: float = field(default=0.5, metadata=domain(Range(low=0.0, high=1.0)))
+    # Mass of one of the three corner blocks, part of mass_kg [kg]: they move out with r.
+    # Assumed: 10 g (an aluminium block with its cable holes).
+    corner_block_mass_kg: float = field(
+        default=0.010, metadata=domain(non_negative("kg"), Rule(_moving_parts_fit))
+    )
+    # Mass of one of the twelve rods, part of mass_kg [kg]: they open with r.
+    # Assumed: 2 g (a 50 mm aluminium rod of 4 mm diameter weighs 1.7 g).
+    rod_mass_kg: float = field(
+        default=0.002, metadata=domain(non_negative("kg"), Rule(_moving_parts_fit))
+    )
 
 
 def _groups_fit(name: str, offset_rad: object, params: "Params") -> None:

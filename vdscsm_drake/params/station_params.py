@@ -12,6 +12,7 @@ from vdscsm_drake.errors import InputError
 from vdscsm_drake.params.domains import (
     MAX_DURATION_S,
     MAX_END_MASS_KG,
+    EndTarget,
     OneOf,
     Range,
     Rule,
@@ -75,9 +76,24 @@ class StationParams:
     # on the prototype and the digital twin (``PrototypeHostPath``: the pay-out ramp and
     # the feedback of the previous cycle).
     controller_feedback: str = field(default="plant", metadata=domain(OneOf(("plant", "encoders"))))
-    # Tension the controller keeps in every cable on top of what holds the pose [N].
+    # What the controller holds: "segment_bends", each segment's mean bend (input
+    # ``segment_targets``, a PI loop through the cable model); "end_position", the end
+    # point (input ``end_target``: the loaded equilibrium of statics-constrained IK as
+    # feedforward and an integral of the end error as feedback, ``vdscsm_drake.end_hold``).
+    control_target: str = field(
+        default="segment_bends", metadata=domain(OneOf(("segment_bends", "end_position")))
+    )
+    # Tension the controller keeps in every cable on top of what holds the pose [N]; in
+    # the end-position mode, the least tension of every cable of the held pose.
     # Assumed: 5 N, enough to keep every cable taut in the straight pose.
     pretension_N: float = field(default=5.0, metadata=domain(non_negative("N")))
+    # Integral gain of the end-position loop: target correction per end error [1/s].
+    # Assumed: 1 /s, slower than the arm settles (about 1 s).
+    end_ki_per_s: float = field(default=1.0, metadata=domain(non_negative("1/s")))
+    # Time constant of the payload estimate's low-pass filter [s]. Assumed: 0.5 s. The
+    # estimate feeds the end-position mode's feedforward, which moves the arm, whose
+    # motion moves the currents: at 32 mm with 200 g a 0.2 s filter oscillates by 20 mm.
+    payload_filter_time_constant_s: float = field(default=0.5, metadata=domain(positive("s")))
     # Proportional gain of the segment-angle loop [-]. Assumed.
     segment_kp: float = field(default=0.5, metadata=domain(non_negative()))
     # Integral gain of the segment-angle loop [1/s]. Assumed.
@@ -110,6 +126,9 @@ class SimulationParams:
     # Segment bend targets [phi_1, psi_1, ..., phi_m, psi_m] [rad], each within the joint
     # limit; empty for the straight (horizontal) arm.
     segment_targets_rad: list[float] = field(default_factory=list, metadata=domain(SegmentBends()))
+    # End target [x, y, z] in the arm frame [m] for station.control_target
+    # "end_position"; empty for the horizontal hold (``end_hold.horizontal_end_target_m``).
+    end_target_m: list[float] = field(default_factory=list, metadata=domain(EndTarget()))
     # Radius the screw is driven to [m]; empty for unit.radius_m.
     radius_target_m: list[float] = field(
         default_factory=list, metadata=domain(operating_range(at_most_one=True))
