@@ -695,7 +695,7 @@ def _specs(params: Params) -> list[_Spec]:
                 + ", ".join(
                     f"{_load_case(t, r, m).column('end_z_mm')[-1]:.1f}" for r, m in LOAD_TEST_CASES
                 )
-                + " mm (each segment's mean bend is held at zero; the end sags)"
+                + " mm (the end-position controller holds the end at z = 0)"
             ),
         ),
         _Spec(

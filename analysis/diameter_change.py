@@ -1,11 +1,12 @@
 """Changing the diameter under load: the screw takes r from 30 to 60 mm while the
-controller holds the horizontal arm with 200 g hung at the end.
+end-position controller holds the end on the horizontal axis with 200 g hung at it.
 
 The run settles at the start radius, then commands the end radius; the screw moves at
 its radius loop's rate (within the screw motor's rated speed) and the controller keeps
-re-computing the pay-outs for the measured radius. The run lasts the change at the screw
-motor's rated speed plus ``SETTLE_AFTER_S``. Recorded: radius, end position, cable
-tensions and motor currents over time.
+re-computing the held pose and its pay-outs for the measured radius (and the plant's
+inertia follows it). The run lasts the change at the screw motor's rated speed plus
+``SETTLE_AFTER_S``. Recorded: radius, end position, cable tensions and motor currents
+over time, and the largest end error after the command.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from analysis.load_tests import CONTROLLED_SETTLE_S, case_params
 from analysis.output import StudyOutput, save_png, write_csv
 from systems.simulation import Log, StationSimulation
 from vdscsm_drake.arm import Arm
+from vdscsm_drake.end_hold import horizontal_end_target_m
 from vdscsm_drake.params import Params
 from vdscsm_drake.screw_mechanism import ScrewMechanism
 from vdscsm_drake.unit_conversions import A_TO_MA, KG_TO_G, M_TO_MM
@@ -32,8 +34,16 @@ SETTLE_AFTER_S = 3.0
 @dataclass(frozen=True)
 class DiameterChange:
     log: Log
+    end_target_m: np.ndarray  # (3,) where the controller holds the end
     command_time_s: float  # when the end radius was commanded
     reached_time_s: float  # when the radius came within 0.1 mm of it (NaN if never)
+
+    @property
+    def largest_end_error_m(self) -> float:
+        """max |p_AE - target| from the command on [m]."""
+        after = self.log.time_s >= self.command_time_s
+        error = self.log.end_position_m[after] - self.end_target_m
+        return float(np.linalg.norm(error, axis=1).max())
 
 
 def run_diameter_change(*, params: Params) -> DiameterChange:
@@ -42,18 +52,17 @@ def run_diameter_change(*, params: Params) -> DiameterChange:
     simulation.settle(timeout_s=CONTROLLED_SETTLE_S)
     command_time = simulation.time_s
     simulation.command(radius_m=END_RADIUS_M)
-    screw = ScrewMechanism.from_params(params)
-    turns = screw.turns_from_closed(radius_m=END_RADIUS_M) - screw.turns_from_closed(
-        radius_m=START_RADIUS_M
+    travel = ScrewMechanism.from_params(params).travel_time_s(
+        from_radius_m=START_RADIUS_M,
+        to_radius_m=END_RADIUS_M,
+        motor_speed_rad_per_s=params.screw.motor.rated_speed_rad_per_s,
     )
-    rod_turns_per_s = (
-        params.screw.motor.rated_speed_rad_per_s / screw.motor_gear_ratio / (2 * np.pi)
-    )
-    simulation.advance(duration_s=float(turns / rod_turns_per_s) + SETTLE_AFTER_S)
+    simulation.advance(duration_s=travel + SETTLE_AFTER_S)
     log = simulation.log()
     near = (log.time_s >= command_time) & (abs(log.radius_m - END_RADIUS_M) < 1e-4)
     return DiameterChange(
         log=log,
+        end_target_m=horizontal_end_target_m(arm=Arm.from_params(params)),
         command_time_s=command_time,
         reached_time_s=float(log.time_s[near][0]) if near.any() else float("nan"),
     )
@@ -86,8 +95,10 @@ def write_diameter_change(*, params: Params, out_dir: Path) -> StudyOutput:
     axes = figure.subplots(3, 1, sharex=True)
     axes[0].plot(log.time_s, log.radius_m * M_TO_MM)
     axes[0].set_ylabel("radius r [mm]")
-    axes[1].plot(log.time_s, log.end_position_m[:, 2] * M_TO_MM)
+    axes[1].plot(log.time_s, log.end_position_m[:, 2] * M_TO_MM, label="end z")
+    axes[1].axhline(run.end_target_m[2] * M_TO_MM, color="k", lw=0.8, ls=":", label="target")
     axes[1].set_ylabel("end z [mm]")
+    axes[1].legend(fontsize=8)
     for i in range(arm.num_cables):
         axes[2].plot(
             log.time_s, log.cable_tensions_N[:, i], label=f"cable {i // 3 + 1}.{i % 3 + 1}"
@@ -100,13 +111,14 @@ def write_diameter_change(*, params: Params, out_dir: Path) -> StudyOutput:
         ax.grid(True, alpha=0.3)
     figure.suptitle(
         f"Diameter change under load: r {START_RADIUS_M * M_TO_MM:.0f} -> "
-        f"{END_RADIUS_M * M_TO_MM:.0f} mm with {MASS_KG * KG_TO_G:.0f} g (command at dashed line)"
+        f"{END_RADIUS_M * M_TO_MM:.0f} mm with {MASS_KG * KG_TO_G:.0f} g, the end held"
+        " horizontal (command at the dashed line)"
     )
     png_path = save_png(figure, out_dir / f"{stem}.png")
     before = log.time_s <= run.command_time_s
     return StudyOutput(
         key="diameter_change",
-        title="Diameter change under load (30 -> 60 mm, 200 g)",
+        title="Diameter change under load (30 -> 60 mm, 200 g, the end held horizontal)",
         csv_path=csv_path,
         png_path=png_path,
         summary=(
@@ -117,8 +129,10 @@ def write_diameter_change(*, params: Params, out_dir: Path) -> StudyOutput:
                 else f"The radius did NOT reach {END_RADIUS_M * M_TO_MM:.0f} mm."
             )
             + " End z"
-            f" {log.end_position_m[before][-1, 2] * M_TO_MM:.1f} ->"
-            f" {log.end_position_m[-1, 2] * M_TO_MM:.1f} mm,"
+            f" {log.end_position_m[before][-1, 2] * M_TO_MM:.2f} ->"
+            f" {log.end_position_m[-1, 2] * M_TO_MM:.2f} mm (held at"
+            f" {run.end_target_m[2] * M_TO_MM:.0f}; largest end error after the command"
+            f" {run.largest_end_error_m * M_TO_MM:.2f} mm),"
             f" largest tension {log.cable_tensions_N[before][-1].max():.1f} ->"
             f" {log.cable_tensions_N[-1].max():.1f} N."
         ),

@@ -11,6 +11,10 @@ build alike.
   the joint limit: the integral takes up the sag that gravity and loads cause, so a held
   segment ends at its target (its two joints may still differ: the arm has 3m cables for
   4m angles, and the springs alone hold the difference);
+- the gains follow the measured radius (``gain_schedule``, ``station.
+  segment_gain_schedule``): scaled by sqrt(k(r) / k(r_g)), k the stiffness of the spring-
+  held bending mode of the straight arm (eq. 19), so that the loop's bandwidth follows
+  that mode's natural frequency and a step settles alike at every radius;
 - the pay-out targets are the cables' lengths at that bend (equal in a segment's two
   joints, eq. 3-5 at the measured radius), shortened by the stretch of the pre-tension:
   u = L / (1 + T_pre / E A), pay-out = u - straight length. The segment loop and the
@@ -24,7 +28,8 @@ the ``payload`` estimate and ``estimate_converged``; ``vdscsm_drake.end_hold``):
   constrained IK, every cable at least ``station.pretension_N``), and the pay-outs of the
   cables' unstretched lengths at that pose. A new target is solved afresh by Newton's
   method (milliseconds); then every period one warm-started Newton step tracks c, the
-  radius and the payload (a fresh solve only when the step cannot keep the pose held);
+  radius and the payload, and every ``_RESOLVE_PERIODS`` periods (or when the step
+  cannot keep the pose held) a warm fresh solve brings it back to the least tension;
 - feedback: integral += h K_i (target - end_position) (``station.end_ki_per_s``), within
   +-``END_CORRECTION_LIMIT_M`` on each axis;
 - a target that cannot be held (out of reach, beyond the tension bounds or the joint
@@ -90,6 +95,7 @@ from vdscsm_drake.end_hold import (
 from vdscsm_drake.params import Params
 from vdscsm_drake.screw_mechanism import ScrewMechanism
 from vdscsm_drake.statics import Loads
+from vdscsm_drake.stiffness import least_held_stiffness_N_m_per_rad
 
 # The end loop's correction of the target, on each axis [m]: enough for the model errors
 # the loop is for, small enough that a wrong measurement cannot walk the arm away.
@@ -97,6 +103,10 @@ END_CORRECTION_LIMIT_M = 0.01
 # A tracking step this far from held [mm, N m] (a jump of the payload estimate) is
 # replaced by a fresh solve.
 _RESOLVE_RESIDUAL = 1.0
+# A tracking step keeps the pose held but not least-tension; a warm fresh solve every
+# this many periods keeps it at the optimum, so that a change of the cables that carry
+# the load (the least-tension pose is continuous in the radius and the load) never jumps.
+_RESOLVE_PERIODS = 10
 
 
 @dataclass
@@ -135,17 +145,14 @@ class ArmController(LeafSystem):
         self._radius_gain = station.radius_gain_per_s
         self._end_ki = station.end_ki_per_s
         self._end_mode = station.control_target == "end_position"
-        ki = station.segment_ki_per_s
-        # _segment_loop_into's arguments after the measured radius's hole radius, up to
-        # its outputs: the period, the gains and limits (the integral never asks for more
-        # than the joint limit on its own), the pre-tension, the segment bends of q
-        # (half S^T) and the pose of the bends (S), the straight lengths and the arm.
+        self._kp, self._ki = float(station.segment_kp), float(station.segment_ki_per_s)
+        self._gain_radii_m, self._gain_scales = gain_schedule(params=params)
+        # _segment_loop_into's arguments after the gains, up to its outputs: the period,
+        # the joint limit, the pre-tension, the segment bends of q (half S^T) and the pose
+        # of the bends (S), the straight lengths and the arm.
         equal_bend = equal_bend_matrix(arm=arm)
         self._loop_constants = (
             float(period_s),
-            float(station.segment_kp),
-            float(ki),
-            float(arm.joint_limit_rad / max(ki, 1e-12)),
             float(arm.joint_limit_rad),
             float(self._pretension),
             np.ascontiguousarray(0.5 * equal_bend.T),
@@ -159,9 +166,13 @@ class ArmController(LeafSystem):
         integral = self.DeclareDiscreteState(3 if self._end_mode else bends)
         payout_targets = self.DeclareDiscreteState(initial)  # [m]
         motor_speed = self.DeclareDiscreteState(1)  # of the screw [rad/s]
-        # The end mode's held pose [q [rad]; T [N]], NaN before the first.
+        # The end mode's held pose [q [rad]; T [N]], NaN before the first, and the periods
+        # since its last fresh solve.
         pose = self.DeclareDiscreteState(np.full(arm.num_angles + arm.num_cables, np.nan))
-        self._groups = [int(group) for group in (integral, payout_targets, motor_speed, pose)]
+        since_solve = self.DeclareDiscreteState(1)
+        self._groups = [
+            int(group) for group in (integral, payout_targets, motor_speed, pose, since_solve)
+        ]
         self._status = self.DeclareAbstractState(AbstractValue.Make(EndTargetStatus()))
         self._holding = self.DeclareNumericParameter(BasicVector([0.0]))
         if self._end_mode:
@@ -220,6 +231,11 @@ class ArmController(LeafSystem):
             arm=self._arm,
         )
 
+    def segment_gains(self, *, radius_m: float) -> tuple[float, float]:
+        """The segment loop's (K_p [-], K_i [1/s]) at ``radius_m`` (``gain_schedule``)."""
+        scale = float(np.interp(radius_m, self._gain_radii_m, self._gain_scales))
+        return self._kp * scale, self._ki * scale
+
     def _CalcRodAngles(self, context: Context, value: AbstractValue) -> None:
         """Each rod angle anew only where its radius changed (it rarely does)."""
         angles: _RodAngles = value.get_mutable_value()
@@ -249,17 +265,22 @@ class ArmController(LeafSystem):
     def _Update(self, context: Context, discrete: DiscreteValues) -> None:
         """One period of the segment mode: on entry ``discrete`` holds the current state,
         updated in place."""
-        integral, payout_targets, motor_speed, _ = (
+        integral, payout_targets, motor_speed, _, _ = (
             discrete.get_mutable_value(group) for group in self._groups
         )
         if self._holding_now(context):
             motor_speed[0] = 0.0
             return
         motor_speed[0], angles = self._screw_speed(context)
+        kp, ki = self.segment_gains(radius_m=angles.radius_m)
         _segment_loop_into(
             self.segment_targets.Eval(context),
             self.joint_state.Eval(context),
             self._arm.hole_radius_m(radius_m=angles.radius_m),
+            kp,
+            ki,
+            # The integral never asks for more than the joint limit on its own.
+            self._arm.joint_limit_rad / max(ki, 1e-12),
             *self._loop_constants,
             integral,
             payout_targets,
@@ -269,7 +290,7 @@ class ArmController(LeafSystem):
         """One period of the end mode (module docstring): on entry ``state`` holds the
         current state, updated in place."""
         discrete = state.get_mutable_discrete_state()
-        integral, payout_targets, motor_speed, pose = (
+        integral, payout_targets, motor_speed, pose, since_solve = (
             discrete.get_mutable_value(group) for group in self._groups
         )
         if self._holding_now(context):
@@ -312,6 +333,7 @@ class ArmController(LeafSystem):
             integral[:] = 0.0
             pose[:n], pose[n:] = held.q_rad, held.cable_tensions_N
             payout_targets[:] = held.payouts_m
+            since_solve[0] = 0.0
             status_value.set_value(EndTargetStatus(target, (), held.reason))
             return
         error = np.array(target) - self.end_position.Eval(context)
@@ -328,7 +350,10 @@ class ArmController(LeafSystem):
             tension_min_N=self._pretension,
         )
         q, tensions = step.q_rad, step.cable_tensions_N
-        if not step.held or step.residual > _RESOLVE_RESIDUAL:
+        since_solve[0] += 1.0
+        lost = not step.held or step.residual > _RESOLVE_RESIDUAL
+        if lost or since_solve[0] >= _RESOLVE_PERIODS:
+            since_solve[0] = 0.0
             held = hold_end(
                 arm=arm,
                 p_AE_target_m=corrected,
@@ -339,7 +364,9 @@ class ArmController(LeafSystem):
                 cable_tensions_initial_N=pose[n:],
                 solver="newton",
             )
-            if not held.held:
+            if held.held:
+                q, tensions = held.q_rad, held.cable_tensions_N
+            elif lost:
                 status_value.set_value(
                     EndTargetStatus(
                         status.held_target_m,
@@ -348,11 +375,37 @@ class ArmController(LeafSystem):
                     )
                 )
                 return
-            q, tensions = held.q_rad, held.cable_tensions_N
         pose[:n], pose[n:] = q, tensions
         payout_targets[:] = held_pose_payouts_m(
             arm=arm, q_rad=q, cable_tensions_N=tensions, radius_m=radius
         )
+
+
+def gain_schedule(*, params: Params, count: int = 33) -> tuple[np.ndarray, np.ndarray]:
+    """The segment gains' scale at ``count`` radii over the operating range, to
+    interpolate: sqrt(k(r) / k(r_g)) with k the least eigenvalue of eq. (19) of the
+    straight arm held at the pre-tension under gravity (``station.segment_gain_schedule``
+    "stiffness"), or 1 ("fixed")."""
+    unit, station = params.unit, params.station
+    radii = np.linspace(unit.radius_min_m, unit.radius_max_m, count)
+    if station.segment_gain_schedule == "fixed":
+        return radii, np.ones(count)
+    arm = Arm.from_params(params)
+    bends, straight = np.zeros(2 * arm.num_segments), np.zeros(arm.num_angles)
+
+    def stiffness(radius_m: float) -> float:
+        payouts = spool_payouts_m(
+            segment_bends_rad=bends,
+            radius_m=radius_m,
+            pretension_N=station.pretension_N,
+            arm=arm,
+        )
+        return least_held_stiffness_N_m_per_rad(
+            arm=arm, q_rad=straight, payouts_m=payouts, radius_m=radius_m, loads=Loads()
+        )
+
+    reference = stiffness(station.segment_gain_radius_m)
+    return radii, np.sqrt(np.array([stiffness(r) for r in radii]) / reference)
 
 
 @kernel
@@ -360,10 +413,10 @@ def _segment_loop_into(
     target,
     joint_state,
     hole_radius,
-    period,
     kp,
     ki,
     integral_limit,
+    period,
     joint_limit,
     pretension,
     segment_of_q,

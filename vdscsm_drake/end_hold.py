@@ -30,12 +30,12 @@ from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import (
     cable_lengths_m,
     payouts_from_unstretched_lengths_m,
-    unstretched_lengths_from_payout_m,
     unstretched_lengths_m,
 )
-from vdscsm_drake.statics import Loads, statics_terms, tension_upper_bound_N
+from vdscsm_drake.statics import Loads, tension_upper_bound_N
 from vdscsm_drake.statics_ik import Solver, statics_ik
 from vdscsm_drake.statics_ik_program import reach_and_balance
+from vdscsm_drake.stiffness import least_held_stiffness_N_m_per_rad
 
 # How far short of the full reach the horizontal hold puts the end [m]. The straight arm
 # itself cannot be held under a load (3m cables for 4m angles: the springs must take the
@@ -131,18 +131,6 @@ def hold_end(
             least,
         )
     return HeldPose(True, result.reason, result.q_rad, result.cable_tensions_N, payouts, least)
-
-
-def least_held_stiffness_N_m_per_rad(
-    *, arm: Arm, q_rad: np.ndarray, payouts_m: np.ndarray, radius_m: float, loads: Loads
-) -> float:
-    """The least eigenvalue of the symmetric part of K = -dQ/dq (eq. 19) of the arm held by
-    spools at these pay-outs [N m/rad]: positive where the held pose is stable."""
-    u = unstretched_lengths_from_payout_m(payout_m=payouts_m, arm=arm)
-    K = statics_terms(
-        q_rad=q_rad, radius_m=radius_m, arm=arm, loads=loads, unstretched_lengths_m=u
-    ).stiffness_N_m_per_rad[0]
-    return float(np.linalg.eigvalsh(0.5 * (K + K.T))[0])
 
 
 @dataclass(frozen=True)

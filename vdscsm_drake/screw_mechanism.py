@@ -87,6 +87,17 @@ class ScrewMechanism:
         """Rod turns from the closed end of the range to this radius [turn]."""
         return self.rod_angle_for_radius_rad(radius_m=radius_m) / (2 * math.pi)
 
+    def travel_time_s(
+        self, *, from_radius_m: float, to_radius_m: float, motor_speed_rad_per_s: float
+    ) -> float:
+        """How long the screw takes from one radius to another with its motor at this
+        speed [s]: the rod turns between them times the gear ratio, over the speed."""
+        turns = abs(
+            self.turns_from_closed(radius_m=to_radius_m)
+            - self.turns_from_closed(radius_m=from_radius_m)
+        )
+        return float(2 * math.pi * turns * self.motor_gear_ratio / motor_speed_rad_per_s)
+
     def radius_rate_m_per_s(
         self, *, h_m: np.ndarray | float, rod_speed_rad_per_s: np.ndarray | float
     ):

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vdscsm_drake.arm import Arm
-from vdscsm_drake.cables import cable_kinematics
+from vdscsm_drake.cables import cable_kinematics, unstretched_lengths_from_payout_m
 from vdscsm_drake.kinematics import ChainPose, forward_kinematics, geometric_jacobian
 from vdscsm_drake.statics import (
     Loads,
@@ -230,3 +230,15 @@ def directional_stiffness_held(
     K = terms.stiffness_N_m_per_rad
     symmetric = 0.5 * (K + np.swapaxes(K, 1, 2))
     return end_directional_stiffness_N_per_m(K_theta=symmetric, pose=terms.pose, arm=arm)[0]
+
+
+def least_held_stiffness_N_m_per_rad(
+    *, arm: Arm, q_rad: np.ndarray, payouts_m: np.ndarray, radius_m: float, loads: Loads
+) -> float:
+    """The least eigenvalue of the symmetric part of K = -dQ/dq (eq. 19) of the arm held by
+    spools at these pay-outs [N m/rad]: positive where the held pose is stable."""
+    u = unstretched_lengths_from_payout_m(payout_m=payouts_m, arm=arm)
+    K = statics_terms(
+        q_rad=q_rad, radius_m=radius_m, arm=arm, loads=loads, unstretched_lengths_m=u
+    ).stiffness_N_m_per_rad[0]
+    return float(np.linalg.eigvalsh(0.5 * (K + K.T))[0])

@@ -88,16 +88,27 @@ class StationParams:
     # Assumed: 5 N, enough to keep every cable taut in the straight pose.
     pretension_N: float = field(default=5.0, metadata=domain(non_negative("N")))
     # Integral gain of the end-position loop: target correction per end error [1/s].
-    # Assumed: 1 /s, slower than the arm settles (about 1 s).
-    end_ki_per_s: float = field(default=1.0, metadata=domain(non_negative("1/s")))
+    # Assumed: 2 /s: its time constant, 0.5 s, is slower than the arm settles (0.2-0.5 s)
+    # and as slow as the payload estimate (payload_filter_time_constant_s).
+    end_ki_per_s: float = field(default=2.0, metadata=domain(non_negative("1/s")))
     # Time constant of the payload estimate's low-pass filter [s]. Assumed: 0.5 s. The
     # estimate feeds the end-position mode's feedforward, which moves the arm, whose
     # motion moves the currents: at 32 mm with 200 g a 0.2 s filter oscillates by 20 mm.
     payload_filter_time_constant_s: float = field(default=0.5, metadata=domain(positive("s")))
-    # Proportional gain of the segment-angle loop [-]. Assumed.
+    # Proportional gain of the segment-angle loop at segment_gain_radius_m [-]. Assumed.
     segment_kp: float = field(default=0.5, metadata=domain(non_negative()))
-    # Integral gain of the segment-angle loop [1/s]. Assumed.
+    # Integral gain of the segment-angle loop at segment_gain_radius_m [1/s]. Assumed.
     segment_ki_per_s: float = field(default=4.0, metadata=domain(non_negative("1/s")))
+    # How the segment loop's gains follow the radius r: "stiffness", both scaled by
+    # sqrt(k(r) / k(r_g)), k the least stiffness of the straight held arm (eq. 19: its
+    # spring-held bending mode, which grows with r_c^2), so that the loop's bandwidth
+    # follows that mode's natural frequency; "fixed", the gains as given at every radius.
+    segment_gain_schedule: str = field(
+        default="stiffness", metadata=domain(OneOf(("stiffness", "fixed")))
+    )
+    # r_g: the radius at which segment_kp and segment_ki_per_s hold as given [m].
+    # Assumed: 45 mm, the middle of the range (the gains were tuned at 40-46 mm).
+    segment_gain_radius_m: float = field(default=0.045, metadata=domain(operating_range()))
     # Stiffness and damping of the drives' position loops, at the spool [N m/rad] and
     # [N m s/rad]. Assumed: stiff against a cable (E A / u r_s^2 = 1.0-1.5 N m/rad).
     drive_stiffness_N_m_per_rad: float = field(default=100.0, metadata=domain(positive("N m/rad")))
