@@ -15,6 +15,7 @@ from analysis.diameter_change import write_diameter_change
 from analysis.load_tests import write_load_test, write_stiffness_measurement
 from analysis.output import StudyOutput
 from analysis.spring_energy import write_fig11
+from analysis.step_response import write_gain_schedule
 from analysis.stiffness_studies import (
     write_fig12,
     write_fig13,
@@ -42,6 +43,7 @@ STUDIES: tuple[Study, ...] = (
     write_load_test,
     write_stiffness_measurement,
     write_diameter_change,
+    write_gain_schedule,
     write_apertures,
     write_grasp,
 )

@@ -895,9 +895,7 @@ class ArmHardware(LeafSystem):
         converged = self.estimate_converged
         estimate_fault = None
         if converged.HasValue(context) and converged.Eval(context)[0] < 0.5:
-            estimate_fault = (
-                "estimates: the pose estimate of the measured pay-outs did not converge"
-            )
+            estimate_fault = "estimates: the pose of the measured pay-outs did not converge"
         measured = self.interface.cycle(
             time_s=time_s,
             payout_targets_m=self.payout_targets.Eval(context),

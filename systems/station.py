@@ -3,8 +3,10 @@
 Modelled on ``MakeHardwareStation`` of RussTedrake/manipulation: one factory, the same
 exported ports whether the station simulates the arm (``prototype=False``) or drives the
 prototype over CAN (``prototype=True``: ``systems.hardware.ArmHardware`` in place of the
-plant, drives and screw, and ``systems.encoder_estimates.EncoderEstimates`` for what the
+plant, drives and screw, and ``systems.statics_estimates.StaticsEstimates`` for what the
 prototype cannot measure). A controller or test written against these ports runs on either.
+``station.control_target`` chooses what the controller holds (``systems.controller``): the
+segment bends (``segment_targets``) or the end point (``end_target``), on both builds.
 
 Exported ports (SI, model order: q = [phi_1, psi_1, phi_2, psi_2, ...]). The names are
 neutral: the last column says where each value comes from on the prototype build (on the
@@ -14,6 +16,7 @@ simulated build every output is the simulation's own value):
 port                       size   meaning                                     hardware
 =========================  =====  ==========================================  ==========
 ``segment_targets``  (in)  2m     bend of each segment [phi_s, psi_s] [rad]
+``end_target``       (in)  3      the end point to hold, arm frame [m]
 ``radius_target``    (in)  1      corner-block radius to drive the screw to
                                   [m]
 ``joint_state``            8m     [q; v] [rad, rad/s]                         estimated
@@ -23,10 +26,22 @@ port                       size   meaning                                     ha
 ``motor_currents``         3m+1   the cable motors' coil currents, then the   drivers
                                   screw motor's [A]
 ``end_position``           3      the end point in the arm frame [m]          estimated
+``end_target_status``      -      ``controller.EndTargetStatus``: the held
+                                  end target, a refused one and the reason
 =========================  =====  ==========================================  ==========
 
-The estimates come from the encoders and currents (``EncoderEstimates``; the sag of the
-springs under a load is invisible to the encoders). The prototype build
+Where the station has estimates (the prototype build always; the simulated build with
+``station.controller_feedback`` "encoders" or in the end-position mode) it also exports
+``payload_estimate`` (1) [kg] and the optional input ``end_position_measured`` (4) [x, y,
+z [m], fresh 0/1] of an external measurement (on the prototype build with
+``hardware.motion_capture_csv``, a replay of that file is connected to it instead,
+``systems.motion_capture_replay``).
+
+The estimates come from the encoders and currents (``StaticsEstimates``: the pose by
+forward statics of the measured pay-outs under the estimated payload, so the sag of the
+springs under a load is seen as far as the model holds; the payload from the currents).
+On the simulated build in the end-position mode the controller reads the payload there
+and, with feedback "plant", the end position from the plant. The prototype build
 (``prototype=True``) opens the bus of ``params.hardware.bus`` (or uses the ``interface``
 given), runs the start-up and keeps motion disabled until
 ``station.interface.enable_motion()``. Run it under a Simulator at real-time rate 1, and
@@ -41,6 +56,7 @@ is checked against ``stable_time_step_s`` when the station is built.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from pydrake.geometry import Meshcat
 from pydrake.systems.framework import (
@@ -53,6 +69,7 @@ from pydrake.systems.framework import (
 from systems.arm_physics import ArmPhysics, add_arm_physics
 from systems.controller import ArmController
 from systems.hardware import ArmHardware, HardwareInterface, open_hardware
+from systems.motion_capture_replay import MotionCaptureReplay, read_motion_capture
 from systems.prototype_host_path import PrototypeHostPath
 from systems.statics_estimates import StaticsEstimates
 from vdscsm_drake.params import Params
@@ -221,6 +238,17 @@ def _hardware_station(
     builder.Connect(controller.payout_targets, hardware.payout_targets)
     builder.Connect(controller.screw_motor_speed, hardware.screw_motor_speed)
     builder.Connect(estimates.estimate_converged, hardware.estimate_converged)
+    if params.hardware.motion_capture_csv:
+        replay = builder.AddNamedSystem(
+            "motion_capture",
+            MotionCaptureReplay(
+                samples=read_motion_capture(
+                    Path(params.hardware.motion_capture_csv), name="hardware.motion_capture_csv"
+                ),
+                max_age_s=params.hardware.motion_capture_max_age_s,
+            ),
+        )
+        builder.Connect(replay.end_position_measured, estimates.end_position_measured)
     builder.Connect(estimates.joint_state, controller.joint_state)
     _connect_end_inputs(builder, controller, estimates, end_position=None)
     builder.Connect(hardware.radius, controller.radius)
@@ -294,7 +322,8 @@ def _export(
         builder.ExportOutput(port, name)
     builder.ExportOutput(controller.end_target_status, "end_target_status")
     if estimates is not None:
-        builder.ExportInput(estimates.end_position_measured, "end_position_measured")
+        if not builder.IsConnectedOrExported(estimates.end_position_measured):
+            builder.ExportInput(estimates.end_position_measured, "end_position_measured")
         builder.ExportOutput(estimates.payload, "payload_estimate")
     diagram = builder.Build()
     diagram.set_name("vdscsm_station")

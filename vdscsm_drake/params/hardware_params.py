@@ -7,6 +7,7 @@ types).
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from vdscsm_drake.errors import InputError
@@ -104,6 +105,12 @@ def _one_address_per_driver(name: str, drivers: object, params: "Params") -> Non
         raise InputError(f"{name} gives an address twice: {pairs}")
 
 
+def _existing_file(name: str, value: object, params: "Params") -> None:
+    """Empty, or a file that exists."""
+    if value and not Path(str(value)).is_file():
+        raise InputError(f"{name} = {value!r}: no such file")
+
+
 @dataclass
 class HardwareParams:
     """The prototype over CAN (``build_station(prototype=True)``, ``vdscsm lab``)."""
@@ -188,6 +195,16 @@ class HardwareParams:
     # than python-can's in-process ``virtual``; turn it off only for an interface that one
     # process alone can open (a serial adapter), and then kill -9 leaves the motors powered.
     supervisor: bool = True
+    # A motion-capture CSV to replay into the estimates of the prototype build
+    # (``systems.motion_capture_replay``: time_s, end_x_m, end_y_m, end_z_m, the end point
+    # in the arm frame [m], times from the run's start [s]); empty: none. While a sample is
+    # fresh the estimated end position is the measured one.
+    motion_capture_csv: str = field(default="", metadata=domain(Rule(_existing_file)))
+    # How long a motion-capture sample stays fresh [s]. Assumed: 50 ms, five frames of a
+    # 100 Hz motion-capture system.
+    motion_capture_max_age_s: float = field(
+        default=0.05, metadata=domain(Range(low=0.0, high=1.0, unit="s", low_open=True))
+    )
 
 
 def driver_addresses(params: "Params") -> list[DriverAddress]:
