@@ -272,8 +272,12 @@ def test_loadtest_reports_simulated_and_model_stiffness(capsys) -> None:
     assert code == 0 and data["settled"]
     simulated, model = data["simulated_stiffness_z_N_per_m"], data["model_stiffness_z_N_per_m"]
     assert abs(simulated / model - 1.0) < 0.05
-    assert data["end_deflection_z_m"] < 0.0  # it sags under the load
+    # Held horizontal: the end within 1 mm of its target, at z = 0.
+    assert data["end_error_m"] < 1e-3 and abs(data["end_position_m"][2]) < 1e-3
+    assert data["end_target_m"][1:] == [0.0, 0.0]
     assert len(data["cable_tensions_N"]) == 6 and len(data["motor_currents_A"]) == 7
+    assert data["peak_cable_motor_current_A"] >= data["settled_cable_motor_current_A"] > 0
+    assert data["paper_peak_cable_motor_current_A"] is None  # 40 mm is none of the paper's
 
 
 def test_loadtest_rejects_a_radius_outside_the_range(capsys) -> None:

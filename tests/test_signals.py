@@ -78,8 +78,11 @@ def lab():
             "lab",
             "--arm",
             "--set",
+            # The watchdogs relaxed for a busy machine, where the drivers' process is slow
+            # to answer (feedback 100-250 ms old): this test is about the stop, and the
+            # controller moves the arm from its first cycle (it lifts the sag).
             f"hardware={{bus: {bus}, startup_wait_s: 0.06, feedback_timeout_s: 0.3,"
-            " deadline_s: 0.5}",
+            " deadline_s: 0.5, stale_feedback_frames: 100}",
             "--set",
             "lab={steps: [{duration_s: 60}]}",
         ],

@@ -38,9 +38,8 @@ def test_settled_simulation_agrees_with_forward_statics(stiffness_cases) -> None
         np.testing.assert_allclose(
             case.state.cable_tensions_N, case.statics.cable_tensions_N[0], rtol=0.01, atol=1e-3
         )
-        # The controller held each segment's mean bend at zero (the horizontal arm).
-        q = case.state.q_rad.reshape(-1, 2, 2)  # (segment, joint, angle)
-        np.testing.assert_allclose(q.mean(axis=1), 0.0, atol=1e-6)
+        # The controller held the end on the horizontal axis (z = 0).
+        np.testing.assert_allclose(case.state.end_position_m, case.end_target_m, atol=1e-3)
 
 
 def test_simulated_stiffness_matches_eq19_within_5_percent(stiffness_cases) -> None:

@@ -7,10 +7,12 @@ station logs (``StationSimulation.log``, one sample per 10 ms control period) ov
 15668259b71df067218b38d81053b268eddeba62 (before the fused cable-and-spring kernel) by
 running this file as a script against that checkout:
 ``cd /tmp/before && PYTHONPATH=/tmp/before python /work/main/tests/test_station_trajectory.py``.
-Issue 14 changed the physics on purpose (the units' inertia follows the radius,
-``vdscsm_drake.unit_inertia``), so it was recorded again (``PYTHONPATH=. python
-tests/test_station_trajectory.py``) after checking that, with the old fixed inertia
-patched back in, every case still matched the first recording to 1e-9.
+Issue 14 changed the physics and the controller on purpose (the units' inertia follows
+the radius, ``vdscsm_drake.unit_inertia``; the segment gains follow it too,
+``station.segment_gain_schedule``), so it was recorded again (``PYTHONPATH=. python
+tests/test_station_trajectory.py``) after checking, at each of the two changes, that
+with the old behaviour put back (the fixed inertia patched in; ``segment_gain_schedule:
+fixed``) every case still matched the recording before it to 1e-9.
 """
 
 from pathlib import Path

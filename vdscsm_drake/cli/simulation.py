@@ -41,7 +41,8 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
     sub = commands.add_parser(
         "loadtest",
         parents=[common],
-        help="hang a mass at the horizontal arm, settle, and measure the eq. (23) stiffness",
+        help="hang a mass at the end, hold it horizontal, settle, and measure the eq. (23)"
+        " stiffness",
     )
     sub.add_argument("--radius-mm", type=float, required=True, help="corner-block radius r [mm]")
     sub.add_argument("--mass-g", type=float, required=True, help="mass hung at the end [g]")
@@ -112,7 +113,7 @@ def run_simulate(args: argparse.Namespace, params: Params) -> int:
 
 
 def run_loadtest(args: argparse.Namespace, params: Params) -> int:
-    from analysis.load_tests import run_load_case
+    from analysis.load_tests import LOAD_TEST_CASES, PAPER_PEAK_CURRENTS_A, run_load_case
     from vdscsm_drake.arm import Arm
 
     arm = Arm.from_params(params)
@@ -123,17 +124,25 @@ def run_loadtest(args: argparse.Namespace, params: Params) -> int:
             params=params, radius_m=radius, mass_kg=args.mass_g * G_TO_KG, progress=progress
         )
     state = case.state
+    settled_current = float(state.motor_currents_A[:-1].max())
+    # The paper's peak current where this is its lightest or heaviest case.
+    paper = dict(zip((LOAD_TEST_CASES[0], LOAD_TEST_CASES[-1]), PAPER_PEAK_CURRENTS_A, strict=True))
+    paper_peak = paper.get((round(radius, 6), round(case.mass_kg, 6)))
+    end_error = state.end_position_m - case.end_target_m
     data = {
         "radius_m": radius,
         "mass_kg": case.mass_kg,
         "settled": case.settled,
         "settle_time_s": state.time_s,
         "q_rad": state.q_rad.tolist(),
+        "end_target_m": case.end_target_m.tolist(),
         "end_position_m": state.end_position_m.tolist(),
-        "end_deflection_z_m": float(state.end_position_m[2]),
+        "end_error_m": float(np.linalg.norm(end_error)),
         "cable_tensions_N": state.cable_tensions_N.tolist(),
         "motor_currents_A": state.motor_currents_A.tolist(),
+        "settled_cable_motor_current_A": settled_current,
         "peak_cable_motor_current_A": case.peak_current_A,
+        "paper_peak_cable_motor_current_A": paper_peak,
         "simulated_stiffness_z_N_per_m": case.simulated_stiffness_z_N_per_m,
         "model_stiffness_z_N_per_m": case.eq19_stiffness_z_N_per_m,
         "eq20_stiffness_z_N_per_m": case.eq20_stiffness_z_N_per_m,
@@ -142,10 +151,14 @@ def run_loadtest(args: argparse.Namespace, params: Params) -> int:
     lines = [
         f"r = {radius * M_TO_MM:.1f} mm, {args.mass_g:g} g hung at the end: "
         + (f"settled after {state.time_s:.1f} s" if case.settled else "DID NOT SETTLE"),
-        f"end deflection z: {state.end_position_m[2] * M_TO_MM:.2f} mm",
+        f"end held at [mm]: {fixed(state.end_position_m * M_TO_MM, 3)} (target"
+        f" {fixed(case.end_target_m * M_TO_MM, 1)}, off by"
+        f" {data['end_error_m'] * M_TO_MM:.3f} mm)",
         f"cable tensions [N]: {fixed(state.cable_tensions_N, 2)}",
         f"motor currents [mA] (cables, then screw): {fixed(state.motor_currents_A * A_TO_MA, 1)};"
-        f" peak during the run {case.peak_current_A * A_TO_MA:.0f} mA",
+        f" largest cable current settled {settled_current * A_TO_MA:.0f} mA, peak during the run"
+        f" {case.peak_current_A * A_TO_MA:.0f} mA"
+        + ("" if paper_peak is None else f" (the paper's peak: {paper_peak * A_TO_MA:.0f} mA)"),
         f"end stiffness along Z: simulated K_p (eq. 23, dF/dz held) "
         f"{case.simulated_stiffness_z_N_per_m:.2f} N/m; model eq. (19)"
         f" {case.eq19_stiffness_z_N_per_m:.2f} N/m ({error:+.2f} %); eq. (20)"

@@ -53,17 +53,18 @@ class LabStep:
 class LabParams:
     """A scripted experiment on the prototype."""
 
-    # The steps in order; empty: a load test at 32 mm (drive the screw there with 200 g
-    # hung, hold horizontal, then 500 g and 1000 g, the paper's masses), 24 s.
+    # The steps in order; empty: the paper's load test (Section V.B): 200 g at 32 mm, then
+    # the screw opens to 46 mm with 500 g, then to 58 mm with 1000 g, 42 s in all.
     steps: list[LabStep] = field(default_factory=list)
 
 
 def lab_steps(params: "Params") -> list[LabStep]:
-    """``lab.steps``, or the load test at 32 mm with the paper's masses when it is empty."""
+    """``lab.steps``, or the paper's load test when it is empty (each step long enough
+    for the screw to reach its radius and the arm to settle)."""
     if params.lab.steps:
         return list(params.lab.steps)
     return [
-        LabStep(duration_s=12.0, radius_m=[0.032], payload_kg=[0.2]),
-        LabStep(duration_s=6.0, payload_kg=[0.5]),
-        LabStep(duration_s=6.0, payload_kg=[1.0]),
+        LabStep(duration_s=10.0, radius_m=[0.032], payload_kg=[0.2]),
+        LabStep(duration_s=14.0, radius_m=[0.046], payload_kg=[0.5]),
+        LabStep(duration_s=18.0, radius_m=[0.058], payload_kg=[1.0]),
     ]
