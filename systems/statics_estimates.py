@@ -8,7 +8,8 @@ simulated station's controller when it reads the drives).
   the springs included;
 - payload: the hung mass that best balances the statics at that pose with the tensions the
   coil currents balance (``CableDriveModel.tension_from_current_N``; it ignores the
-  gearhead's friction): Q(q, T_measured) = Q_0 + m J_p^T g = 0 in the least-squares sense,
+  gearhead's friction): Q(q, T_measured) = Q_0 + m J_p^T g = 0 in the least-squares sense
+  (``statics.hung_mass_fit_kernel``),
   low-passed with ``station.payload_filter_time_constant_s`` and kept in [0,
   ``MAX_END_MASS_KG``];
 - end position: forward kinematics of the pose or, while the optional input
@@ -51,13 +52,14 @@ from pydrake.systems.framework import (
 from systems.warm_up import warm_up
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cable_drive_model import CableDriveModel
-from vdscsm_drake.cables import unstretched_lengths_from_payout_m
-from vdscsm_drake.forward_statics import forward_statics
-from vdscsm_drake.kinematics import geometric_jacobian
+from vdscsm_drake.cables import straight_cable_lengths_m, unstretched_length_from_payout
+from vdscsm_drake.forward_statics import forward_statics_kernel
 from vdscsm_drake.params import MAX_END_MASS_KG, Params
-from vdscsm_drake.statics import Loads, statics_terms
+from vdscsm_drake.statics import Loads, hung_mass_fit_kernel
 
-_MAX_ITERATIONS = 30  # of forward statics from the last estimate
+# Forward statics from the last estimate: at most this many Newton steps, to this residual.
+_MAX_ITERATIONS = 30
+_TOLERANCE_N_M = 1e-10
 
 
 @dataclass
@@ -81,6 +83,8 @@ class StaticsEstimates(LeafSystem):
         self._period = period_s
         self._blend = min(period_s / params.station.payload_filter_time_constant_s, 1.0)
         self._gravity = Loads().gravity_m_per_s2
+        self._no_force = self._no_torque = np.zeros(3)
+        self._straight_lengths_m = straight_cable_lengths_m(arm=arm)
         n = arm.num_angles
         self.spool_payouts = self.DeclareVectorInputPort("spool_payouts", arm.num_cables)
         self.motor_currents = self.DeclareVectorInputPort("motor_currents", arm.num_cables + 1)
@@ -127,37 +131,45 @@ class StaticsEstimates(LeafSystem):
     def _CalcEstimate(self, context: Context, value: AbstractValue) -> None:
         arm, n = self._arm, self._arm.num_angles
         stored = self._stored(context)
-        radius = float(self.radius.Eval(context)[0])
-        payload = float(stored[-1])
-        equilibrium = forward_statics(
-            arm=arm,
-            radius_m=radius,
-            unstretched_lengths_m=unstretched_lengths_from_payout_m(
-                payout_m=self.spool_payouts.Eval(context), arm=arm
-            ),
-            loads=Loads.with_hanging_mass(mass_kg=payload),
-            q_initial_rad=stored[:n],
-            max_iterations=_MAX_ITERATIONS,
+        hole_radius = float(arm.hole_radius_m(radius_m=float(self.radius.Eval(context)[0])))
+        # Forward statics (``forward_statics``, its compiled call: the inputs are the
+        # drivers', checked by the host) from the last estimate's q.
+        unstretched = unstretched_length_from_payout(
+            self.spool_payouts.Eval(context), self._straight_lengths_m
         )
-        q = equilibrium.q_rad[0]
+        q, _, _, p_AE, residual, _, stable, _ = forward_statics_kernel(
+            stored[:n].reshape(1, n).copy(),
+            unstretched.reshape(1, -1),
+            hole_radius,
+            arm.constants,
+            self._gravity,
+            float(stored[-1]) * self._gravity,
+            self._no_torque,
+            _TOLERANCE_N_M,
+            _MAX_ITERATIONS,
+            True,
+        )
         tensions = self._drive.tension_from_current_N(
             self.motor_currents.Eval(context)[: arm.num_cables]
         )
-        # Q(q, T; m) = Q_0 + m G with G = J_p^T g, the end's share of a hung mass.
-        unloaded = statics_terms(
-            q_rad=q, radius_m=radius, arm=arm, loads=Loads(), cable_tensions=tensions
+        fit = hung_mass_fit_kernel(
+            q[0],
+            hole_radius,
+            tensions,
+            arm.constants,
+            self._gravity,
+            self._no_force,
+            self._no_torque,
         )
-        G = geometric_jacobian(pose=unloaded.pose, arm=arm)[0, 3:, :].T @ self._gravity
-        fit = -float(G @ unloaded.generalized_force_N_m[0]) / float(G @ G)
         estimate: _Estimate = value.get_mutable_value()
-        estimate.q_rad = q
+        estimate.q_rad = q[0]
         estimate.cable_tensions_N = tensions
-        estimate.p_AE_m = equilibrium.p_AE_m[0]
-        estimate.payload_fit_kg = fit
+        estimate.p_AE_m = p_AE[0]
+        estimate.payload_fit_kg = float(fit)
         estimate.converged = bool(
-            equilibrium.converged[0]
-            and equilibrium.stable[0]
-            and equilibrium.within_limits[0]
+            residual[0] < _TOLERANCE_N_M
+            and stable[0]
+            and np.abs(q[0]).max() <= arm.joint_limit_rad
             and np.isfinite(fit)
         )
 

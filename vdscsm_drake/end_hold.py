@@ -16,7 +16,8 @@ the spool pay-outs that put it there:
 
 A full solve (``hold_end``) takes milliseconds; a control loop at 100 Hz tracks a target,
 a radius and a payload that change a little every period with one warm-started Newton
-step (``track_held_pose``) on the model's analytic Jacobians (``reach_and_balance``), and
+step (``track_held_pose``) on the model's analytic Jacobians (``reach_and_balance``, one
+compiled call), and
 solves afresh only when the step cannot keep the pose held.
 """
 
@@ -26,15 +27,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vdscsm_drake.arm import Arm
+from vdscsm_drake.arm import Arm, ArmConstants
 from vdscsm_drake.cables import (
     cable_lengths_m,
     payouts_from_unstretched_lengths_m,
     unstretched_lengths_m,
 )
-from vdscsm_drake.statics import Loads, tension_upper_bound_N
+from vdscsm_drake.compiled import kernel, writable
+from vdscsm_drake.kinematics import chain_jacobian_into
+from vdscsm_drake.statics import Loads, statics_terms_kernel, tension_upper_bound_N
 from vdscsm_drake.statics_ik import Solver, statics_ik
-from vdscsm_drake.statics_ik_program import reach_and_balance
+from vdscsm_drake.statics_ik_program import reach_and_balance_kernel
 from vdscsm_drake.stiffness import least_held_stiffness_N_m_per_rad
 
 # How far short of the full reach the horizontal hold puts the end [m]. The straight arm
@@ -156,29 +159,86 @@ def track_held_pose(
 ) -> TrackingStep:
     """One Newton step of [p_AE(q) - target (mm); Q(q, T)] = 0 (``reach_and_balance``) from
     a held pose, in q and the tensions above ``tension_min_N`` (the others stay there): the
-    minimum-norm step in (q, T / T_max), no angle changed by more than 0.05 rad. A tension
-    that would fall below the bound stops at it. ``held`` is False when a tension would
-    exceed T_max, an angle would leave the joint limits, or fewer than three tensions are
-    free (the equations would be over-determined): solve afresh (``hold_end``) then.
+    minimum-norm step in (q, T / T_max), no angle changed by more than 0.05 rad
+    (``tracking_step_kernel``). A tension that would fall below the bound stops at it.
+    ``held`` is False when a tension would exceed T_max, an angle would leave the joint
+    limits, or fewer than three tensions are free (the equations would be
+    over-determined): solve afresh (``hold_end``) then.
     """
     upper = tension_upper_bound_N(arm=arm, tension_min_N=tension_min_N, tension_max_N=tension_max_N)
-    value, jacobian = reach_and_balance(
-        q_rad=q_rad,
-        cable_tensions_N=cable_tensions_N,
-        radius_m=radius_m,
-        arm=arm,
-        loads=loads,
-        target_m=p_AE_target_m,
+    q, tensions, residual, held = tracking_step_kernel(
+        writable(q_rad),
+        writable(cable_tensions_N),
+        writable(p_AE_target_m),
+        float(arm.hole_radius_m(radius_m=radius_m)),
+        arm.constants,
+        loads.gravity_m_per_s2,
+        loads.end_force_N,
+        loads.end_torque_N_m,
+        float(tension_min_N),
+        float(upper),
+        float(arm.joint_limit_rad),
+        _MAX_STEP_RAD,
     )
-    n = arm.num_angles
-    free = np.flatnonzero(cable_tensions_N > tension_min_N + 1e-9)
-    columns = np.concatenate([jacobian[:, :n], jacobian[:, n + free] * upper], axis=1)
-    step = -np.linalg.lstsq(columns, value, rcond=None)[0]
-    step *= min(1.0, _MAX_STEP_RAD / max(np.abs(step[:n]).max(), 1e-300))
-    q = q_rad + step[:n]
-    tensions = cable_tensions_N.copy()
-    tensions[free] = np.maximum(tensions[free] + step[n:] * upper, tension_min_N)
-    held = bool(
-        len(free) >= 3 and np.all(tensions <= upper) and np.all(np.abs(q) < arm.joint_limit_rad)
+    return TrackingStep(q, tensions, float(residual), bool(held))
+
+
+@kernel
+def tracking_step_kernel(
+    q,
+    tensions,
+    target,
+    hole_radius,
+    arm_fields,
+    gravity,
+    end_force,
+    end_torque,
+    tension_min,
+    tension_max,
+    joint_limit,
+    max_step,
+):
+    """``track_held_pose`` at one configuration: the model's terms with the tensions given
+    (``statics_terms_kernel``), the Jacobian of eq. (11), ``reach_and_balance_kernel``, and
+    the minimum-norm step x = A^T (A A^T)^-1 (-v) of the free columns A (tensions scaled by
+    T_max), or least squares when fewer columns than rows. Returns (q, T, max |v| before
+    the step, held)."""
+    arm = ArmConstants(*arm_fields)
+    n = q.shape[0]
+    terms = statics_terms_kernel(
+        q.reshape(1, -1),
+        np.full(1, hole_radius),
+        tensions.reshape(1, -1),
+        False,
+        True,
+        arm_fields,
+        gravity,
+        end_force,
+        end_torque,
     )
-    return TrackingStep(q, tensions, float(np.abs(value).max()), held)
+    X = terms[0]
+    J = np.empty((1, 6, n))
+    chain_jacobian_into(X, arm.row_of_angle, J)
+    value, jacobian = reach_and_balance_kernel(
+        X[n, :, :3, 3], target, terms[7], terms[8], terms[2], terms[11], J[:, 3:, :]
+    )
+    v, full = value[0], jacobian[0]
+    free = np.flatnonzero(tensions > tension_min + 1e-9)
+    A = np.empty((v.shape[0], n + free.shape[0]))
+    A[:, :n] = full[:, :n]
+    for j in range(free.shape[0]):
+        A[:, n + j] = full[:, n + free[j]] * tension_max
+    if A.shape[1] >= A.shape[0]:
+        step = -(A.T @ np.linalg.solve(A @ A.T, v))
+    else:
+        step = -np.linalg.solve(A.T @ A, A.T @ v)
+    scale = min(1.0, max_step / max(np.abs(step[:n]).max(), 1e-300))
+    q_new = q + scale * step[:n]
+    tensions_new = tensions.copy()
+    for j in range(free.shape[0]):
+        tensions_new[free[j]] = max(
+            tensions[free[j]] + scale * step[n + j] * tension_max, tension_min
+        )
+    held = free.shape[0] >= 3 and tensions_new.max() <= tension_max
+    held = held and np.abs(q_new).max() < joint_limit
+    return q_new, tensions_new, np.abs(v).max(), held

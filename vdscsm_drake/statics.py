@@ -21,6 +21,7 @@ The equilibrium for given unstretched lengths and loads is in ``forward_statics`
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -49,7 +50,9 @@ STANDARD_GRAVITY_M_PER_S2 = 9.80665
 
 def _vector3(value: object, name: str) -> np.ndarray:
     vector = np.asarray(value, dtype=float)
-    if vector.shape != (3,) or not np.all(np.isfinite(vector)):
+    if vector.shape != (3,) or not (
+        math.isfinite(vector[0]) and math.isfinite(vector[1]) and math.isfinite(vector[2])
+    ):
         raise InputError(f"{name} = {value!r}: expected three finite numbers")
     return vector
 
@@ -73,8 +76,9 @@ class Loads:
     def with_hanging_mass(cls, *, mass_kg: float, gravity_m_per_s2: object = None) -> Loads:
         """Gravity plus a mass hung at the end point (a force m g, no torque)."""
         check_in_range("mass_kg", mass_kg, low=0.0, unit="kg")
-        gravity = cls().gravity_m_per_s2 if gravity_m_per_s2 is None else gravity_m_per_s2
-        gravity = _vector3(gravity, "gravity_m_per_s2")
+        if gravity_m_per_s2 is None:
+            gravity_m_per_s2 = [0.0, 0.0, -STANDARD_GRAVITY_M_PER_S2]
+        gravity = _vector3(gravity_m_per_s2, "gravity_m_per_s2")
         return cls(gravity_m_per_s2=gravity, end_force_N=mass_kg * gravity)
 
 
@@ -362,6 +366,46 @@ def load_terms_kernel(X_AD_rows, arm_fields, gravity, end_force, end_torque):
     Q, K = np.empty((n, angles)), np.empty((n, angles, angles))
     point_load_terms_into(X_AD_rows, frame_rows, points, forces, end_torque, arm.row_of_angle, Q, K)
     return Q, K, work
+
+
+def hung_mass_fit_kg(
+    *, arm: Arm, q_rad: np.ndarray, radius_m: float, cable_tensions_N: np.ndarray, loads: Loads
+) -> float:
+    """The mass hung at the end point that best balances eq. (18) at q with these cable
+    tensions and ``loads`` besides it (``hung_mass_fit_kernel``) [kg]."""
+    return float(
+        hung_mass_fit_kernel(
+            writable(q_rad),
+            float(arm.hole_radius_m(radius_m=radius_m)),
+            writable(cable_tensions_N),
+            arm.constants,
+            loads.gravity_m_per_s2,
+            loads.end_force_N,
+            loads.end_torque_N_m,
+        )
+    )
+
+
+@kernel
+def hung_mass_fit_kernel(q, hole_radius, tensions, arm_fields, gravity, end_force, end_torque):
+    """eq. (18) with a mass m hung at the end besides the loads: Q(q, T; m) = Q_0 + m G,
+    G = J_p^T g the end point's share of a unit weight; the least-squares m =
+    -(G . Q_0) / (G . G) at one configuration q (4m,) with the cable tensions T (3m,)."""
+    terms = statics_terms_kernel(
+        q.reshape(1, -1),
+        np.full(1, hole_radius),
+        tensions.reshape(1, -1),
+        False,
+        True,
+        arm_fields,
+        gravity,
+        end_force,
+        end_torque,
+    )
+    none = np.zeros(3)
+    unit_weight, _, _ = load_terms_kernel(terms[0], arm_fields, none, gravity, none)
+    G, Q_0 = unit_weight[0], terms[7][0]
+    return -np.dot(G, Q_0) / np.dot(G, G)
 
 
 @dataclass(frozen=True)

@@ -60,7 +60,7 @@ def reach_and_balance(
         loads=loads,
         cable_tensions=cable_tensions_N,
     )
-    value, jacobian = _reach_and_balance_kernel(
+    value, jacobian = reach_and_balance_kernel(
         terms.pose.p_AE,
         np.asarray(target_m, dtype=float),
         terms.generalized_force_N_m,
@@ -73,7 +73,7 @@ def reach_and_balance(
 
 
 @kernel
-def _reach_and_balance_kernel(p_AE, target, Q, K, J_Lc, cable_rate, J_p):
+def reach_and_balance_kernel(p_AE, target, Q, K, J_Lc, cable_rate, J_p):
     """``reach_and_balance`` from the model's terms at N configurations: the end point
     p_AE (N, 3) [m], Q (N, 4m), K (N, 4m, 4m), J_Lc (N, 3m, 4m), the cables' rates E A / L
     (N, 3m) and the translational geometric Jacobian J_p (N, 3, 4m)."""
