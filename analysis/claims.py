@@ -686,16 +686,18 @@ def _specs(params: Params) -> list[_Spec]:
             claim="the horizontal arm holds 200 g at r = 32 mm, 500 g at 46 mm, 1000 g at 58 mm",
             paper_text="held",
             labels=cases,
-            unit="s",
-            tolerance=Tolerance("below", CONTROLLED_SETTLE_S, "s"),
-            values=lambda t: [_load_case(t, r, m).column("time_s")[-1] for r, m in LOAD_TEST_CASES],
+            unit="mm",
+            tolerance=Tolerance("at most", 1.0, "mm"),
+            values=lambda t: [
+                abs(_load_case(t, r, m).column("end_z_mm")[-1]) for r, m in LOAD_TEST_CASES
+            ],
             note=lambda t: (
-                "settling time, the load test allows"
-                f" {CONTROLLED_SETTLE_S:g} s; end z "
+                "|end z| settled, the end held on the horizontal axis by the end-position"
+                " controller; settled after "
                 + ", ".join(
-                    f"{_load_case(t, r, m).column('end_z_mm')[-1]:.1f}" for r, m in LOAD_TEST_CASES
+                    f"{_load_case(t, r, m).column('time_s')[-1]:.1f}" for r, m in LOAD_TEST_CASES
                 )
-                + " mm (the end-position controller holds the end at z = 0)"
+                + f" s (each phase may take the screw's travel plus {CONTROLLED_SETTLE_S:g} s)"
             ),
         ),
         _Spec(
@@ -711,6 +713,8 @@ def _specs(params: Params) -> list[_Spec]:
                 _load_case(t, *heavy).column("end_z_mm")[-1]
                 - _load_case(t, *light).column("end_z_mm")[-1]
             ],
+            note="the end-position controller holds z = 0 in every phase, so the end does not"
+            " rise; the paper adjusted the cable forces by hand",
         ),
         _Spec(
             studies=("load_test",),
