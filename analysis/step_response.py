@@ -12,6 +12,7 @@ within 2 % of the step.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -77,10 +78,11 @@ def step_response(*, params: Params, radius_m: float, schedule: str) -> StepResp
     return StepResponse(radius_m, schedule, time_s, bend, settling)
 
 
-def settling_spread(responses: list[StepResponse]) -> float:
-    """The slowest settling time over the fastest [-]."""
+def settling_spread(*, responses: list[StepResponse]) -> float:
+    """The slowest settling time over the fastest [-] (inf if one settles at once or
+    never)."""
     times = [response.settling_time_s for response in responses]
-    return max(times) / min(times)
+    return max(times) / min(times) if min(times) > 0.0 else math.inf
 
 
 def write_gain_schedule(*, params: Params, out_dir: Path) -> StudyOutput:
@@ -115,7 +117,9 @@ def write_gain_schedule(*, params: Params, out_dir: Path) -> StudyOutput:
             )
         for bound in (1 - _BAND, 1 + _BAND):
             ax.axhline(np.degrees(STEP_RAD) * bound, color="k", lw=0.6, ls=":")
-        ax.set_title(f"gains {schedule}: spread x{settling_spread(responses[schedule]):.2f}")
+        ax.set_title(
+            f"gains {schedule}: spread x{settling_spread(responses=responses[schedule]):.2f}"
+        )
         ax.set_xlabel("time after the step [s]")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
@@ -131,7 +135,7 @@ def write_gain_schedule(*, params: Params, out_dir: Path) -> StudyOutput:
             f" {100 * r.overshoot:.0f} %)"
             for r in responses[schedule]
         )
-        + f", spread x{settling_spread(responses[schedule]):.2f}"
+        + f", spread x{settling_spread(responses=responses[schedule]):.2f}"
         for schedule in SCHEDULES
     )
     return StudyOutput(

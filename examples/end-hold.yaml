@@ -1,5 +1,5 @@
 # A simulated run in the end-position mode: hold the end 100 mm above the arm's axis,
-# 20 mm short of full reach, with the default 200 g hung at it (station.payload_kg).
+# x 20 mm short of the full reach, with the default 200 g hung at it (station.payload_kg).
 #   vdscsm simulate --scenario examples/end-hold.yaml
 # The controller's feedforward is the least-tension pose that holds the end there under
 # the estimated payload (statics IK); an integral of the end error does the rest.

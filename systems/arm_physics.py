@@ -7,7 +7,7 @@ twin (``systems.digital_twin``) puts simulated RMDS drivers in front of it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -28,7 +28,7 @@ from vdscsm_drake.cable_drive_model import CableDriveModel
 from vdscsm_drake.cables import spool_payouts_m
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.params import Params
-from vdscsm_drake.plant import ArmPlant, add_arm_plant, stable_time_step_s
+from vdscsm_drake.plant import ArmPlant, add_arm_plant, stable_time_step_s, unit_spatial_inertia
 from vdscsm_drake.screw_mechanism import ScrewMechanism
 
 # The plant step may use this fraction of the longest stable step at most (the linear
@@ -52,19 +52,22 @@ class ArmPhysics:
     joint_state: OutputPort  # [q; v] in model order (8m)
     motor_currents: OutputPort  # the cable drives' (3m), then the screw motor's (1) [A]
     end_position: OutputPort  # p_WE [m]
-    # The radius each plant context's units were last set for (``follow_radius``) [m].
-    _inertia_radius_m: dict[int, float] = field(default_factory=dict, compare=False)
 
-    def follow_radius(self, root: Context) -> None:
-        """Sets the units' inertia in ``root`` (the root context of the diagram this arm is
-        in) for the screw's radius now (``ArmPlant.set_unit_radius``), if it moved since the
-        last call. The simulations call it every control period: a Drake system cannot
-        change another one's parameters, and the plant's inertias are parameters."""
-        radius = float(self.screw.radius.Eval(self.screw.GetMyContextFromRoot(root))[0])
-        plant_context = self.arm_plant.plant.GetMyMutableContextFromRoot(root)
-        if self._inertia_radius_m.get(id(plant_context)) != radius:
-            self.arm_plant.set_unit_radius(plant_context, radius_m=radius)
-            self._inertia_radius_m[id(plant_context)] = radius
+    def follow_radius(self, *, root_context: Context) -> None:
+        """Sets the units' inertia in ``root_context`` (the root context of the diagram
+        this arm is in) for the screw's radius now (``ArmPlant.set_unit_radius``), if the
+        context holds another. The simulations call it every control period
+        (``StationSimulation``, the digital twin): a Drake system cannot change another
+        one's parameters, and the plant's inertias are parameters, so a diagram run by a
+        Simulator of one's own keeps the inertia it has unless this is called."""
+        screw_context = self.screw.GetMyContextFromRoot(root_context)
+        radius = float(self.screw.radius.Eval(screw_context)[0])
+        arm_plant = self.arm_plant
+        plant_context = arm_plant.plant.GetMyMutableContextFromRoot(root_context)
+        expected = unit_spatial_inertia(masses=arm_plant.masses, arm=arm_plant.arm, radius_m=radius)
+        now = arm_plant.units[0].CalcSpatialInertiaInBodyFrame(plant_context)
+        if not np.array_equal(now.CopyToFullMatrix6(), expected.CopyToFullMatrix6()):
+            arm_plant.set_unit_radius(plant_context, radius_m=radius)
 
     def connect_commands(
         self,

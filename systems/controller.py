@@ -30,13 +30,20 @@ the ``payload`` estimate and ``estimate_converged``; ``vdscsm_drake.end_hold``):
   method (milliseconds); then every period one warm-started Newton step tracks c, the
   radius and the payload, and every ``_RESOLVE_PERIODS`` periods (or when the step
   cannot keep the pose held) a warm fresh solve brings it back to the least tension;
-- feedback: integral += h K_i (target - end_position) (``station.end_ki_per_s``), within
-  +-``END_CORRECTION_LIMIT_M`` on each axis;
+- feedback: the correction K_i integral(target - end_position) (``station.end_ki_per_s``),
+  within +-``END_CORRECTION_LIMIT_M`` on each axis, integrated only in the periods that
+  hold the end;
 - a target that cannot be held (out of reach, beyond the tension bounds or the joint
-  limits, or held only by a pose that buckles) is refused: the controller keeps its
-  previous pay-out targets and reports the reason (output ``end_target_status``), and it
-  does the same while ``estimate_converged`` is 0 (on the prototype that is also a
-  latched fault, ``ArmHardware``).
+  limits, or held only by a pose that buckles; the reason is Newton's, the one
+  ``StationSimulation.command`` gives names the bound) is refused with the reason (output
+  ``end_target_status``): the controller goes on holding the target it held, and tries
+  the refused one again once the radius or the payload estimate has moved
+  (``RETRY_RADIUS_M``, ``RETRY_PAYLOAD_FRACTION``);
+- the arm is held still (the pay-outs as they are, the screw stopped; ``paused`` in the
+  status) while ``estimate_converged`` is 0 (on the prototype that is also a latched
+  fault, ``ArmHardware``) and while the held target cannot be held at this radius and
+  payload (a fresh solve every ``_RESOLVE_PERIODS`` periods checks the tracked pose
+  against the bounds and for buckling).
 
 Both modes share the screw: the rod angle that gives the radius target, against the one
 of the measured radius; the rod speed is the radius gain times their difference, and the
@@ -87,6 +94,7 @@ from vdscsm_drake.cables import (
 )
 from vdscsm_drake.compiled import kernel
 from vdscsm_drake.end_hold import (
+    HeldPose,
     held_pose_payouts_m,
     hold_end,
     horizontal_end_target_m,
@@ -103,10 +111,14 @@ END_CORRECTION_LIMIT_M = 0.01
 # A tracking step this far from held [mm, N m] (a jump of the payload estimate) is
 # replaced by a fresh solve.
 _RESOLVE_RESIDUAL = 1.0
+# A refused end target is tried again once the radius or the payload estimate moved this
+# far from where it was refused [m], [-].
+RETRY_RADIUS_M = 5e-4
+RETRY_PAYLOAD_FRACTION = 0.05
 # A tracking step keeps the pose held but not least-tension; a warm fresh solve every
 # this many periods keeps it at the optimum, so that a change of the cables that carry
 # the load (the least-tension pose is continuous in the radius and the load) never jumps.
-_RESOLVE_PERIODS = 10
+_RESOLVE_PERIODS = 50
 
 
 @dataclass
@@ -126,7 +138,13 @@ class EndTargetStatus:
 
     held_target_m: tuple[float, ...] = ()  # the accepted end target [m], () before one
     refused_target_m: tuple[float, ...] = ()  # the latest refused target [m], or ()
-    reason: str = "no end target yet"  # why it was refused, or what holds the target
+    # Why it was refused or why the arm is held still, or what holds the target.
+    reason: str = "no end target yet"
+    # The pay-outs and the screw are held still: the estimate did not converge, or the
+    # held target can no longer be held (at this radius and payload).
+    paused: bool = False
+    # Where the refused target was tried: the measured radius [m] and the payload [kg].
+    refused_at: tuple[float, float] = (math.nan, math.nan)
 
 
 class ArmController(LeafSystem):
@@ -162,7 +180,7 @@ class ArmController(LeafSystem):
         )
         bends = 2 * arm.num_segments  # [phi_s, psi_s] per segment
         initial = self.payouts_m_for(np.zeros(bends), radius_m=initial_radius_m)
-        # Of the segment error [rad s], or of the end error [m s] in the end mode.
+        # Of the segment error [rad s], or the end mode's correction K_i integral(e) [m].
         integral = self.DeclareDiscreteState(3 if self._end_mode else bends)
         payout_targets = self.DeclareDiscreteState(initial)  # [m]
         motor_speed = self.DeclareDiscreteState(1)  # of the screw [rad/s]
@@ -293,55 +311,49 @@ class ArmController(LeafSystem):
         integral, payout_targets, motor_speed, pose, since_solve = (
             discrete.get_mutable_value(group) for group in self._groups
         )
+        motor_speed[0] = 0.0  # until the period holds the end
         if self._holding_now(context):
-            motor_speed[0] = 0.0
             return
-        motor_speed[0], angles = self._screw_speed(context)
         status_value = state.get_mutable_abstract_state(self._status)
         status: EndTargetStatus = status_value.get_value()
         if self.estimate_converged.Eval(context)[0] < 0.5:
             status_value.set_value(
-                EndTargetStatus(
-                    status.held_target_m,
-                    status.refused_target_m,
-                    "the estimate did not converge: the pay-outs are held",
-                )
+                _paused(status, "the estimate did not converge: the arm is held still")
             )
             return
-        arm, n = self._arm, self._arm.num_angles
+        speed, angles = self._screw_speed(context)
         radius = angles.radius_m
-        loads = Loads.with_hanging_mass(mass_kg=max(float(self.payload.Eval(context)[0]), 0.0))
+        payload = max(float(self.payload.Eval(context)[0]), 0.0)
+        loads = Loads.with_hanging_mass(mass_kg=payload)
         target = tuple(float(x) for x in self.end_target.Eval(context))
-        if target != status.held_target_m:
-            if target == status.refused_target_m:
-                return  # refused already: keep holding what it held
-            warm = {}
-            if np.all(np.isfinite(pose)):
-                warm = {"q_initial_rad": pose[:n], "cable_tensions_initial_N": pose[n:]}
-            held = hold_end(
-                arm=arm,
-                p_AE_target_m=np.array(target),
-                radius_m=radius,
-                loads=loads,
-                tension_min_N=self._pretension,
-                solver="newton",
-                **warm,
-            )
-            if not held.held:
-                status_value.set_value(EndTargetStatus(status.held_target_m, target, held.reason))
+        if target != status.held_target_m and _worth_trying(status, target, radius, payload):
+            held = self._solve(target, radius, loads, pose)
+            if held.held:
+                integral[:] = 0.0
+                self._commit(held.q_rad, held.cable_tensions_N, radius, pose, payout_targets)
+                since_solve[0] = 0.0
+                status_value.set_value(EndTargetStatus(target, (), held.reason))
+                motor_speed[0] = speed
                 return
-            integral[:] = 0.0
-            pose[:n], pose[n:] = held.q_rad, held.cable_tensions_N
-            payout_targets[:] = held.payouts_m
-            since_solve[0] = 0.0
-            status_value.set_value(EndTargetStatus(target, (), held.reason))
-            return
-        error = np.array(target) - self.end_position.Eval(context)
+            status = EndTargetStatus(
+                status.held_target_m,
+                target,
+                held.reason,
+                status.paused,
+                (radius, payload),
+            )
+            status_value.set_value(status)
+        if not status.held_target_m:
+            return  # nothing accepted yet: the arm stays as it is
+        # Hold the accepted target: the integral of its error corrects it.
+        held_target = np.array(status.held_target_m)
+        error = held_target - self.end_position.Eval(context)
         limit = END_CORRECTION_LIMIT_M
-        integral[:] = np.clip(integral + self._period * self._end_ki * error, -limit, limit)
-        corrected = np.array(target) + integral
+        correction = np.clip(integral + self._period * self._end_ki * error, -limit, limit)
+        corrected = held_target + correction
+        n = self._arm.num_angles
         step = track_held_pose(
-            arm=arm,
+            arm=self._arm,
             q_rad=pose[:n],
             cable_tensions_N=pose[n:],
             p_AE_target_m=corrected,
@@ -351,34 +363,83 @@ class ArmController(LeafSystem):
         )
         q, tensions = step.q_rad, step.cable_tensions_N
         since_solve[0] += 1.0
-        lost = not step.held or step.residual > _RESOLVE_RESIDUAL
-        if lost or since_solve[0] >= _RESOLVE_PERIODS:
+        if not step.held or step.residual > _RESOLVE_RESIDUAL or since_solve[0] >= _RESOLVE_PERIODS:
             since_solve[0] = 0.0
-            held = hold_end(
-                arm=arm,
-                p_AE_target_m=corrected,
-                radius_m=radius,
-                loads=loads,
-                tension_min_N=self._pretension,
-                q_initial_rad=pose[:n],
-                cable_tensions_initial_N=pose[n:],
-                solver="newton",
-            )
-            if held.held:
-                q, tensions = held.q_rad, held.cable_tensions_N
-            elif lost:
+            held = self._solve(tuple(corrected), radius, loads, pose)
+            if not held.held:
+                # Not even the tracked pose may be commanded (it may buckle or leave the
+                # bounds the fresh solve checks): hold still until it can be held again.
                 status_value.set_value(
-                    EndTargetStatus(
-                        status.held_target_m,
-                        status.refused_target_m,
-                        f"cannot hold the target any more: {held.reason}; the pay-outs are held",
-                    )
+                    _paused(status, f"cannot hold the target here any more: {held.reason}")
                 )
                 return
-        pose[:n], pose[n:] = q, tensions
-        payout_targets[:] = held_pose_payouts_m(
-            arm=arm, q_rad=q, cable_tensions_N=tensions, radius_m=radius
+            q, tensions = held.q_rad, held.cable_tensions_N
+        integral[:] = correction
+        self._commit(q, tensions, radius, pose, payout_targets)
+        motor_speed[0] = speed
+        if status.paused:
+            status_value.set_value(
+                EndTargetStatus(
+                    status.held_target_m,
+                    status.refused_target_m,
+                    f"held again, with tensions up to {tensions.max():.2f} N",
+                    False,
+                    status.refused_at,
+                )
+            )
+
+    def _solve(
+        self, target: tuple[float, ...], radius_m: float, loads: Loads, pose: np.ndarray
+    ) -> HeldPose:
+        """A fresh Newton solve of the held pose (``hold_end``), warm from ``pose`` if it
+        holds one."""
+        n = self._arm.num_angles
+        warm = {}
+        if np.all(np.isfinite(pose)):
+            warm = {"q_initial_rad": pose[:n], "cable_tensions_initial_N": pose[n:]}
+        return hold_end(
+            arm=self._arm,
+            p_AE_target_m=np.array(target),
+            radius_m=radius_m,
+            loads=loads,
+            tension_min_N=self._pretension,
+            solver="newton",
+            **warm,
         )
+
+    def _commit(
+        self,
+        q_rad: np.ndarray,
+        tensions_N: np.ndarray,
+        radius_m: float,
+        pose: np.ndarray,
+        payout_targets: np.ndarray,
+    ) -> None:
+        """Stores the held pose and commands its pay-outs (in place)."""
+        n = self._arm.num_angles
+        pose[:n], pose[n:] = q_rad, tensions_N
+        payout_targets[:] = held_pose_payouts_m(
+            arm=self._arm, q_rad=q_rad, cable_tensions_N=tensions_N, radius_m=radius_m
+        )
+
+
+def _paused(status: EndTargetStatus, reason: str) -> EndTargetStatus:
+    return EndTargetStatus(
+        status.held_target_m, status.refused_target_m, reason, True, status.refused_at
+    )
+
+
+def _worth_trying(
+    status: EndTargetStatus, target: tuple[float, ...], radius_m: float, payload_kg: float
+) -> bool:
+    """A target not refused yet, or refused where the radius or the payload was another:
+    ``RETRY_RADIUS_M`` or ``RETRY_PAYLOAD_FRACTION`` away."""
+    if target != status.refused_target_m:
+        return True
+    radius, payload = status.refused_at
+    return abs(radius_m - radius) > RETRY_RADIUS_M or abs(
+        payload_kg - payload
+    ) > RETRY_PAYLOAD_FRACTION * max(payload, 0.01)
 
 
 def gain_schedule(*, params: Params, count: int = 33) -> tuple[np.ndarray, np.ndarray]:

@@ -130,7 +130,7 @@ class TwinArm:
             self._cut_short = True
             self._simulator.AdvanceTo(time_s)
             self._cut_short = False
-            self._physics.follow_radius(self._context)
+            self._physics.follow_radius(root_context=self._context)
         if self._mocap is not None:
             self._mocap.sample(time_s=self.time_s, p_WE_m=self._end_position.Eval(self._context))
         drives, screw = self._physics.drives, self._physics.screw

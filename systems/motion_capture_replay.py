@@ -34,7 +34,7 @@ class MotionCaptureSamples:
     p_AE_m: np.ndarray
 
 
-def read_motion_capture(path: Path, *, name: str = "motion capture") -> MotionCaptureSamples:
+def read_motion_capture(*, path: Path, name: str = "motion capture") -> MotionCaptureSamples:
     """The samples of a motion-capture CSV (module docstring); InputError naming ``name``,
     the file and the line for a file that is missing, empty or malformed."""
     try:

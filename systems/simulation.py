@@ -127,6 +127,7 @@ class StationSimulation:
         self.params = params
         self._arm = Arm.from_params(params)
         self._payload_kg = params.station.payload_kg  # hung now, as far as the host knows
+        self._radius_target_m = params.unit.radius_m
         self.station = build_station(
             params, meshcat=meshcat, prototype=interface is not None, interface=interface
         )
@@ -180,10 +181,11 @@ class StationSimulation:
         """Sets the commands; ``segment_targets_rad`` None is the straight arm.
 
         ``end_target_m`` (3,) [m], for ``station.control_target`` "end_position", is
-        checked first: a target that the arm cannot hold at the commanded radius under
-        ``station.payload_kg`` (``end_hold.hold_end``, SNOPT included) raises InputError
-        with the reason, and nothing is commanded. (The controller refuses on its own too,
-        at the measured radius and payload estimate, and keeps holding what it held.)
+        checked first (``_check_end_target``): a target that the controller cannot hold at
+        the commanded radius under the expected payload (``set_expected_payload``) raises
+        InputError with the reason, and nothing is commanded. (The controller refuses on
+        its own too, at the measured radius and payload estimate, and goes on holding what
+        it held.)
         """
         arm = self._arm
         if end_target_m is not None:
@@ -203,11 +205,15 @@ class StationSimulation:
         if radius_m is not None:
             arm.unit.check_radius(radius_m, name="radius_m")
             self.diagram.GetInputPort("radius_target").FixValue(self.context, [radius_m])
+            self._radius_target_m = radius_m
         if end_target_m is not None:
             self.diagram.GetInputPort("end_target").FixValue(self.context, end_target_m)
 
     def _check_end_target(self, target: np.ndarray, *, radius_m: float | None) -> None:
-        """InputError with the reason unless the arm can hold ``target``."""
+        """InputError with the reason unless the controller can hold ``target`` at the
+        radius commanded (``radius_m``, else the last one) under the expected payload: the
+        controller's Newton solve; when that finds nothing, SNOPT's ``hold_end`` names the
+        bound (or says that a held pose exists which Newton's method does not reach)."""
         arm = self._arm
         if self.params.station.control_target != "end_position":
             raise InputError(
@@ -215,20 +221,27 @@ class StationSimulation:
                 " to end_position"
             )
         check_end_target("end_target_m", target, reach_m=arm.arm_length_m, allow_empty=False)
-        radius = self.params.unit.radius_m if radius_m is None else radius_m
+        radius = self._radius_target_m if radius_m is None else radius_m
         arm.unit.check_radius(radius, name="radius_m")
-        held = hold_end(
-            arm=arm,
-            p_AE_target_m=target,
-            radius_m=radius,
-            loads=Loads.with_hanging_mass(mass_kg=self._payload_kg),
-            tension_min_N=self.params.station.pretension_N,
-        )
-        if not held.held:
-            raise InputError(
-                f"end_target_m = {np.round(target, 6).tolist()} m at radius {radius:g} m:"
-                f" {held.reason}"
+        problem = {
+            "arm": arm,
+            "p_AE_target_m": target,
+            "radius_m": radius,
+            "loads": Loads.with_hanging_mass(mass_kg=self._payload_kg),
+            "tension_min_N": self.params.station.pretension_N,
+        }
+        if hold_end(**problem, solver="newton").held:
+            return
+        detailed = hold_end(**problem)
+        reason = detailed.reason
+        if detailed.held:
+            reason = (
+                "the controller's Newton solve finds no held pose from the straight pose"
+                f" (SNOPT finds one: {reason}); approach it in smaller steps"
             )
+        raise InputError(
+            f"end_target_m = {np.round(target, 6).tolist()} m at radius {radius:g} m: {reason}"
+        )
 
     def set_expected_payload(self, *, mass_kg: float) -> None:
         """The payload that ``command`` checks an end target with [kg] (on the prototype,
@@ -280,7 +293,7 @@ class StationSimulation:
         while self.time_s < time_s - 1e-12:
             periods = math.floor(self.time_s / period + 1e-9) + 1
             self.simulator.AdvanceTo(min(periods * period, time_s))
-            physics.follow_radius(self.context)
+            physics.follow_radius(root_context=self.context)
 
     def settle(
         self,

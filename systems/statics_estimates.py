@@ -11,15 +11,16 @@ simulated station's controller when it reads the drives).
   gearhead's friction): Q(q, T_measured) = Q_0 + m J_p^T g = 0 in the least-squares sense
   (``statics.hung_mass_fit_kernel``),
   low-passed with ``station.payload_filter_time_constant_s`` and kept in [0,
-  ``MAX_END_MASS_KG``];
+  ``MAX_END_MASS_KG``] (the largest end mass the parameters accept);
 - end position: forward kinematics of the pose or, while the optional input
   ``end_position_measured`` has a fresh sample (a motion-capture system,
   ``systems.motion_capture_replay``), that measurement;
 - v: the change of q over the last period (backward difference);
 - ``estimate_converged``: 1 while forward statics converged to a stable equilibrium inside
   the joint limits and the payload fit is finite, else 0. An estimate that did not
-  converge is a fault on the prototype build (``ArmHardware``) and stops the controller
-  on the simulated one, never a silent value.
+  converge is a fault on the prototype build (``ArmHardware``) and holds the controller
+  still on the simulated one, never a silent value; the next estimate starts again from
+  the last converged one.
 
 What it cannot see: anything that the model of the arm does not hold (a spring rate, a
 mass or a friction the model gets wrong moves the true arm away from the estimate; the
@@ -174,12 +175,17 @@ class StaticsEstimates(LeafSystem):
         )
 
     def _Update(self, context: Context, discrete: DiscreteValues) -> None:
+        """The next warm start, v and the filtered payload; an estimate that did not
+        converge leaves the last converged ones (and v zero)."""
         estimate: _Estimate = self._estimate.Eval(context)
         stored = self._stored(context)
         n = self._arm.num_angles
+        if not estimate.converged:
+            discrete.get_mutable_vector(self._state).SetFromVector(
+                np.concatenate([stored[:n], np.zeros(n), stored[-1:]])
+            )
+            return
         payload = stored[-1] + self._blend * (estimate.payload_fit_kg - stored[-1])
-        if not np.isfinite(payload):
-            payload = stored[-1]
         discrete.get_mutable_vector(self._state).SetFromVector(
             np.concatenate(
                 [

@@ -243,7 +243,8 @@ def _hardware_station(
             "motion_capture",
             MotionCaptureReplay(
                 samples=read_motion_capture(
-                    Path(params.hardware.motion_capture_csv), name="hardware.motion_capture_csv"
+                    path=Path(params.hardware.motion_capture_csv),
+                    name="hardware.motion_capture_csv",
                 ),
                 max_age_s=params.hardware.motion_capture_max_age_s,
             ),

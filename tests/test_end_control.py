@@ -13,6 +13,7 @@ from pydrake.systems.framework import DiagramBuilder
 from analysis.diameter_change import run_diameter_change
 from analysis.load_tests import LOAD_TEST_CASES, run_load_test
 from analysis.step_response import STEP_RADII_M, settling_spread, step_response
+from systems.controller import ArmController
 from systems.hardware import ArmHardware, open_hardware
 from systems.motion_capture_replay import MotionCaptureReplay, read_motion_capture
 from systems.simulation import StationSimulation
@@ -196,15 +197,17 @@ def test_the_prototype_build_holds_the_load_test_on_its_own_estimates(radius, ma
 
 
 def test_a_refused_target_sends_no_motion_command() -> None:
-    """An end target the arm cannot hold reaches the prototype build's controller: it keeps
-    its pay-out targets, the arm does not move, and the status names the reason. The
-    simulation's ``command`` refuses it before anything is sent."""
+    """An end target the arm cannot hold reaches the prototype build's controller: it goes
+    on holding the target it held (its pay-outs move by no more than the tracking of that
+    target does, the arm stays), and the status names the reason. The simulation's
+    ``command`` refuses it before anything is sent."""
     simulation, interface, twin = _twin_case(0.032, 0.2)
     with interface:
         station = simulation.station
         controller_context = station.controller_context(simulation.context)
         held_payouts = station.controller.payout_targets.Eval(controller_context).copy()
         end_before = twin.end_position_m()
+        held_target = simulation.end_target_status.held_target_m
         far = [0.3, 0.0, 0.55]
         with pytest.raises(
             InputError, match=r"end_target_m = \[0\.3, 0\.0, 0\.55\].*no pose inside the joint"
@@ -214,12 +217,13 @@ def test_a_refused_target_sends_no_motion_command() -> None:
         simulation.advance(duration_s=0.5)
         assert interface.fault is None
         status = simulation.end_target_status
-        assert status.refused_target_m == tuple(far)
+        assert status.refused_target_m == tuple(far) and status.held_target_m == held_target
         assert "Newton's method found no pose that holds the target" in status.reason
-        np.testing.assert_array_equal(
-            station.controller.payout_targets.Eval(controller_context), held_payouts
+        # The target far away would move the pay-outs by centimetres; holding moves them
+        # by micrometres, and the end not at all.
+        np.testing.assert_allclose(
+            station.controller.payout_targets.Eval(controller_context), held_payouts, atol=2e-5
         )
-        # (the held arm still settles by microns)
         np.testing.assert_allclose(twin.end_position_m(), end_before, atol=5e-5)
 
 
@@ -293,7 +297,7 @@ def test_a_fresh_motion_capture_sample_is_the_end_estimate(params, tmp_path) -> 
     path.write_text(
         "run_id,time_s,end_x_m,end_y_m,end_z_m\nr,0.0,0.64,0.001,-0.002\nr,0.1,0.641,0.0,-0.003\n"
     )
-    samples = read_motion_capture(path)
+    samples = read_motion_capture(path=path)
     builder = DiagramBuilder()
     replay = builder.AddSystem(MotionCaptureReplay(samples=samples, max_age_s=0.05))
     estimates = builder.AddSystem(StaticsEstimates(params=params, period_s=0.01))
@@ -337,28 +341,32 @@ def test_a_bad_motion_capture_file_names_the_parameter_and_the_line(
     path = tmp_path / "mocap.csv"
     path.write_text(text)
     with pytest.raises(InputError, match=f"hardware.motion_capture_csv = .*{message}"):
-        read_motion_capture(path, name="hardware.motion_capture_csv")
+        read_motion_capture(path=path, name="hardware.motion_capture_csv")
     with pytest.raises(InputError, match="no such file"):
         load_params(overrides=[f"hardware: {{motion_capture_csv: {tmp_path / 'none.csv'}}}"])
 
 
 def test_scheduled_gains_settle_alike_across_the_radius_range(params) -> None:
     """The 2 % settling time of a 5 deg segment step at 30, 45 and 60 mm within a factor
-    1.5 with the gains scheduled on r (the fixed gains' spread is reported by the
-    ``gain_schedule`` study of ``vdscsm reproduce``)."""
-    scheduled = [
-        step_response(params=params, radius_m=r, schedule="stiffness") for r in STEP_RADII_M
-    ]
-    assert all(math.isfinite(r.settling_time_s) for r in scheduled)
-    assert settling_spread(scheduled) <= 1.5, [r.settling_time_s for r in scheduled]
+    1.5 with the gains scheduled on r, and closer together than with fixed gains (both
+    spreads are reported by the ``gain_schedule`` study of ``vdscsm reproduce``)."""
+    spreads = {}
+    for schedule in ("stiffness", "fixed"):
+        responses = [
+            step_response(params=params, radius_m=r, schedule=schedule) for r in STEP_RADII_M
+        ]
+        assert all(math.isfinite(r.settling_time_s) for r in responses), schedule
+        spreads[schedule] = settling_spread(responses=responses)
+    assert spreads["stiffness"] <= 1.5, spreads
+    assert spreads["stiffness"] < spreads["fixed"], spreads
 
 
 @pytest.mark.parametrize("radius", [0.0296, 0.060])
 def test_a_units_inertia_is_the_hand_calculation(params, radius) -> None:
     """The plant's unit inertia at the radius against its parts summed by Drake: the fixed
-    part a solid cylinder (radius b, length j), three point masses at r 120 deg apart,
-    twelve thin rods from the disks' rims at +-h/2 to the blocks, about the centre of
-    mass ``com_fraction`` j along the unit, to 1e-9."""
+    part a solid cylinder (radius b, length j), two thin disks (radius b) at +-h/2, three
+    point masses at r 120 deg apart, twelve thin rods from the disks' rims to the blocks,
+    about the centre of mass ``com_fraction`` j along the unit, to 1e-9."""
     builder = DiagramBuilder()
     arm_plant = add_arm_plant(builder, params=params, time_step_s=0.005)
     context = arm_plant.plant.CreateDefaultContext()
@@ -366,11 +374,15 @@ def test_a_units_inertia_is_the_hand_calculation(params, radius) -> None:
     unit = params.unit
     b, j, l = unit.disk_radius_m, arm_plant.arm.joint_pitch_m, unit.rod_length_m  # noqa: E741
     h = 2 * math.sqrt(l**2 - (radius - b) ** 2)
-    m_b, m_r = unit.corner_block_mass_kg, unit.rod_mass_kg
+    m_d, m_b, m_r = unit.disk_mass_kg, unit.corner_block_mass_kg, unit.rod_mass_kg
     z = np.array([0.0, 0.0, unit.com_fraction * j])  # the centre of mass in the body frame
+    axis = [0.0, 0.0, 1.0]
     parts = SpatialInertia.SolidCylinderWithMass(
-        unit.mass_kg - 3 * m_b - 12 * m_r, b, j, [0.0, 0.0, 1.0]
+        unit.mass_kg - 2 * m_d - 3 * m_b - 12 * m_r, b, j, axis
     ).Shift(-z)
+    for side in (1.0, -1.0):  # a disk: a cylinder 1 nm thick (its thickness adds 1e-20)
+        centre = z + np.array([0.0, 0.0, side * h / 2])
+        parts += SpatialInertia.SolidCylinderWithMass(m_d, b, 1e-9, axis).Shift(-centre)
     for k in range(3):
         azimuth = 2 * math.pi * k / 3
         radial = np.array([math.cos(azimuth), math.sin(azimuth), 0.0])
@@ -411,3 +423,55 @@ def test_the_units_inertia_follows_the_screw_in_a_simulation(params) -> None:
     shift = params.unit.mass_kg * (params.unit.com_fraction * arm_plant.arm.joint_pitch_m) ** 2
     assert inertia.get_moments()[2] == pytest.approx(axial, rel=1e-12)
     assert inertia.get_moments()[0] == pytest.approx(transverse + shift, rel=1e-12)
+
+
+def test_the_controller_holds_its_pay_outs_while_the_estimate_has_not_converged() -> None:
+    params = load_params(overrides=[END_MODE])
+    arm = Arm.from_params(params)
+    controller = ArmController(params=params, period_s=0.01, initial_radius_m=0.04)
+    context = controller.CreateDefaultContext()
+    target = horizontal_end_target_m(arm=arm)
+    inputs = {
+        "end_target": target,
+        "radius_target": [0.04],
+        "radius": [0.04],
+        "end_position": target,
+        "payload": [0.2],
+        "estimate_converged": [1.0],
+    }
+    for name, value in inputs.items():
+        controller.GetInputPort(name).FixValue(context, value)
+
+    def period() -> np.ndarray:
+        # (get_mutable_state marks what depends on the state out of date)
+        controller.CalcForcedUnrestrictedUpdate(context, context.get_mutable_state())
+        return controller.payout_targets.Eval(context).copy()
+
+    held = period()  # the target accepted: its held pose
+    status = controller.end_target_status.Eval(context)
+    assert status.held_target_m == tuple(target) and not status.paused
+    controller.end_position.FixValue(context, target - [0.0, 0.0, 0.005])  # 5 mm low
+    controller.estimate_converged.FixValue(context, [0.0])
+    for _ in range(5):
+        np.testing.assert_array_equal(period(), held)
+    status = controller.end_target_status.Eval(context)
+    assert status.paused and "the estimate did not converge" in status.reason
+    controller.estimate_converged.FixValue(context, [1.0])
+    assert not np.array_equal(period(), held)  # the integral lifts the end again
+    status = controller.end_target_status.Eval(context)
+    assert not status.paused and status.reason.startswith("held again")
+
+
+def test_an_estimate_beyond_the_joint_limits_says_so_and_keeps_the_last_one(params) -> None:
+    """Every cable slack and 3 kg believed hung: forward statics ends beyond the joint
+    limits. The estimate reports it, and the update keeps the last converged q."""
+    estimates, context = _estimates_at(
+        params, payouts=np.full(6, 0.05), currents=np.zeros(6), radius=0.04
+    )
+    stored = context.get_discrete_state(0).get_value().copy()
+    stored[-1] = 3.0  # the payload estimate
+    context.SetDiscreteState(0, stored)
+    assert estimates.estimate_converged.Eval(context)[0] == 0.0
+    assert np.abs(estimates.joint_state.Eval(context)[:8]).max() > params.chain.joint_limit_rad
+    context.SetDiscreteState(estimates.EvalUniquePeriodicDiscreteUpdate(context))
+    np.testing.assert_array_equal(context.get_discrete_state(0).get_value(), stored)

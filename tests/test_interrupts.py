@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -14,8 +15,11 @@ from vdscsm_drake.interrupts import Interrupted, deferred, handled_signals
 
 
 def _let_handlers_run() -> None:
-    for _ in range(1000):
-        pass
+    """Gives a pending signal's handler its turn: the main thread returns to the
+    interpreter loop from sleeps (a busy loop of bytecodes was not always enough on a
+    loaded CI machine, where another thread held the GIL)."""
+    for _ in range(20):
+        time.sleep(0.001)
 
 
 @pytest.mark.parametrize(

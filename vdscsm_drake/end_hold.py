@@ -35,7 +35,7 @@ from vdscsm_drake.cables import (
 )
 from vdscsm_drake.compiled import kernel, writable
 from vdscsm_drake.kinematics import chain_jacobian_into
-from vdscsm_drake.statics import Loads, statics_terms_kernel, tension_upper_bound_N
+from vdscsm_drake.statics import Loads, tension_upper_bound_N, terms_at_tensions_kernel
 from vdscsm_drake.statics_ik import Solver, statics_ik
 from vdscsm_drake.statics_ik_program import reach_and_balance_kernel
 from vdscsm_drake.stiffness import least_held_stiffness_N_m_per_rad
@@ -199,22 +199,14 @@ def tracking_step_kernel(
     max_step,
 ):
     """``track_held_pose`` at one configuration: the model's terms with the tensions given
-    (``statics_terms_kernel``), the Jacobian of eq. (11), ``reach_and_balance_kernel``, and
+    (``terms_at_tensions_kernel``), the Jacobian of eq. (11), ``reach_and_balance_kernel``, and
     the minimum-norm step x = A^T (A A^T)^-1 (-v) of the free columns A (tensions scaled by
     T_max), or least squares when fewer columns than rows. Returns (q, T, max |v| before
     the step, held)."""
     arm = ArmConstants(*arm_fields)
     n = q.shape[0]
-    terms = statics_terms_kernel(
-        q.reshape(1, -1),
-        np.full(1, hole_radius),
-        tensions.reshape(1, -1),
-        False,
-        True,
-        arm_fields,
-        gravity,
-        end_force,
-        end_torque,
+    terms = terms_at_tensions_kernel(
+        q, hole_radius, tensions, arm_fields, gravity, end_force, end_torque
     )
     X = terms[0]
     J = np.empty((1, 6, n))

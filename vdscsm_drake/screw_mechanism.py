@@ -28,6 +28,7 @@ from functools import cached_property
 
 import numpy as np
 
+from vdscsm_drake.errors import check_in_range
 from vdscsm_drake.params import Params
 from vdscsm_drake.variable_diameter_unit import VariableDiameterUnit
 
@@ -92,6 +93,9 @@ class ScrewMechanism:
     ) -> float:
         """How long the screw takes from one radius to another with its motor at this
         speed [s]: the rod turns between them times the gear ratio, over the speed."""
+        check_in_range(
+            "motor_speed_rad_per_s", motor_speed_rad_per_s, low=0.0, unit="rad/s", low_open=True
+        )
         turns = abs(
             self.turns_from_closed(radius_m=to_radius_m)
             - self.turns_from_closed(radius_m=from_radius_m)

@@ -48,6 +48,11 @@ from vdscsm_drake.kinematics import (
 STANDARD_GRAVITY_M_PER_S2 = 9.80665
 
 
+def standard_gravity_m_per_s2() -> np.ndarray:
+    """Standard gravity along -Z of the arm frame, (3,) [m/s^2] (a new array)."""
+    return np.array([0.0, 0.0, -STANDARD_GRAVITY_M_PER_S2])
+
+
 def _vector3(value: object, name: str) -> np.ndarray:
     vector = np.asarray(value, dtype=float)
     if vector.shape != (3,) or not (
@@ -62,9 +67,7 @@ class Loads:
     """External loads, in the arm frame A: gravity and a wrench on the end frame."""
 
     # Acceleration of gravity [m/s^2]; default -Z (the horizontal arm of the load tests).
-    gravity_m_per_s2: np.ndarray = field(
-        default_factory=lambda: np.array([0.0, 0.0, -STANDARD_GRAVITY_M_PER_S2])
-    )
+    gravity_m_per_s2: np.ndarray = field(default_factory=standard_gravity_m_per_s2)
     end_force_N: np.ndarray = field(default_factory=lambda: np.zeros(3))  # at the end point
     end_torque_N_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
@@ -77,7 +80,7 @@ class Loads:
         """Gravity plus a mass hung at the end point (a force m g, no torque)."""
         check_in_range("mass_kg", mass_kg, low=0.0, unit="kg")
         if gravity_m_per_s2 is None:
-            gravity_m_per_s2 = [0.0, 0.0, -STANDARD_GRAVITY_M_PER_S2]
+            gravity_m_per_s2 = standard_gravity_m_per_s2()
         gravity = _vector3(gravity_m_per_s2, "gravity_m_per_s2")
         return cls(gravity_m_per_s2=gravity, end_force_N=mass_kg * gravity)
 
@@ -368,30 +371,11 @@ def load_terms_kernel(X_AD_rows, arm_fields, gravity, end_force, end_torque):
     return Q, K, work
 
 
-def hung_mass_fit_kg(
-    *, arm: Arm, q_rad: np.ndarray, radius_m: float, cable_tensions_N: np.ndarray, loads: Loads
-) -> float:
-    """The mass hung at the end point that best balances eq. (18) at q with these cable
-    tensions and ``loads`` besides it (``hung_mass_fit_kernel``) [kg]."""
-    return float(
-        hung_mass_fit_kernel(
-            writable(q_rad),
-            float(arm.hole_radius_m(radius_m=radius_m)),
-            writable(cable_tensions_N),
-            arm.constants,
-            loads.gravity_m_per_s2,
-            loads.end_force_N,
-            loads.end_torque_N_m,
-        )
-    )
-
-
 @kernel
-def hung_mass_fit_kernel(q, hole_radius, tensions, arm_fields, gravity, end_force, end_torque):
-    """eq. (18) with a mass m hung at the end besides the loads: Q(q, T; m) = Q_0 + m G,
-    G = J_p^T g the end point's share of a unit weight; the least-squares m =
-    -(G . Q_0) / (G . G) at one configuration q (4m,) with the cable tensions T (3m,)."""
-    terms = statics_terms_kernel(
+def terms_at_tensions_kernel(q, hole_radius, tensions, arm_fields, gravity, end_force, end_torque):
+    """``statics_terms_kernel`` at one configuration q (4m,) with the cable tensions T
+    (3m,) given (not from a stretch), hole radius r_c."""
+    return statics_terms_kernel(
         q.reshape(1, -1),
         np.full(1, hole_radius),
         tensions.reshape(1, -1),
@@ -401,6 +385,16 @@ def hung_mass_fit_kernel(q, hole_radius, tensions, arm_fields, gravity, end_forc
         gravity,
         end_force,
         end_torque,
+    )
+
+
+@kernel
+def hung_mass_fit_kernel(q, hole_radius, tensions, arm_fields, gravity, end_force, end_torque):
+    """eq. (18) with a mass m hung at the end besides the loads: Q(q, T; m) = Q_0 + m G,
+    G = J_p^T g the end point's share of a unit weight; the least-squares m =
+    -(G . Q_0) / (G . G) at one configuration q (4m,) with the cable tensions T (3m,)."""
+    terms = terms_at_tensions_kernel(
+        q, hole_radius, tensions, arm_fields, gravity, end_force, end_torque
     )
     none = np.zeros(3)
     unit_weight, _, _ = load_terms_kernel(terms[0], arm_fields, none, gravity, none)

@@ -110,7 +110,8 @@ class SegmentBends:
 
 @dataclass(frozen=True)
 class EndTarget:
-    """An end point [x, y, z] [m] within the arm's reach, or none."""
+    """An end point [x, y, z] [m] within the arm's reach, or none; only with
+    ``station.control_target`` "end_position"."""
 
     def check(self, *, name: str, value: object, params: Params) -> None:
         chain = params.chain
@@ -119,6 +120,11 @@ class EndTarget:
             value,  # type: ignore[arg-type]
             reach_m=2 * chain.num_segments * (chain.d_a_m + chain.d_b_m),
         )
+        if len(value) and params.station.control_target != "end_position":  # type: ignore[arg-type]
+            raise InputError(
+                f"{name} is an end target: it needs station.control_target: end_position"
+                f" (it is {params.station.control_target!r})"
+            )
 
 
 @dataclass(frozen=True)

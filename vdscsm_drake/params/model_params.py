@@ -55,12 +55,12 @@ class ChainParams:
 
 
 def _moving_parts_fit(name: str, value: object, params: "Params") -> None:
-    """The corner blocks and the rods are part of the unit's mass, less than all of it."""
+    """The disks, corner blocks and rods are part of the unit's mass, less than all of it."""
     unit = params.unit
-    moving = 3 * unit.corner_block_mass_kg + 12 * unit.rod_mass_kg
+    moving = 2 * unit.disk_mass_kg + 3 * unit.corner_block_mass_kg + 12 * unit.rod_mass_kg
     if moving >= unit.mass_kg:
         raise InputError(
-            f"{name} = {value:g} kg: the three corner blocks and the twelve rods"
+            f"{name} = {value:g} kg: the two disks, three corner blocks and twelve rods"
             f" ({moving:g} kg) must weigh less than the whole unit, unit.mass_kg ="
             f" {unit.mass_kg:g} kg"
         )
@@ -125,6 +125,11 @@ class UnitParams:
     # fraction of the joint pitch [-]; the corner blocks sit in that plane.
     # Assumed: 0.5 (symmetric unit).
     com_fraction: float = field(default=0.5, metadata=domain(Range(low=0.0, high=1.0)))
+    # Mass of one of the two disks, part of mass_kg [kg]: they move along the unit with r.
+    # Assumed: 10 g (an aluminium disk of 10 mm radius with its rod hinges).
+    disk_mass_kg: float = field(
+        default=0.010, metadata=domain(non_negative("kg"), Rule(_moving_parts_fit))
+    )
     # Mass of one of the three corner blocks, part of mass_kg [kg]: they move out with r.
     # Assumed: 10 g (an aluminium block with its cable holes).
     corner_block_mass_kg: float = field(
