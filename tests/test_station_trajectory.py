@@ -10,9 +10,10 @@ running this file as a script against that checkout:
 Issue 14 changed the physics and the controller on purpose (the units' inertia follows
 the radius, ``vdscsm_drake.unit_inertia``; the segment gains follow it too,
 ``station.segment_gain_schedule``), so it was recorded again (``PYTHONPATH=. python
-tests/test_station_trajectory.py``) after checking, at each of the two changes, that
-with the old behaviour put back (the fixed inertia patched in; ``segment_gain_schedule:
-fixed``) every case still matched the recording before it to 1e-9.
+tests/test_station_trajectory.py``) after checking, at each of its changes, that with the
+old behaviour put back (the fixed inertia patched in; ``segment_gain_schedule: fixed``;
+``unit.disk_mass_kg: 0``, the disks in the fixed part again) every case still matched the
+recording before it to 1e-9.
 """
 
 from pathlib import Path
