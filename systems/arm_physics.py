@@ -7,7 +7,7 @@ twin (``systems.digital_twin``) puts simulated RMDS drivers in front of it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -28,7 +28,7 @@ from vdscsm_drake.cable_drive_model import CableDriveModel
 from vdscsm_drake.cables import spool_payouts_m
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.params import Params
-from vdscsm_drake.plant import ArmPlant, add_arm_plant, stable_time_step_s, unit_spatial_inertia
+from vdscsm_drake.plant import ArmPlant, add_arm_plant, stable_time_step_s
 from vdscsm_drake.screw_mechanism import ScrewMechanism
 
 # The plant step may use this fraction of the longest stable step at most (the linear
@@ -53,21 +53,25 @@ class ArmPhysics:
     motor_currents: OutputPort  # the cable drives' (3m), then the screw motor's (1) [A]
     end_position: OutputPort  # p_WE [m]
 
+    # The radius each root context's units were set for last (with the context itself, so
+    # that an id is never taken for another context's).
+    _followed: dict[int, tuple[Context, float]] = field(default_factory=dict, compare=False)
+
     def follow_radius(self, *, root_context: Context) -> None:
         """Sets the units' inertia in ``root_context`` (the root context of the diagram
-        this arm is in) for the screw's radius now (``ArmPlant.set_unit_radius``), if the
-        context holds another. The simulations call it every control period
-        (``StationSimulation``, the digital twin): a Drake system cannot change another
-        one's parameters, and the plant's inertias are parameters, so a diagram run by a
-        Simulator of one's own keeps the inertia it has unless this is called."""
+        this arm is in) for the screw's radius now (``ArmPlant.set_unit_radius``), when it
+        moved since the last call with this context. The simulations call it every control
+        period (``StationSimulation``, the digital twin): a Drake system cannot change
+        another one's parameters, and the plant's inertias are parameters, so a diagram
+        run by a Simulator of one's own keeps the inertia it has unless this is called."""
         screw_context = self.screw.GetMyContextFromRoot(root_context)
         radius = float(self.screw.radius.Eval(screw_context)[0])
-        arm_plant = self.arm_plant
-        plant_context = arm_plant.plant.GetMyMutableContextFromRoot(root_context)
-        expected = unit_spatial_inertia(masses=arm_plant.masses, arm=arm_plant.arm, radius_m=radius)
-        now = arm_plant.units[0].CalcSpatialInertiaInBodyFrame(plant_context)
-        if not np.array_equal(now.CopyToFullMatrix6(), expected.CopyToFullMatrix6()):
-            arm_plant.set_unit_radius(plant_context, radius_m=radius)
+        last = self._followed.get(id(root_context))
+        if last is not None and last[0] is root_context and last[1] == radius:
+            return
+        plant_context = self.arm_plant.plant.GetMyMutableContextFromRoot(root_context)
+        self.arm_plant.set_unit_radius(plant_context, radius_m=radius)
+        self._followed[id(root_context)] = (root_context, radius)
 
     def connect_commands(
         self,

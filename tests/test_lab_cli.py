@@ -162,7 +162,9 @@ def test_interrupted_run_holds_resets_and_leaves_readable_logs(stop, tmp_path) -
     rows_before = state.read_text().count("\n")
     assert rows_before > 20  # flushed as it goes
     process.send_signal(stop)
-    _, err = process.communicate(timeout=30)
+    # A wide bound: on a loaded machine the dry run may still be compiling the kernels of
+    # its stop when the signal comes (the full suite once took more than 30 s here).
+    _, err = process.communicate(timeout=120)
     assert process.returncode == (130 if stop == signal.SIGINT else 143), err
     assert "interrupted: holding and resetting the drivers" in err
     assert "Traceback" not in err
