@@ -293,13 +293,13 @@ def write_load_test(*, params: Params, out_dir: Path) -> StudyOutput:
     axes[1].plot(log.time_s, log.radius_m * M_TO_MM)
     axes[2].plot(log.time_s, log.cable_tensions_N.max(axis=1))
     axes[3].plot(log.time_s, log.motor_currents_A[:, :-1].max(axis=1) * A_TO_MA)
-    for phase in test.phases:
+    for index, phase in enumerate(test.phases):
         for ax in axes:
             ax.axvline(phase.start_s, color="0.5", lw=0.8, ls="--")
-        axes[0].annotate(
+        axes[0].annotate(  # staggered: the first phase starts settled, just before the next
             f"{phase.radius_m * M_TO_MM:.0f} mm, {phase.mass_kg * KG_TO_G:.0f} g",
             (phase.start_s, target_z),
-            xytext=(4, 6),
+            xytext=(4, -12 - 11 * index),
             textcoords="offset points",
             fontsize=8,
         )
