@@ -28,7 +28,7 @@ from vdscsm_drake.arm import Arm
 from vdscsm_drake.atomic import atomic_path, write_text_atomic
 from vdscsm_drake.end_hold import hold_end, horizontal_end_target_m
 from vdscsm_drake.errors import InputError, check_in_range
-from vdscsm_drake.params import Params, check_end_target, check_segment_bends
+from vdscsm_drake.params import Params, check_end_mode, check_end_target, check_segment_bends
 from vdscsm_drake.progress import Progress
 from vdscsm_drake.statics import Loads
 
@@ -215,11 +215,7 @@ class StationSimulation:
         controller's Newton solve; when that finds nothing, SNOPT's ``hold_end`` names the
         bound (or says that a held pose exists which Newton's method does not reach)."""
         arm = self._arm
-        if self.params.station.control_target != "end_position":
-            raise InputError(
-                "end_target_m is the end-position mode's target: set station.control_target"
-                " to end_position"
-            )
+        check_end_mode("end_target_m", control_target=self.params.station.control_target)
         check_end_target("end_target_m", target, reach_m=arm.arm_length_m, allow_empty=False)
         radius = self._radius_target_m if radius_m is None else radius_m
         arm.unit.check_radius(radius, name="radius_m")

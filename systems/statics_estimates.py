@@ -56,7 +56,7 @@ from vdscsm_drake.cable_drive_model import CableDriveModel
 from vdscsm_drake.cables import straight_cable_lengths_m, unstretched_length_from_payout
 from vdscsm_drake.forward_statics import forward_statics_kernel
 from vdscsm_drake.params import MAX_END_MASS_KG, Params
-from vdscsm_drake.statics import Loads, hung_mass_fit_kernel
+from vdscsm_drake.statics import hung_mass_fit_kernel, standard_gravity_m_per_s2
 
 # Forward statics from the last estimate: at most this many Newton steps, to this residual.
 _MAX_ITERATIONS = 30
@@ -83,8 +83,8 @@ class StaticsEstimates(LeafSystem):
         self._drive = CableDriveModel.from_params(params)
         self._period = period_s
         self._blend = min(period_s / params.station.payload_filter_time_constant_s, 1.0)
-        self._gravity = Loads().gravity_m_per_s2
-        self._no_force = self._no_torque = np.zeros(3)
+        self._gravity = standard_gravity_m_per_s2()
+        self._no_force, self._no_torque = np.zeros(3), np.zeros(3)
         self._straight_lengths_m = straight_cable_lengths_m(arm=arm)
         n = arm.num_angles
         self.spool_payouts = self.DeclareVectorInputPort("spool_payouts", arm.num_cables)

@@ -120,11 +120,8 @@ class EndTarget:
             value,  # type: ignore[arg-type]
             reach_m=2 * chain.num_segments * (chain.d_a_m + chain.d_b_m),
         )
-        if len(value) and params.station.control_target != "end_position":  # type: ignore[arg-type]
-            raise InputError(
-                f"{name} is an end target: it needs station.control_target: end_position"
-                f" (it is {params.station.control_target!r})"
-            )
+        if len(value):  # type: ignore[arg-type]
+            check_end_mode(name, control_target=params.station.control_target)
 
 
 @dataclass(frozen=True)
@@ -161,6 +158,15 @@ def _validate(node: object, *, prefix: str, params: Params) -> None:
             for index, entry in enumerate(value):
                 if dataclasses.is_dataclass(entry):
                     _validate(entry, prefix=f"{name}[{index}].", params=params)
+
+
+def check_end_mode(name: str, *, control_target: str) -> None:
+    """InputError unless ``control_target`` is "end_position": ``name`` is an end target."""
+    if control_target != "end_position":
+        raise InputError(
+            f"{name} is an end target: it needs station.control_target: end_position"
+            f" (it is {control_target!r})"
+        )
 
 
 def check_end_target(
