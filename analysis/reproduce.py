@@ -12,6 +12,7 @@ from analysis.claims import CLAIMS_CSV, claims_markdown, paper_claims, write_cla
 from analysis.decoupling import write_decoupling
 from analysis.demonstrations import write_apertures, write_grasp
 from analysis.diameter_change import write_diameter_change
+from analysis.friction_hysteresis import write_friction_hysteresis
 from analysis.load_tests import write_load_test, write_stiffness_measurement
 from analysis.output import StudyOutput
 from analysis.spring_energy import write_fig11
@@ -34,6 +35,7 @@ STUDIES: tuple[Study, ...] = (
     write_fig04b,
     write_fig05,
     write_decoupling,
+    write_friction_hysteresis,
     write_fig11,
     write_fig12,
     write_fig13,

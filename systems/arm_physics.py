@@ -131,7 +131,12 @@ def add_arm_physics(builder: DiagramBuilder, *, params: Params) -> ArmPhysics:
         ),
     )
     cables = builder.AddNamedSystem(
-        "cables", CableActuation(arm=arm, damping_N_s_per_m=station.cable_damping_N_s_per_m)
+        "cables",
+        CableActuation(
+            arm=arm,
+            damping_N_s_per_m=station.cable_damping_N_s_per_m,
+            friction_speed_m_per_s=station.cable_friction_speed_m_per_s,
+        ),
     )
     currents = builder.AddNamedSystem("currents", Multiplexer([arm.num_cables, 1]))
     screw_current = builder.AddNamedSystem(
@@ -144,6 +149,7 @@ def add_arm_physics(builder: DiagramBuilder, *, params: Params) -> ArmPhysics:
     builder.Connect(state, cables.plant_state)
     builder.Connect(screw.radius, cables.radius)
     builder.Connect(drives.spool_payouts, cables.spool_payouts)
+    builder.Connect(drives.reel_in_speeds, cables.reel_in_speeds)
     builder.Connect(cables.tensions, drives.tensions)
     builder.Connect(cables.generalized_force, plant.get_applied_generalized_force_input_port())
     builder.Connect(drives.motor_currents, currents.get_input_port(0))

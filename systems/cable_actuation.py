@@ -4,7 +4,11 @@ Cables: elastic, pull-only, from the spools to their anchors. Each cable's unstr
 length u is its straight-pose length plus the spool's pay-out; its tension is
 T = max((E A / u) (L(q, r) - u) + c dL/dt, 0) while taut (L > u) and 0 when slack, with L
 the model's cable length (eq. 3-5 over the joints it crosses) and c the optional cable
-damping. Their generalized force on the plant is -J_Lc^T T.
+damping. Their generalized force on the plant is -J_Lc^T T; with hole friction
+(``cables.hole_friction_coefficient`` > 0) each span carries its share of T
+(``vdscsm_drake.hole_friction``, the cable sliding the way its spool turns, regularised
+on the spool's speed by ``station.cable_friction_speed_m_per_s``) and T is the tension at
+the spool.
 
 Springs: the axial springs over the holes of group 1 at every joint (eq. 16, 22). A
 spring's length is its joint's span at the hole angle beta_{1,i} (the span cable i
@@ -22,6 +26,8 @@ Ports (every vector SI; spring 3 j + i for joint j and hole i):
 - input ``plant_state`` (8m): the plant's [q'; v'];
 - input ``radius`` (1) [m]: the corner-block radius r (from the screw);
 - input ``spool_payouts`` (3m) [m]: cable released from each spool;
+- input ``reel_in_speeds`` (3m) [m/s]: cable each spool reels in per second (negative
+  paying out);
 - output ``tensions`` (3m) [N];
 - output ``spring_lengths`` (6m) [m] and ``spring_forces`` (6m) [N];
 - output ``cable_generalized_force`` and ``spring_generalized_force`` (4m) [N m], in the
@@ -46,6 +52,7 @@ from pydrake.systems.framework import (
 from vdscsm_drake import cables
 from vdscsm_drake.arm import Arm, ArmConstants
 from vdscsm_drake.compiled import kernel
+from vdscsm_drake.hole_friction import regularised_sliding
 from vdscsm_drake.variable_diameter_unit import hole_radius
 
 
@@ -79,7 +86,9 @@ class CableActuation(LeafSystem):
     """Cable tensions, spring forces and their generalized force on the plant (one
     compiled evaluation per step)."""
 
-    def __init__(self, *, arm: Arm, damping_N_s_per_m: float = 0.0) -> None:
+    def __init__(
+        self, *, arm: Arm, friction_speed_m_per_s: float, damping_N_s_per_m: float = 0.0
+    ) -> None:
         super().__init__()
         n = arm.num_angles
         self._check_radius = arm.unit.check_radius
@@ -87,11 +96,13 @@ class CableActuation(LeafSystem):
         self._constants = (
             cables.straight_cable_lengths_m(arm=arm),
             float(damping_N_s_per_m),
+            float(friction_speed_m_per_s),
             arm.constants,
         )
         self.plant_state = self.DeclareVectorInputPort("plant_state", 2 * n)
         self.radius = self.DeclareVectorInputPort("radius", 1)
         self.spool_payouts = self.DeclareVectorInputPort("spool_payouts", arm.num_cables)
+        self.reel_in_speeds = self.DeclareVectorInputPort("reel_in_speeds", arm.num_cables)
         self._forces = self.DeclareCacheEntry(
             "cable and spring forces",
             ValueProducer(
@@ -131,6 +142,7 @@ class CableActuation(LeafSystem):
             self.plant_state.Eval(context),
             radius,
             self.spool_payouts.Eval(context),
+            self.reel_in_speeds.Eval(context),
             *self._constants,
             forces.unstretched_lengths,
             forces.tensions,
@@ -147,8 +159,10 @@ def _forces_into(
     plant_state,
     radius,
     payouts,
+    reel_in_speeds,
     straight_lengths,
     damping,
+    friction_speed,
     arm_fields,
     unstretched_lengths,
     tensions,
@@ -159,21 +173,25 @@ def _forces_into(
     generalized_force,
 ):
     """``cables.chain_forces_into`` at the plant's [q'; v'] (8m), the radius r (holes at
-    ``hole_radius``) and the pay-outs (``cables.unstretched_length_from_payout``), then
+    ``hole_radius``), the pay-outs (``cables.unstretched_length_from_payout``) and the
+    cables sliding as their spools reel them in (``hole_friction.regularised_sliding``), then
     the sum of the cables' and springs' generalized forces (4m), all written in place."""
     arm = ArmConstants(*arm_fields)
     joints = cable_force.shape[0]
     state = plant_state.reshape((2, joints, 2))
+    sliding = np.empty(payouts.shape[0])
     for c in range(payouts.shape[0]):
         unstretched_lengths[c] = cables.unstretched_length_from_payout(
             payouts[c], straight_lengths[c]
         )
+        sliding[c] = regularised_sliding(reel_in_speeds[c], friction_speed)
     cables.chain_forces_into(
         state[0],
         state[1],
         hole_radius(radius, arm.hole_inset_m),
         unstretched_lengths,
         damping,
+        sliding,
         arm_fields,
         tensions,
         cable_force,

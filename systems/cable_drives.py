@@ -15,7 +15,8 @@ currents [A] and the pay-outs -r_s theta [m]; the outputs are the last two, as t
 
 Ports:
 - input ``payout_targets`` (3m) [m]; input ``tensions`` (3m) [N] (from ``CableActuation``);
-- output ``spool_payouts`` (3m) [m]; output ``motor_currents`` (3m) [A].
+- output ``spool_payouts`` (3m) [m]; output ``motor_currents`` (3m) [A]; output
+  ``reel_in_speeds`` (3m) [m/s]: r_s times the spools' speeds, cable reeled in per second.
 """
 
 from __future__ import annotations
@@ -49,6 +50,12 @@ class CableDrives(LeafSystem):
         self.tensions = self.DeclareVectorInputPort("tensions", count)
         self.spool_payouts = self.DeclareStateOutputPort("spool_payouts", payout)
         self.motor_currents = self.DeclareStateOutputPort("motor_currents", current)
+        self.reel_in_speeds = self.DeclareVectorOutputPort(
+            "reel_in_speeds",
+            count,
+            lambda context, output: output.SetFromVector(self._spool_radius * self.speeds(context)),
+            prerequisites_of_calc={self.xd_ticket()},
+        )
 
     def speeds(self, context: Context) -> np.ndarray:
         """The spools' speeds in ``context`` [rad/s] (positive reeling in)."""

@@ -85,6 +85,7 @@ class StaticsEstimates(LeafSystem):
         self._blend = min(period_s / params.station.payload_filter_time_constant_s, 1.0)
         self._gravity = standard_gravity_m_per_s2()
         self._no_force, self._no_torque = np.zeros(3), np.zeros(3)
+        self._at_rest = np.zeros((1, arm.num_cables))  # no cable sliding: no hole friction
         self._straight_lengths_m = straight_cable_lengths_m(arm=arm)
         n = arm.num_angles
         self.spool_payouts = self.DeclareVectorInputPort("spool_payouts", arm.num_cables)
@@ -141,6 +142,7 @@ class StaticsEstimates(LeafSystem):
         q, _, _, p_AE, residual, _, stable, _ = forward_statics_kernel(
             stored[:n].reshape(1, n).copy(),
             unstretched.reshape(1, -1),
+            self._at_rest,
             hole_radius,
             arm.constants,
             self._gravity,

@@ -24,6 +24,7 @@ FAST_STUDIES = [
     "fig04b",
     "fig05",
     "decoupling",
+    "friction_hysteresis",
     "fig11",
     "fig12",
     "fig13",

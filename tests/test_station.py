@@ -54,8 +54,9 @@ def test_simulated_stiffness_matches_eq19_within_5_percent(stiffness_cases) -> N
 
 
 def test_a_slack_cable_carries_no_tension_and_a_taut_one_is_elastic(arm) -> None:
-    system = CableActuation(arm=arm)
+    system = CableActuation(arm=arm, friction_speed_m_per_s=1e-3)
     context = system.CreateDefaultContext()
+    system.reel_in_speeds.FixValue(context, np.zeros(arm.num_cables))
     radius = 0.04
     q = np.zeros(arm.num_angles)
     q[0] = 0.1  # bend joint 1: some cables lengthen, the opposite ones shorten
@@ -82,8 +83,9 @@ def test_cable_and_spring_generalized_forces_are_minus_J_transpose_T(params, rng
     station = build_station(params)
     arm_plant = station.arm_plant
     arm, P = arm_plant.arm, arm_plant.model_to_plant
-    system = CableActuation(arm=arm)
+    system = CableActuation(arm=arm, friction_speed_m_per_s=1e-3)
     context = system.CreateDefaultContext()
+    system.reel_in_speeds.FixValue(context, np.zeros(arm.num_cables))
     radius = 0.045
     system.radius.FixValue(context, [radius])
     for q in random_angles(arm, rng, 3) * 0.3:

@@ -10,6 +10,7 @@ from typing import NamedTuple
 import numpy as np
 
 from vdscsm_drake.cable_drive_model import cable_tension_limit_N
+from vdscsm_drake.compiled import kernel
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.joint import (
     ORTHOGONAL_ANGLE_MAP,
@@ -43,6 +44,20 @@ class ArmConstants(NamedTuple):
     spring_preload_N: float
     unit_mass_kg: float
     com_fraction: float
+    hole_friction_coefficient: float
+
+
+@kernel
+def joint_own_angles(q_rad, arm_fields):
+    """Every joint's own angles q' = ``span_angle_sign`` * q[``span_angle_index``], the
+    angles of its eq. (2) frame (see ``joint``), (2m, 2) at one configuration q (4m,)."""
+    arm = ArmConstants(*arm_fields)
+    joints = arm.cable_crosses_joint.shape[0]
+    q_prime = np.empty((joints, 2))
+    for a in range(2):
+        for j in range(joints):
+            q_prime[j, a] = arm.span_angle_sign[a, j, 0] * q_rad[arm.span_angle_index[a, j]]
+    return q_prime
 
 
 @dataclass(frozen=True)
@@ -78,6 +93,8 @@ class Arm:
     spring_preload_N: float
     unit_mass_kg: float
     com_fraction: float
+    # mu of a cable in its holes (``hole_friction``) [-].
+    hole_friction_coefficient: float
     # The largest continuous cable tension of the drives (``drive``) [N].
     cable_tension_limit_N: float
 
@@ -119,6 +136,7 @@ class Arm:
             spring_preload_N=params.springs.preload_N,
             unit_mass_kg=params.unit.mass_kg,
             com_fraction=params.unit.com_fraction,
+            hole_friction_coefficient=params.cables.hole_friction_coefficient,
             cable_tension_limit_N=cable_tension_limit_N(params),
         )
 
@@ -146,6 +164,7 @@ class Arm:
                 spring_preload_N=float(self.spring_preload_N),
                 unit_mass_kg=float(self.unit_mass_kg),
                 com_fraction=float(self.com_fraction),
+                hole_friction_coefficient=float(self.hole_friction_coefficient),
             )
         )
 

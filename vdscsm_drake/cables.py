@@ -20,8 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vdscsm_drake.arm import Arm, ArmConstants
+from vdscsm_drake.arm import Arm, ArmConstants, joint_own_angles
 from vdscsm_drake.compiled import kernel, writable
+from vdscsm_drake.hole_friction import span_shares, spool_tension
 from vdscsm_drake.joint import STATIONARY_STEP, pseudo_inverse_step, span_at_hole
 
 
@@ -94,12 +95,8 @@ def cable_kinematics_into(q_rad, hole_radius, arm_fields, spans, L_c, J_Lc, L_s,
     n = q_rad.shape[0]
     joints = arm.cable_crosses_joint.shape[0]
     q_prime = np.empty((2, joints, n))
-    for a in range(2):
-        for j in range(joints):
-            for i in range(n):
-                q_prime[a, j, i] = (
-                    arm.span_angle_sign[a, j, 0] * q_rad[i, arm.span_angle_index[a, j]]
-                )
+    for i in range(n):
+        q_prime[:, :, i] = joint_own_angles(q_rad[i], arm_fields).T
     span_table_into(
         q_prime, hole_radius, arm.span_hole_cos, arm.span_hole_sin, arm.d_a_m, arm.d_b_m, spans
     )
@@ -295,6 +292,7 @@ def chain_forces_into(
     hole_radius,
     unstretched_lengths,
     cable_damping,
+    sliding,
     arm_fields,
     tensions,
     cable_force,
@@ -308,10 +306,14 @@ def chain_forces_into(
 
     Cable c: its length L (box plus the spans it crosses, eq. 3-5) and ``cable_tension``
     at its unstretched length u, plus the damping c dL/dt while taut, never pushing:
-    T = max(T_elastic + c dL/dt, 0) where T_elastic > 0, else 0. Spring 3j + i: joint j's
-    span at hole i of group 1 and ``spring_tension``. Writes the tensions (3m,) [N], the
-    cables' generalized force -J_Lc^T T (2m, 2) [N m], the spring lengths and forces
-    (6m,) [m, N] and the springs' generalized force -J_Ls^T T_s (2m, 2) [N m].
+    T = max(T_elastic + c dL/dt, 0) where T_elastic > 0, else 0. With hole friction
+    (mu > 0) the span of joint j carries T r_j (``hole_friction.span_shares``, the cables
+    sliding with ``sliding`` (3m,)) and T_elastic is divided by the mean ratio w
+    (``hole_friction``). Spring 3j + i:
+    joint j's span at hole i of group 1 and ``spring_tension``. Writes the spool tensions
+    (3m,) [N], the cables' generalized force -sum_j T r_j dl_j/dq' (2m, 2) [N m], the
+    spring lengths and forces (6m,) [m, N] and the springs' generalized force
+    -J_Ls^T T_s (2m, 2) [N m].
     """
     arm = ArmConstants(*arm_fields)
     crosses, hole_cos, hole_sin = arm.cable_crosses_joint, arm.span_hole_cos, arm.span_hole_sin
@@ -326,21 +328,28 @@ def chain_forces_into(
                 sf, cf, ss, cs, hole_cos[j, h] * hole_radius, hole_sin[j, h] * hole_radius, d_a, d_b
             )
             terms[j, h, 0], terms[j, h, 1], terms[j, h, 2] = length, d_phi, d_psi
+    frictional = arm.hole_friction_coefficient > 0.0
+    shares = crosses
+    if frictional:
+        shares, _ = span_shares(q_prime, hole_radius, sliding, arm_fields)
     cable_force[:] = 0.0
     for c in range(cables):
-        length, rate_of_length = arm.box_length_m, 0.0
+        length, rate_of_length, weighted = arm.box_length_m, 0.0, arm.box_length_m
         for j in range(joints):
             if crosses[j, c] != 0.0:
                 length += terms[j, c, 0]
                 rate_of_length += terms[j, c, 1] * v_prime[j, 0] + terms[j, c, 2] * v_prime[j, 1]
+                weighted += shares[j, c] * terms[j, c, 0]
         tension, _ = cable_tension(length, unstretched_lengths[c], arm.cable_axial_rigidity_N, True)
+        if frictional:
+            tension = spool_tension(tension, length, weighted)
         if tension > 0.0:
             tension = max(tension + cable_damping * rate_of_length, 0.0)
         tensions[c] = tension
         for j in range(joints):
             if crosses[j, c] != 0.0:
-                cable_force[j, 0] -= tension * terms[j, c, 1]
-                cable_force[j, 1] -= tension * terms[j, c, 2]
+                cable_force[j, 0] -= tension * shares[j, c] * terms[j, c, 1]
+                cable_force[j, 1] -= tension * shares[j, c] * terms[j, c, 2]
     pitch = d_a + d_b
     for j in range(joints):
         spring_force[j, 0] = spring_force[j, 1] = 0.0

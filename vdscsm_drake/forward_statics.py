@@ -50,6 +50,7 @@ def forward_statics(
     tolerance_N_m: float = 1e-10,
     max_iterations: int = 100,
     pull_only: bool = True,
+    cable_sliding: np.ndarray | float = 0.0,
 ) -> Equilibrium:
     """The equilibrium angles and tensions for given unstretched cable lengths and loads
     (``forward_statics_kernel``).
@@ -67,11 +68,17 @@ def forward_statics(
         unstretched_lengths_m: (3m,) or (N, 3m), see ``cables.unstretched_lengths_from_payout_m``.
         pull_only: False treats the cables as bilateral (they may push), which is useful to
             see which cables a pose would need to push with.
+        cable_sliding: s in [-1, 1] of every cable, (3m,) or (N, 3m), with hole friction
+            (``hole_friction``): +1 for a cable that was being reeled in to reach this
+            state, -1 paid out. The loading and unloading equilibria of a cycle are those
+            with s and -s; friction holds the arm anywhere between them. The tensions are
+            then those at the spools.
     """
     u = np.asarray(unstretched_lengths_m, dtype=float).reshape(-1, arm.num_cables)
     check_in_range("unstretched_lengths_m", u, low=arm.box_length_m, unit="m", low_open=True)
     check_in_range("tolerance_N_m", tolerance_N_m, low=0.0, unit="N m", low_open=True)
     arm.unit.check_radius(radius_m)
+    check_in_range("cable_sliding", cable_sliding, low=-1.0, high=1.0)
     n = u.shape[0]
     if q_initial_rad is None:
         # One step of eq. (7) from the straight pose towards the equal-bend pose whose cable
@@ -88,6 +95,7 @@ def forward_statics(
     q, tensions, springs, p_AE, residual, iterations, stable, stretch = forward_statics_kernel(
         writable(q),
         writable(u),
+        writable(np.broadcast_to(cable_sliding, u.shape)),
         float(arm.hole_radius_m(radius_m=radius_m)),
         arm.constants,
         loads.gravity_m_per_s2,
@@ -116,6 +124,7 @@ def forward_statics(
 def forward_statics_kernel(
     q_start,
     unstretched,
+    sliding,
     hole_radius,
     arm_fields,
     gravity,
@@ -126,12 +135,14 @@ def forward_statics_kernel(
     pull_only,
 ):
     """Forward statics of every problem i: Newton on Q(q) = 0 from q_start[i] with the
-    unstretched lengths unstretched[i] (see ``forward_statics``).
+    unstretched lengths unstretched[i] and the cables sliding with sliding[i] (see
+    ``forward_statics``).
 
     A step (``newton_step``, scaled by the current fraction) is taken if it lowers the
     potential energy by at least 1e-4 of what it promises (Q . dq), or, close to the
     solution (the promise below round-off of the energy) or with a non-conservative end
-    torque, if it lowers the residual max |Q|; otherwise the fraction is halved. A problem
+    torque or hole friction, if it lowers the residual max |Q|; otherwise the fraction is
+    halved. A problem
     stops when its residual is below ``tolerance`` or the fraction below 1e-10.
 
     Returns (q, T_c, T_s, p_AE, residual, iterations, stable, stretch) per problem, stable
@@ -141,6 +152,8 @@ def forward_statics_kernel(
     cables = unstretched.shape[1]
     springs = 3 * ArmConstants(*arm_fields).cable_crosses_joint.shape[0]
     conservative = not (end_torque[0] != 0.0 or end_torque[1] != 0.0 or end_torque[2] != 0.0)
+    if ArmConstants(*arm_fields).hole_friction_coefficient > 0.0 and np.any(sliding != 0.0):
+        conservative = False
     radius = np.full(1, hole_radius)
     q_out, stable_out = np.empty((n, angles)), np.empty(n, dtype=np.bool_)
     tensions_out, springs_out = np.empty((n, cables)), np.empty((n, springs))
@@ -148,9 +161,9 @@ def forward_statics_kernel(
     residual_out, iterations_out = np.empty(n), np.zeros(n, dtype=np.int64)
     for i in range(n):
         q = q_start[i : i + 1].copy()
-        u = unstretched[i : i + 1]
+        u, s = unstretched[i : i + 1], sliding[i : i + 1]
         terms = statics_terms_kernel(
-            q, radius, u, True, pull_only, arm_fields, gravity, end_force, end_torque
+            q, radius, u, True, pull_only, s, arm_fields, gravity, end_force, end_torque
         )
         fraction = 1.0
         for _ in range(max_iterations):
@@ -163,7 +176,7 @@ def forward_statics_kernel(
             )
             trial_q = q + step
             trial = statics_terms_kernel(
-                trial_q, radius, u, True, pull_only, arm_fields, gravity, end_force, end_torque
+                trial_q, radius, u, True, pull_only, s, arm_fields, gravity, end_force, end_torque
             )
             promised = max(np.dot(Q, step), 0.0)
             close = promised < 1e-9 * (abs(energy) + 1e-3)

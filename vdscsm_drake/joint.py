@@ -126,6 +126,18 @@ def span_lengths(
 
 
 @kernel
+def span_vector(sin_phi, cos_phi, sin_psi, cos_psi, hole_x, hole_y, d_a, d_b):
+    """eq. (2)-(3): the span Delta = ^1B - ^1A of a hole at [x, y, 0] of an eq. (2)
+    (pitch-first) joint in the proximal hole frame, with u = d_B cos(psi) - x sin(psi) and
+    w = x cos(psi) + d_B sin(psi) (``span_at_hole``). Returns (u, w, Delta_x, Delta_y,
+    Delta_z) [m]."""
+    sf, cf, ss, cs, x, y = sin_phi, cos_phi, sin_psi, cos_psi, hole_x, hole_y
+    u = d_b * cs - x * ss
+    w = x * cs + d_b * ss
+    return u, w, w - x, y * (cf - 1.0) - sf * u, cf * u + y * sf + d_a
+
+
+@kernel
 def span_at_hole(sin_phi, cos_phi, sin_psi, cos_psi, hole_x, hole_y, d_a, d_b):
     """eq. (3) and its first and second derivatives for a hole at [x, y, 0] of an eq. (2)
     (pitch-first) joint, given the sines and cosines of the joint angles.
@@ -145,12 +157,8 @@ def span_at_hole(sin_phi, cos_phi, sin_psi, cos_psi, hole_x, hole_y, d_a, d_b):
 
     Returns (l, dl/dphi, dl/dpsi, d2l/dphi2, d2l/dphi dpsi, d2l/dpsi2) [m, m/rad, m/rad^2].
     """
-    sf, cf, ss, cs, x, y = sin_phi, cos_phi, sin_psi, cos_psi, hole_x, hole_y
-    u = d_b * cs - x * ss
-    w = x * cs + d_b * ss
-    dx = w - x
-    dy = y * (cf - 1.0) - sf * u
-    dz = cf * u + y * sf + d_a
+    sf, cf, y = sin_phi, cos_phi, hole_y
+    u, w, dx, dy, dz = span_vector(sin_phi, cos_phi, sin_psi, cos_psi, hole_x, hole_y, d_a, d_b)
     length = np.sqrt(dx * dx + dy * dy + dz * dz)
     inverse = 1.0 / length
     dl_dphi = (d_a * dy + y * dz) * inverse

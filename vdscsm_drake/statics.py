@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import lsq_linear
 
-from vdscsm_drake.arm import Arm, ArmConstants
+from vdscsm_drake.arm import Arm, ArmConstants, joint_own_angles
 from vdscsm_drake.cables import (
     CableKinematics,
     cable_kinematics_of,
@@ -38,6 +38,7 @@ from vdscsm_drake.cables import (
 )
 from vdscsm_drake.compiled import kernel, writable
 from vdscsm_drake.errors import InputError, check_in_range
+from vdscsm_drake.hole_friction import span_shares, spool_tension
 from vdscsm_drake.kinematics import (
     ChainPose,
     chain_poses_into,
@@ -155,6 +156,7 @@ def statics_terms(
     unstretched_lengths_m: np.ndarray | None = None,
     cable_tensions: np.ndarray | None = None,
     pull_only: bool = True,
+    cable_sliding: np.ndarray | float = 0.0,
 ) -> StaticsTerms:
     """Q(q) and K(q) with elastic cables (``unstretched_lengths_m``) or with given tensions
     (``statics_terms_kernel``).
@@ -162,11 +164,15 @@ def statics_terms(
     With given ``cable_tensions`` (N, 3m) the cables are held at those tensions and their
     stiffness is E A / L_c(q), as eq. (20) takes it; with unstretched lengths u the tensions
     follow from the stretch and the stiffness is E A / u for taut cables, 0 for slack ones.
+    ``cable_sliding`` s in [-1, 1] of every cable, (3m,) or (N, 3m): +1 for one being
+    reeled in, -1 paid out, 0 at rest; with hole friction it sets the tension along each
+    cable (``hole_friction``) and the tensions are those at the spools.
     """
     q = writable(arm.check_angles(q_rad)).reshape(-1, arm.num_angles)
     if (unstretched_lengths_m is None) == (cable_tensions is None):
         raise TypeError("give exactly one of unstretched_lengths_m and cable_tensions")
     n = q.shape[0]
+    check_in_range("cable_sliding", cable_sliding, low=-1.0, high=1.0)
     elastic = unstretched_lengths_m is not None
     given = unstretched_lengths_m if elastic else cable_tensions
     values = writable(np.broadcast_to(given, (n, arm.num_cables)))
@@ -178,6 +184,7 @@ def statics_terms(
             values,
             elastic,
             pull_only,
+            writable(np.broadcast_to(cable_sliding, (n, arm.num_cables))),
             arm.constants,
             loads.gravity_m_per_s2,
             loads.end_force_N,
@@ -200,7 +207,16 @@ def statics_terms(
 
 @kernel
 def statics_terms_kernel(
-    q, hole_radius, cable_values, elastic, pull_only, arm_fields, gravity, end_force, end_torque
+    q,
+    hole_radius,
+    cable_values,
+    elastic,
+    pull_only,
+    sliding,
+    arm_fields,
+    gravity,
+    end_force,
+    end_torque,
 ):
     """Everything of ``StaticsTerms`` at the configurations q (N, 4m), with corner-block
     hole radii r_c (N,), for the arm ``arm_fields`` (``Arm.constants``) and loads in A:
@@ -211,7 +227,10 @@ def statics_terms_kernel(
 
     the matrix inside eq. (19). ``cable_values`` (N, 3m) are the unstretched lengths u
     (``elastic``: T from the stretch by ``cables.cable_tension``, rate E A / u for a taut
-    cable) or the tensions (rate E A / L_c, no stretch).
+    cable) or the tensions (rate E A / L_c, no stretch). With hole friction (mu > 0) and
+    cables sliding, ``sliding`` (N, 3m) s of every cable, the cable terms are
+    ``frictional_cable_terms``: T_c is then the tension at the spool and U is NaN (friction
+    has no potential).
 
     Returns (X_AD_rows, L_c, J_Lc, L_s, J_Ls, T_c, T_s, Q, K, Q_loads, U, rate, stretch)
     with U the potential energy of cables, springs, gravity and the end force [J] (NaN with
@@ -247,19 +266,42 @@ def statics_terms_kernel(
     spring_forces = spring_tension(L_s, k_a, pitch, arm.spring_preload_N)
     load_Q, load_K, work = load_terms_kernel(X, arm_fields, gravity, end_force, end_torque)
     Q = load_Q.copy()
-    K = cable_and_spring_stiffness_kernel(J_Lc, rate, J_Ls, k_a)
     hessian = np.empty((n, angles, angles))
-    tension_hessian_into(
-        spans[3],
-        spans[4],
-        spans[5],
-        tensions,
-        spring_forces,
-        arm.span_angle_index,
-        arm.span_angle_sign,
-        arm.cable_crosses_joint,
-        hessian,
-    )
+    frictional = arm.hole_friction_coefficient > 0.0 and np.any(sliding != 0.0)
+    J_pull = J_Lc  # what the cable tensions pull on the chain with: -J_pull^T T_c
+    if frictional:
+        K = cable_and_spring_stiffness_kernel(J_Lc, np.zeros((n, cables)), J_Ls, k_a)
+        J_pull = np.empty((n, cables, angles))
+        for i in range(n):
+            share = frictional_cable_terms(
+                q[i], hole_radius[i], spans, i, L_c[i], J_Lc[i], cable_values[i], elastic,
+                pull_only, sliding[i], arm_fields, tensions[i], J_pull[i], K[i],
+            )  # fmt: skip
+            tension_hessian_into(
+                spans[3, :, :, i : i + 1],
+                spans[4, :, :, i : i + 1],
+                spans[5, :, :, i : i + 1],
+                tensions[i : i + 1],
+                spring_forces[i : i + 1],
+                arm.span_angle_index,
+                arm.span_angle_sign,
+                share,
+                hessian[i : i + 1],
+            )
+            energy[i] = np.nan
+    else:
+        K = cable_and_spring_stiffness_kernel(J_Lc, rate, J_Ls, k_a)
+        tension_hessian_into(
+            spans[3],
+            spans[4],
+            spans[5],
+            tensions,
+            spring_forces,
+            arm.span_angle_index,
+            arm.span_angle_sign,
+            arm.cable_crosses_joint,
+            hessian,
+        )
     for i in range(n):
         for s in range(springs):
             extension = L_s[i, s] - pitch
@@ -268,7 +310,7 @@ def statics_terms_kernel(
         for k in range(angles):
             pulled = 0.0
             for c in range(cables):
-                pulled += J_Lc[i, c, k] * tensions[i, c]
+                pulled += J_pull[i, c, k] * tensions[i, c]
             for s in range(springs):
                 pulled += J_Ls[i, s, k] * spring_forces[i, s]
             Q[i, k] -= pulled
@@ -289,6 +331,64 @@ def statics_terms_kernel(
         full_rate,
         stretch,
     )
+
+
+@kernel
+def frictional_cable_terms(
+    q, hole_radius, spans, i, L_c, J_Lc, values, elastic, pull_only, sliding, arm_fields,
+    tensions, J_pull, K,
+):  # fmt: skip
+    """The cables of configuration i with hole friction (``hole_friction``): every span of
+    cable c carries its spool tension T_c times its share r_j (``span_shares``), so the
+    cable pulls with -J_pull^T T, J_pull = sum_j r_j dl_j/dq, and adds to K = -dQ/dq
+
+        J_pull dT/dq^T + T sum_j dl_j/dq dr_j/dq^T
+
+    (the share-weighted Hessian of the spans is ``tension_hessian_into``'s, with the
+    shares for ``cable_crosses_joint``). Elastic (``values`` u): T = (E A / u)(L - u) / w,
+    w = (box + sum_j r_j l_j) / L, while taut; given (``values`` T): dT/dq = (E A / L) / w
+    dL/dq, as eq. (20) takes a cable held at a tension. Writes ``tensions`` (3m,),
+    ``J_pull`` (3m, 4m) and adds to ``K`` (4m, 4m); returns the shares (2m, 3m)."""
+    arm = ArmConstants(*arm_fields)
+    cables, angles = J_Lc.shape
+    share, d_share = span_shares(joint_own_angles(q, arm_fields), hole_radius, sliding, arm_fields)
+    for c in range(cables):
+        J_pull[c] = 0.0
+        d_weighted = np.zeros(angles)  # d(box + sum_j r_j l_j)/dq
+        weighted = arm.box_length_m
+        for j in range(share.shape[0]):
+            if arm.cable_crosses_joint[j, c] == 0.0:
+                continue
+            a, b = arm.span_angle_index[0, j], arm.span_angle_index[1, j]
+            dl_a, dl_b = spans[1, j, c, i], arm.span_angle_sign[1, j, 0] * spans[2, j, c, i]
+            J_pull[c, a] += share[j, c] * dl_a
+            J_pull[c, b] += share[j, c] * dl_b
+            weighted += share[j, c] * spans[0, j, c, i]
+            d_weighted += spans[0, j, c, i] * d_share[j, c]
+        d_weighted += J_pull[c]
+        mean_ratio = weighted / L_c[c]
+        d_mean_ratio = (d_weighted - mean_ratio * J_Lc[c]) / L_c[c]
+        rigidity = arm.cable_axial_rigidity_N
+        if elastic:
+            tension, rate = cable_tension(L_c[c], values[c], rigidity, pull_only)
+            tension = spool_tension(tension, L_c[c], weighted)
+            d_tension = (rate * J_Lc[c] - tension * d_mean_ratio) / mean_ratio
+        else:
+            tension = values[c]
+            d_tension = (rigidity / L_c[c]) / mean_ratio * J_Lc[c]
+        tensions[c] = tension
+        for a in range(angles):
+            for b in range(angles):
+                K[a, b] += J_pull[c, a] * d_tension[b]
+        for j in range(share.shape[0]):
+            if arm.cable_crosses_joint[j, c] == 0.0:
+                continue
+            a, b = arm.span_angle_index[0, j], arm.span_angle_index[1, j]
+            dl_a, dl_b = spans[1, j, c, i], arm.span_angle_sign[1, j, 0] * spans[2, j, c, i]
+            for k in range(angles):
+                K[a, k] += tension * dl_a * d_share[j, c, k]
+                K[b, k] += tension * dl_b * d_share[j, c, k]
+    return share
 
 
 def cable_and_spring_stiffness(
@@ -374,13 +474,14 @@ def load_terms_kernel(X_AD_rows, arm_fields, gravity, end_force, end_torque):
 @kernel
 def terms_at_tensions_kernel(q, hole_radius, tensions, arm_fields, gravity, end_force, end_torque):
     """``statics_terms_kernel`` at one configuration q (4m,) with the cable tensions T
-    (3m,) given (not from a stretch), hole radius r_c."""
+    (3m,) given (not from a stretch), hole radius r_c, no hole friction."""
     return statics_terms_kernel(
         q.reshape(1, -1),
         np.full(1, hole_radius),
         tensions.reshape(1, -1),
         False,
         True,
+        np.zeros((1, tensions.size)),
         arm_fields,
         gravity,
         end_force,

@@ -70,6 +70,10 @@ class StationParams:
     )
     # Viscous damping of a cable along its length [N s/m]. Assumed: 0.
     cable_damping_N_s_per_m: float = field(default=0.0, metadata=domain(non_negative("N s/m")))
+    # v_s: spool speed over which a cable's hole friction builds up, s = tanh(v / v_s)
+    # (``vdscsm_drake.hole_friction``; only with cables.hole_friction_coefficient > 0)
+    # [m/s]. Assumed: 0.01 mm/s, well below the pay-out rates of slow moves (0.1 mm/s).
+    cable_friction_speed_m_per_s: float = field(default=1e-5, metadata=domain(positive("m/s")))
     # What the simulated station's controller reads its joint state from: "plant", the
     # simulation's true state; "encoders", the prototype's estimates (``EncoderEstimates``:
     # blind to the springs' sag) of the drives' measurements, through the host's path as
