@@ -36,7 +36,15 @@ from vdscsm_drake.errors import InputError
 from vdscsm_drake.progress import Progress
 
 # The files of one run, in the order it writes them; ``run.json`` names the run.
-RUN_FILES = ("run.json", "frames.asc", "state.csv", "mocap.csv", "station.csv", "summary.json")
+RUN_FILES = (
+    "run.json",
+    "params.yaml",
+    "frames.asc",
+    "state.csv",
+    "mocap.csv",
+    "station.csv",
+    "summary.json",
+)
 _RUN_ID = re.compile(r"[0-9a-f]{12}")
 
 

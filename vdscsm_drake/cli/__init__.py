@@ -21,7 +21,15 @@ import sys
 from collections.abc import Sequence
 
 from vdscsm_drake import __version__
-from vdscsm_drake.cli import demonstrations, lab, model, reproduce, simulation, statics
+from vdscsm_drake.cli import (
+    calibrate,
+    demonstrations,
+    lab,
+    model,
+    reproduce,
+    simulation,
+    statics,
+)
 from vdscsm_drake.cli.common import Parser, common_options, join_negative_lists
 from vdscsm_drake.compiled import interpreted_kernels
 from vdscsm_drake.errors import InputError
@@ -30,7 +38,7 @@ from vdscsm_drake.memory import keep_freed_memory
 from vdscsm_drake.params import load_params
 
 # Each module adds its commands with register(commands, common).
-COMMAND_MODULES = (model, statics, simulation, demonstrations, lab, reproduce)
+COMMAND_MODULES = (model, statics, simulation, demonstrations, lab, calibrate, reproduce)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

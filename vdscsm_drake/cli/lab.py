@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from vdscsm_drake import interrupts
+from vdscsm_drake.atomic import write_text_atomic
 from vdscsm_drake.cli.common import ProgressLine, emit, output_file, output_folder, seed
 from vdscsm_drake.errors import HardwareError, InputError
 from vdscsm_drake.interrupts import Interrupted
@@ -51,7 +52,7 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
     sub.add_argument(
         "--log",
         type=output_folder,
-        help="folder for frames.asc, state.csv, station.csv, summary.json",
+        help="folder for params.yaml, frames.asc, state.csv, station.csv, summary.json",
     )
     sub.set_defaults(run=run_lab_command)
 
@@ -92,6 +93,8 @@ def run_lab_command(args: argparse.Namespace, params: Params) -> int:
         log = None if args.log is None else LogFolder(args.log, run_id=run_id)
         if log is not None and log.superseded is not None:
             _say(f"the earlier run in {args.log} was moved to {log.superseded}")
+        if log is not None:  # what `vdscsm calibrate` takes as the run's model
+            write_text_atomic(log.path / "params.yaml", dump_params(params))
         interface = open_hardware(params, log=log)
         _say(f"{len(interface.host.addresses)} drivers online")
         if not (args.arm or isinstance(params.hardware.bus, SimulatedDrivers)):
@@ -146,7 +149,6 @@ def run_lab_command(args: argparse.Namespace, params: Params) -> int:
 
 def run_replay(args: argparse.Namespace, params: Params) -> int:
     from systems.lab_logs import replay
-    from vdscsm_drake.atomic import write_text_atomic
 
     with ProgressLine(f"reading {args.log.name}", unit="kB") as line:
         result = replay(args.log, progress=lambda done, total: line(done / 1e3, total / 1e3))
