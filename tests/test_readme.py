@@ -232,7 +232,9 @@ def test_every_example_loads_and_is_used() -> None:
             assert type(params.hardware.bus).__name__ == "CanDriver"
             assert params.hardware.bus.interface == "socketcan"
     for named in re.findall(r"--scenario\s+(\S+\.yaml)", text):
-        written_before = re.search(rf">\s*{re.escape(named)}", text)
+        written_before = re.search(rf">\s*{re.escape(named)}", text) or named in (
+            f"{folder}/calibrated.yaml" for folder in re.findall(r"vdscsm calibrate\s+(\S+)", text)
+        )
         assert named.startswith("examples/") or written_before, f"{named} does not ship"
         assert not named.startswith("examples/") or (ROOT / named).is_file(), named
 
