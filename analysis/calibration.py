@@ -37,7 +37,7 @@ from vdscsm_drake.cables import spool_payouts_m, unstretched_lengths_from_payout
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.forward_statics import forward_statics
 from vdscsm_drake.params import Params
-from vdscsm_drake.statics import Loads, statics_terms
+from vdscsm_drake.statics import Loads, StaticsTerms, statics_terms
 
 ENCODER_OFFSETS = "encoder_offsets"
 
@@ -133,9 +133,12 @@ def calibrate(
     mocap_noise_m: float,
     identifiable_within: float = 0.01,
     progress: Callable[[str], None] | None = None,
+    jacobian: str = "implicit",
 ) -> Calibration:
     """Fits ``fit`` (names of ``FITTABLE``) to the windows, starting from ``prior`` (the
-    host's parameters of the run); see the module docstring."""
+    host's parameters of the run); see the module docstring. ``jacobian`` "2-point":
+    scipy's forward differences of the residuals (every column a set of re-solved
+    equilibria) instead of the implicit differentiation, for comparison."""
     if not windows:
         raise InputError("the log has no settled window to fit (no completed step)")
     names = parameter_names(fit=fit, num_cables=3 * prior.chain.num_segments)
@@ -143,14 +146,14 @@ def calibrate(
         prior=prior, windows=windows, names=names, noise=(current_noise_A, mocap_noise_m)
     )
     x, free = model.start.copy(), list(range(len(names)))
-    first = fitted = _fit(model, x, free, progress=progress)
+    first = fitted = _fit(model, x, free, progress=progress, jacobian=jacobian)
     x[free] = fitted.x
     evaluations = fitted.evaluations
     held = [i for i, e in zip(free, fitted.standard_errors, strict=True) if not np.isfinite(e)]
     if held and len(held) < len(free):  # null directions: held at the prior, fitted again
         x[held] = model.start[held]
         free = [i for i in free if i not in held]
-        fitted = _fit(model, x, free, progress=progress)
+        fitted = _fit(model, x, free, progress=progress, jacobian=jacobian)
         x[free] = fitted.x
         evaluations += fitted.evaluations
     relative = fitted.standard_errors / np.array([model.reference(x, i) for i in free])
@@ -203,7 +206,12 @@ class _Fit:
 
 
 def _fit(
-    model: _Model, x: np.ndarray, free: list[int], *, progress: Callable[[str], None] | None
+    model: _Model,
+    x: np.ndarray,
+    free: list[int],
+    *,
+    progress: Callable[[str], None] | None,
+    jacobian: str,
 ) -> _Fit:
     """least_squares over the entries ``free`` of x, the others held; its statistics."""
     count = [0]
@@ -219,7 +227,7 @@ def _fit(
             )
         return r
 
-    def jacobian(values: np.ndarray) -> np.ndarray:
+    def exact_jacobian(values: np.ndarray) -> np.ndarray:
         trial = x.copy()
         trial[free] = values
         return model.jacobian(trial)[:, free]
@@ -228,7 +236,7 @@ def _fit(
     result = least_squares(
         residuals,
         x[free],
-        jac=jacobian,
+        jac=exact_jacobian if jacobian == "implicit" else jacobian,
         bounds=(low[free], high[free]),
         x_scale="jac",
         xtol=1e-10,
@@ -353,9 +361,9 @@ class _Model:
         ]
         return arm, amps_per_newton, settings
 
-    def _outputs(self, arm, amps_per_newton, q, u, loads, w) -> np.ndarray:
-        """The predicted currents (3m) and end point (3) at the pose q."""
-        terms = statics_terms(
+    @staticmethod
+    def _terms(arm: Arm, q: np.ndarray, u: np.ndarray, loads: Loads, w: Window) -> StaticsTerms:
+        return statics_terms(
             q_rad=q,
             radius_m=w.radius_m,
             arm=arm,
@@ -363,6 +371,10 @@ class _Model:
             unstretched_lengths_m=u,
             cable_sliding=w.sliding,
         )
+
+    @staticmethod
+    def _outputs(terms: StaticsTerms, amps_per_newton: float) -> np.ndarray:
+        """The predicted currents (3m) and end point (3) of ``terms``' pose."""
         return np.concatenate([terms.cable_tensions_N[0] * amps_per_newton, terms.pose.p_AE[0]])
 
     def _equilibria(self, arm, settings) -> list[np.ndarray]:
@@ -395,7 +407,7 @@ class _Model:
         poses = self._equilibria(arm, settings)
         rows = []
         for w, q, (u, loads) in zip(self._windows, poses, settings, strict=True):
-            predicted = self._outputs(arm, amps, q, u, loads, w)
+            predicted = self._outputs(self._terms(arm, q, u, loads, w), amps)
             rows.append(predicted - np.concatenate([w.currents_A, w.p_AE_m]))
         return np.array(rows)
 
@@ -416,41 +428,26 @@ class _Model:
         arm, amps, settings = self._setting(x)
         poses = self._q if all(q is not None for q in self._q) else self._equilibria(arm, settings)
         h = 1e-6
+        at = [
+            self._terms(arm, q, u, loads, w)
+            for w, q, (u, loads) in zip(self._windows, poses, settings, strict=True)
+        ]
+        base = [self._outputs(terms, amps) for terms in at]
         columns = []
-        base = [
-            self._outputs(arm, amps, q, u, loads, w)
-            for w, q, (u, loads) in zip(self._windows, poses, settings, strict=True)
-        ]
-        stiffness = [
-            statics_terms(
-                q_rad=q,
-                radius_m=w.radius_m,
-                arm=arm,
-                loads=loads,
-                unstretched_lengths_m=u,
-                cable_sliding=w.sliding,
-            )
-            for w, q, (u, loads) in zip(self._windows, poses, settings, strict=True)
-        ]
         for i in range(len(x)):
             stepped = x.copy()
             stepped[i] += h
             arm_i, amps_i, settings_i = self._setting(stepped)
             rows = []
             for w, q, (u, loads), terms, b in zip(
-                self._windows, poses, settings_i, stiffness, base, strict=True
+                self._windows, poses, settings_i, at, base, strict=True
             ):
-                moved = statics_terms(
-                    q_rad=q,
-                    radius_m=w.radius_m,
-                    arm=arm_i,
-                    loads=loads,
-                    unstretched_lengths_m=u,
-                    cable_sliding=w.sliding,
-                )
+                moved = self._terms(arm_i, q, u, loads, w)
                 dQ = moved.generalized_force_N_m[0] - terms.generalized_force_N_m[0]
                 dq = np.linalg.solve(terms.stiffness_N_m_per_rad[0], dQ)
-                rows.append((self._outputs(arm_i, amps_i, q + dq, u, loads, w) - b) / h)
+                rows.append(
+                    (self._outputs(self._terms(arm_i, q + dq, u, loads, w), amps_i) - b) / h
+                )
             columns.append(self._whiten(np.array(rows)))
         return np.array(columns).T
 

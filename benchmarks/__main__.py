@@ -16,12 +16,23 @@ import sys
 import time
 from pathlib import Path
 
-from benchmarks import can_loop, control, kinematics, optimisation, peers, statics, station, twin
+from benchmarks import (
+    calibration,
+    can_loop,
+    control,
+    kinematics,
+    optimisation,
+    peers,
+    statics,
+    station,
+    twin,
+)
 from benchmarks.timing import machine
 from vdscsm_drake.atomic import write_text_atomic
 from vdscsm_drake.memory import keep_freed_memory
 
 SUITES = {
+    "calibration": calibration.run,
     "can": can_loop.run,
     "control": control.run,
     "kinematics": kinematics.run,
