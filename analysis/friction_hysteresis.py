@@ -198,16 +198,16 @@ def write_friction_hysteresis(*, params: Params, out_dir: Path) -> StudyOutput:
         color = f"C{k}"
         label = f"mu = {cycle.friction_coefficient:g}"
         percent = 100.0 * cycle.fraction
-        loop_axes.plot(percent, cycle.loading_end_m[:, 2] * M_TO_MM, "-", color=color, label=label)
-        loop_axes.plot(percent, cycle.unloading_end_m[:, 2] * M_TO_MM, "--", color=color)
+        loop_axes.plot(percent, cycle.gap_m * M_TO_MM, "o-", color=color, label=label)
         offset = 0.8 * (k - 1.5) / len(cycles)
         share_axes.bar(cables + offset, cycle.anchor_share_loading, 0.8 / len(cycles), color=color)
         share_axes.plot(cables + offset, cycle.anchor_share_unloading, "v", color=color)
     loop_axes.set_xlabel("pay-outs, straight (0 %) to bent (100 %)")
-    loop_axes.set_ylabel("end height z [mm] (solid: out, dashed: back)")
+    loop_axes.set_ylabel("band: |end out - end back| [mm]")
     loop_axes.legend(fontsize=7)
-    share_axes.set_xlabel("cable (segment.hole = 1.1 ... ; numbered in order)")
-    share_axes.set_ylabel("anchor / spool tension at the bent pose (bar: out, v: back)")
+    share_axes.set_xlabel("cable (1-3: segment 1, 4-6: segment 2)")
+    share_axes.set_ylabel("anchor / spool tension at the bent pose")
+    share_axes.set_title("bars: on the way out, v: on the way back", fontsize=8)
     share_axes.axhline(1.0, color="0.5", linewidth=0.8)
     for axes in (loop_axes, share_axes):
         axes.grid(True, alpha=0.3)

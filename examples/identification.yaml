@@ -21,4 +21,4 @@ lab:
   - {duration_s: 3.0, segment_targets_rad: [-0.06, 0.0, -0.06, 0.0]}
   - {duration_s: 3.0, segment_targets_rad: [0.0, 0.0, 0.0, 0.0], payload_kg: [0.5]}
   - {duration_s: 5.0, radius_m: [0.040], payload_kg: [0.0]}
-  - {duration_s: 3.0, segment_targets_rad: [0.0, -0.08, 0.0, 0.08]}
+  - {duration_s: 4.0, segment_targets_rad: [0.0, -0.08, 0.0, 0.08]}

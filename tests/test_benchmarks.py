@@ -7,7 +7,17 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 # The suites of ``python -m benchmarks run`` (benchmarks/__main__.py, SUITES).
-SUITES = {"can", "control", "kinematics", "optimisation", "peers", "statics", "station", "twin"}
+SUITES = {
+    "calibration",
+    "can",
+    "control",
+    "kinematics",
+    "optimisation",
+    "peers",
+    "statics",
+    "station",
+    "twin",
+}
 
 
 def test_quick_benchmarks_write_json_with_every_suite_and_figure(tmp_path) -> None:

@@ -45,6 +45,12 @@ def _names_its_run(folder, run_id: str) -> None:
         assert all(None not in row.values() for row in rows)  # no torn row
     if (folder / "summary.json").exists():
         assert json.loads((folder / "summary.json").read_text())["run_id"] == run_id
+    if (folder / "params.yaml").exists():
+        assert (
+            (folder / "params.yaml")
+            .read_text()
+            .startswith(f"# the host's parameters of vdscsm lab run {run_id}\n")
+        )
     for name in ("station.csv", "mocap.csv"):
         if (folder / name).exists():
             with (folder / name).open() as file:
@@ -66,6 +72,7 @@ def test_every_file_names_the_run_and_a_rerun_moves_the_old_one_aside(capsys, tm
     _names_its_run(tmp_path / f"superseded-{first}", first)
     assert {p.name for p in (tmp_path / f"superseded-{first}").iterdir()} == {
         "run.json",
+        "params.yaml",
         "frames.asc",
         "state.csv",
         "mocap.csv",

@@ -94,7 +94,8 @@ def run_lab_command(args: argparse.Namespace, params: Params) -> int:
         if log is not None and log.superseded is not None:
             _say(f"the earlier run in {args.log} was moved to {log.superseded}")
         if log is not None:  # what `vdscsm calibrate` takes as the run's model
-            write_text_atomic(log.path / "params.yaml", dump_params(params))
+            header = f"# the host's parameters of vdscsm lab run {log.run_id}\n"
+            write_text_atomic(log.path / "params.yaml", header + dump_params(params))
         interface = open_hardware(params, log=log)
         _say(f"{len(interface.host.addresses)} drivers online")
         if not (args.arm or isinstance(params.hardware.bus, SimulatedDrivers)):

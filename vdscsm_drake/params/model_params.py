@@ -186,9 +186,7 @@ class CableParams:
     # tension changes by exp(mu xi), xi the angle between cable and hole axis (Fig. 6),
     # ``hole_friction``. Paper: neglected in the statics (lubricated holes, Section III.B);
     # Fig. 6 names it. Assumed: 0.
-    hole_friction_coefficient: float = field(
-        default=0.0, metadata=domain(Range(low=0.0, high=1.0))
-    )
+    hole_friction_coefficient: float = field(default=0.0, metadata=domain(Range(low=0.0, high=1.0)))
 
 
 @dataclass
