@@ -45,8 +45,8 @@ ENCODER_OFFSETS = "encoder_offsets"
 @dataclass(frozen=True)
 class Fittable:
     """How a parameter enters the fit: value = prior * x (``scale`` None: a positive
-    parameter, relative steps) or prior + scale * x (one that may be 0), within
-    [low, high] [its unit]."""
+    parameter, relative steps, x in [0.2, 5]) or prior + scale * x (one that may be 0,
+    within [low, high] [its unit])."""
 
     unit: str
     scale: float | None = None
@@ -140,8 +140,17 @@ def calibrate(
     scipy's forward differences of the residuals (every column a set of re-solved
     equilibria) instead of the implicit differentiation, for comparison."""
     if not windows:
-        raise InputError("the log has no settled window to fit (no completed step)")
+        raise InputError(
+            "the log has no settled window to fit: no completed step has two control cycles"
+            " with every driver reporting in its last --window-s"
+        )
     names = parameter_names(fit=fit, num_cables=3 * prior.chain.num_segments)
+    for name in names:
+        if FITTABLE[_family(name)].scale is None and not _get(prior, name) > 0.0:
+            raise InputError(
+                f"--fit {name}: its prior is {_get(prior, name):g}; a relative fit needs a"
+                " prior > 0"
+            )
     model = _Model(
         prior=prior, windows=windows, names=names, noise=(current_noise_A, mocap_noise_m)
     )
@@ -298,6 +307,7 @@ class _Model:
         self._host_spool = prior.cables.spool_radius_m
         self._seen = np.array([np.all(np.isfinite(w.p_AE_m)) for w in windows])
         self._q = [None] * len(windows)  # the last equilibria, to start from
+        self._poses_x: np.ndarray | None = None  # the x they are the equilibria of
 
     def value(self, x: np.ndarray, i: int) -> float:
         spec = self._specs[i]
@@ -396,6 +406,12 @@ class _Model:
                     loads=loads,
                     cable_sliding=w.sliding,
                 )
+            if not equilibrium.converged[0]:
+                raise InputError(
+                    f"the model has no equilibrium at the settled end of step {w.step}"
+                    f" ({equilibrium.residual_N_m[0]:.2g} N m left): is the prior (params.yaml"
+                    " or --scenario) this arm's?"
+                )
             poses.append(equilibrium.q_rad[0])
         self._q = poses
         return poses
@@ -405,6 +421,7 @@ class _Model:
         without motion capture), (W, 3m + 3)."""
         arm, amps, settings = self._setting(x)
         poses = self._equilibria(arm, settings)
+        self._poses_x = x.copy()
         rows = []
         for w, q, (u, loads) in zip(self._windows, poses, settings, strict=True):
             predicted = self._outputs(self._terms(arm, q, u, loads, w), amps)
@@ -426,7 +443,10 @@ class _Model:
         ``statics_terms``, no solve); the equilibrium moves by dq = K^-1 dQ/dx dx (K the
         analytic stiffness at q), and the outputs are read at q + dq."""
         arm, amps, settings = self._setting(x)
-        poses = self._q if all(q is not None for q in self._q) else self._equilibria(arm, settings)
+        poses = self._q
+        if self._poses_x is None or not np.array_equal(self._poses_x, x):
+            poses = self._equilibria(arm, settings)
+            self._poses_x = x.copy()
         h = 1e-6
         at = [
             self._terms(arm, q, u, loads, w)

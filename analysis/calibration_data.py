@@ -30,11 +30,9 @@ _MOVED_M = 5e-5
 
 @dataclass(frozen=True)
 class LabLog:
-    """A lab run's log, SI, rows per control cycle."""
+    """A lab run's log, SI, rows per control cycle; NaN where a driver had not reported."""
 
-    folder: Path
     run_id: str
-    params: Params  # the host's, as the run had them
     time_s: np.ndarray  # (K,)
     payouts_m: np.ndarray  # (K, 3m) the host's pay-outs from the encoders
     currents_A: np.ndarray  # (K, 3m) the cable drivers' reported currents
@@ -74,12 +72,13 @@ def read_lab_log(*, folder: Path, params: Params, mocap: Path | None = None) -> 
     """Reads and checks a log folder (module docstring) of a run with ``params``;
     ``mocap`` replaces the folder's ``mocap.csv`` (without either, no motion capture).
     InputError naming the file and the problem for a missing, empty, truncated or corrupt
-    file."""
+    file. An empty pay-out or current cell (a driver that had not reported yet) is missing
+    (NaN), not an error."""
     if not folder.is_dir():
         raise InputError(f"log folder {folder}: not a folder")
-    m = params.chain.num_segments
-    cables = 3 * m
-    rows = _csv_rows(folder / "state.csv")
+    cables = 3 * params.chain.num_segments
+    path = folder / "state.csv"
+    rows = _csv_rows(path)
     header = rows[0]
     names = (
         ["time_s", "radius_m"]
@@ -89,36 +88,39 @@ def read_lab_log(*, folder: Path, params: Params, mocap: Path | None = None) -> 
     missing = [name for name in names if name not in header]
     if missing:
         raise InputError(
-            f"{folder / 'state.csv'}: no column {missing[0]}: not the state log of a"
-            f" {m}-segment arm (params.yaml)"
+            f"{path}: no column {missing[0]}: not the state log of a"
+            f" {params.chain.num_segments}-segment arm (params.yaml)"
         )
     index = [header.index(name) for name in names]
     values = []
     for line, row in enumerate(rows[1:], start=2):
         if len(row) != len(header):
             raise InputError(
-                f"{folder / 'state.csv'}: line {line} has {len(row)} fields, the header"
-                f" {len(header)} (a truncated or corrupt log)"
+                f"{path}: line {line} has {len(row)} fields, the header {len(header)} (a"
+                " truncated or corrupt log)"
             )
-        try:
-            values.append([float(row[i]) for i in index])
-        except ValueError:
-            raise InputError(f"{folder / 'state.csv'}: line {line} is not numbers") from None
+        values.append(
+            [_number(row[i], path=path, line=line, column=k) for k, i in enumerate(index)]
+        )
     data = np.array(values).reshape(-1, len(names))
     if len(data) < 2:
-        raise InputError(f"{folder / 'state.csv'}: no control cycles logged")
+        raise InputError(f"{path}: no control cycles logged")
     if not np.all(np.diff(data[:, 0]) > 0):
-        raise InputError(f"{folder / 'state.csv'}: time_s does not increase")
+        raise InputError(f"{path}: time_s does not increase")
+    low, high = params.unit.radius_min_m, params.unit.radius_max_m
+    outside = np.flatnonzero((data[:, 1] < low) | (data[:, 1] > high))
+    if len(outside):
+        raise InputError(
+            f"{path}: line {outside[0] + 2}: radius_m = {data[outside[0], 1]:g} outside the"
+            f" operating range [{low:g}, {high:g}] m of params.yaml"
+        )
     ends, payloads = _completed_steps(folder / "summary.json")
     mocap_path = mocap if mocap is not None else folder / "mocap.csv"
     samples = None
     if mocap is not None or mocap_path.exists():
-        samples = read_motion_capture(path=mocap_path, name="--mocap")
-    run = json.loads((folder / "run.json").read_text()) if (folder / "run.json").exists() else {}
+        samples = read_motion_capture(path=mocap_path, name="motion capture")
     return LabLog(
-        folder=folder,
-        run_id=str(run.get("run_id", "")),
-        params=params,
+        run_id=_run_id(folder / "run.json"),
         time_s=data[:, 0],
         radius_m=data[:, 1],
         payouts_m=data[:, 2 : 2 + cables],
@@ -129,8 +131,22 @@ def read_lab_log(*, folder: Path, params: Params, mocap: Path | None = None) -> 
     )
 
 
+def _number(text: str, *, path: Path, line: int, column: int) -> float:
+    """A finite number; an empty pay-out or current cell (columns 2 on) is NaN."""
+    if text == "" and column >= 2:
+        return float("nan")
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not np.isfinite(value):
+        raise InputError(f"{path}: line {line} is not numbers ({text!r})")
+    return value
+
+
 def settled_windows(*, log: LabLog, window_s: float) -> list[Window]:
-    """The last ``window_s`` of every completed step that the state log covers."""
+    """The last ``window_s`` of every completed step that the state log covers with two
+    control cycles or more, every driver reporting."""
     windows: list[Window] = []
     sliding = np.zeros(log.payouts_m.shape[1])
     last_payouts = log.payouts_m[0]
@@ -138,9 +154,12 @@ def settled_windows(*, log: LabLog, window_s: float) -> list[Window]:
         zip(log.step_ends_s, log.step_payloads_kg, strict=True), start=1
     ):
         chosen = (log.time_s > end - window_s) & (log.time_s <= end + 1e-9)
-        if chosen.sum() < 2:
+        reported = np.isfinite(log.payouts_m[chosen]).any(axis=0).all() and (
+            np.isfinite(log.currents_A[chosen]).any(axis=0).all()
+        )
+        if chosen.sum() < 2 or not reported:
             continue
-        payouts = log.payouts_m[chosen].mean(axis=0)
+        payouts = np.nanmean(log.payouts_m[chosen], axis=0)
         moved = np.abs(payouts - last_payouts) > _MOVED_M
         sliding = np.where(moved, -np.sign(payouts - last_payouts), sliding)
         last_payouts = payouts
@@ -158,7 +177,7 @@ def settled_windows(*, log: LabLog, window_s: float) -> list[Window]:
                 payload_kg=float(payload),
                 radius_m=float(log.radius_m[chosen].mean()),
                 payouts_m=payouts,
-                currents_A=log.currents_A[chosen].mean(axis=0),
+                currents_A=np.nanmean(log.currents_A[chosen], axis=0),
                 p_AE_m=p_AE,
                 sliding=sliding.copy(),
             )
@@ -175,9 +194,9 @@ def _existing(path: Path) -> Path:
 def _csv_rows(path: Path) -> list[list[str]]:
     try:
         text = _existing(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as error:
+        rows = [row for row in csv.reader(text.splitlines()) if row]
+    except (OSError, UnicodeDecodeError, csv.Error) as error:
         raise InputError(f"{path}: cannot read it ({error})") from None
-    rows = [row for row in csv.reader(text.splitlines()) if row]
     if not rows:
         raise InputError(f"{path}: empty")
     return rows
@@ -193,4 +212,17 @@ def _completed_steps(path: Path) -> tuple[np.ndarray, np.ndarray]:
         raise InputError(f"{path}: not a lab run's summary ({error!r})") from None
     if not len(ends):
         raise InputError(f"{path}: no completed step to calibrate from")
+    if not (np.all(np.isfinite(ends)) and np.all(np.isfinite(payloads)) and payloads.min() >= 0):
+        raise InputError(f"{path}: a step's time_s or payload_kg is not a finite time or mass")
     return ends, payloads
+
+
+def _run_id(path: Path) -> str:
+    """The run's id from ``run.json`` ('' without one)."""
+    if not path.exists():
+        return ""
+    try:
+        run = json.loads(path.read_text(encoding="utf-8"))
+        return str(run["run_id"])
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as error:
+        raise InputError(f"{path}: not a lab run's run.json ({error!r})") from None

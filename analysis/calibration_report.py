@@ -70,7 +70,10 @@ def calibration_data(calibration: Calibration) -> dict:
     """The report as JSON-ready data (SI)."""
     identified = [e.name for e in calibration.identified]
     return {
-        "windows": len(calibration.windows),
+        "windows": [
+            {"step": w.step, "start_s": w.start_s, "end_s": w.end_s, "samples": w.samples}
+            for w in calibration.windows
+        ],
         "model_evaluations": calibration.evaluations,
         "estimates": [
             {

@@ -6,9 +6,9 @@ of ``cables.spool_payouts_m`` at the pre-tension) and back. Going out, each cabl
 way its spool moves (s = +1 for one reeled in, -1 paid out); coming back, the other way.
 Statics gives the two branches at every pay-out on the way (``forward_statics`` with
 ``cable_sliding`` s and -s, ``hole_friction``): the arm stays anywhere in the band between
-them while friction holds it. The study reports the band's width at the end (its largest
-gap over the cycle), and, at the bent pose, the share of each cable's spool tension that
-reaches its anchor, for mu = 0.05-0.3.
+them while friction holds it. The study reports the band's width along the cycle (the
+gap between the branches' end points; its largest in the summary) and, at the bent pose,
+the share of each cable's spool tension that reaches its anchor, for mu = 0.05-0.3.
 
 ``simulated_gap_m`` runs the same cycle on the Drake plant (``add_arm_physics``, the
 drives following the pay-outs, friction regularised on the spools' speed) and measures the
@@ -199,7 +199,7 @@ def write_friction_hysteresis(*, params: Params, out_dir: Path) -> StudyOutput:
         label = f"mu = {cycle.friction_coefficient:g}"
         percent = 100.0 * cycle.fraction
         loop_axes.plot(percent, cycle.gap_m * M_TO_MM, "o-", color=color, label=label)
-        offset = 0.8 * (k - 1.5) / len(cycles)
+        offset = 0.8 * (k - 0.5 * (len(cycles) - 1)) / len(cycles)
         share_axes.bar(cables + offset, cycle.anchor_share_loading, 0.8 / len(cycles), color=color)
         share_axes.plot(cables + offset, cycle.anchor_share_unloading, "v", color=color)
     loop_axes.set_xlabel("pay-outs, straight (0 %) to bent (100 %)")

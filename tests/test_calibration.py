@@ -93,7 +93,9 @@ def test_calibrate_recovers_the_hidden_arm(development_log, tmp_path) -> None:
         report["residual_rms_after"]["currents_A"]
         < 0.2 * report["residual_rms_before"]["currents_A"]
     )
-    assert report["condition_number"] > 1.0 and report["jacobian_rank"] <= 6
+    # Six columns that the data tell apart: full rank, and no direction lost in round-off.
+    assert report["jacobian_rank"] == 6 and report["condition_number"] < 1e4
+    assert [w["step"] for w in report["windows"]] == list(range(1, 17))
     names = report["correlations"]["names"]
     matrix = np.array(report["correlations"]["matrix"])
     assert matrix.shape == (len(names), len(names))
@@ -126,12 +128,12 @@ def test_a_log_that_identifies_nothing_exits_1(development_log, tmp_path) -> Non
     assert not out.exists()
 
 
-def _damage_time(path: Path) -> None:
-    """The first row's time_s made a word."""
+def _set_cell(path: Path, *, line: int, column: str, text: str) -> None:
+    """Line ``line`` (1: the header) of a CSV log with ``column`` set to ``text``."""
     lines = path.read_text().splitlines()
-    fields = lines[1].split(",")
-    fields[lines[0].split(",").index("time_s")] = "x"
-    lines[1] = ",".join(fields)
+    fields = lines[line - 1].split(",")
+    fields[lines[0].split(",").index(column)] = text
+    lines[line - 1] = ",".join(fields)
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -147,7 +149,19 @@ def copy_of(folder: Path, tmp_path: Path) -> Path:
             lambda f: (f / "state.csv").write_text((f / "state.csv").read_text()[:-25]),
             "state.csv: line .* fields, the header .* truncated or corrupt",
         ),
-        (lambda f: _damage_time(f / "state.csv"), "state.csv: line 2 is not numbers"),
+        (
+            lambda f: _set_cell(f / "state.csv", line=2, column="time_s", text="x"),
+            "state.csv: line 2 is not numbers",
+        ),
+        (
+            lambda f: _set_cell(f / "state.csv", line=9, column="cable2_current_mA", text="nan"),
+            "state.csv: line 9 is not numbers",
+        ),
+        (
+            lambda f: _set_cell(f / "state.csv", line=5, column="radius_m", text="0.09"),
+            "state.csv: line 5: radius_m = 0.09 outside the operating range",
+        ),
+        (lambda f: (f / "run.json").write_text("[1"), "run.json: not a lab run's run.json"),
         (lambda f: (f / "summary.json").write_text("{"), "summary.json: not a lab run's summary"),
         (lambda f: (f / "summary.json").unlink(), "summary.json: missing"),
         (lambda f: (f / "mocap.csv").write_text("time_s\n"), "mocap.csv.*header"),
@@ -163,6 +177,16 @@ def test_a_corrupt_truncated_or_empty_log_is_one_line_and_exit_2(
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert re.search(message, err), err
+
+
+def test_a_driver_that_had_not_reported_is_a_missing_value(development_log, tmp_path) -> None:
+    """The lab log leaves a current empty before a driver's first feedback: such cells are
+    left out of the windows' means, not taken for a corrupt log."""
+    folder = copy_of(development_log[0], tmp_path)
+    for line in (2, 3, 300):
+        _set_cell(folder / "state.csv", line=line, column="cable1_current_mA", text="")
+    code, _, err = run_cli("calibrate", folder, "--out", tmp_path / "c.yaml")
+    assert code == 0, err
 
 
 def test_an_unknown_parameter_is_named(development_log, tmp_path) -> None:

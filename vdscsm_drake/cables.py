@@ -22,7 +22,7 @@ import numpy as np
 
 from vdscsm_drake.arm import Arm, ArmConstants, joint_own_angles
 from vdscsm_drake.compiled import kernel, writable
-from vdscsm_drake.hole_friction import span_shares, spool_tension
+from vdscsm_drake.hole_friction import frictional, span_shares, spool_tension
 from vdscsm_drake.joint import STATIONARY_STEP, pseudo_inverse_step, span_at_hole
 
 
@@ -328,10 +328,10 @@ def chain_forces_into(
                 sf, cf, ss, cs, hole_cos[j, h] * hole_radius, hole_sin[j, h] * hole_radius, d_a, d_b
             )
             terms[j, h, 0], terms[j, h, 1], terms[j, h, 2] = length, d_phi, d_psi
-    frictional = arm.hole_friction_coefficient > 0.0
+    with_friction = frictional(arm_fields, sliding)
     shares = crosses
-    if frictional:
-        shares, _ = span_shares(q_prime, hole_radius, sliding, arm_fields)
+    if with_friction:
+        shares, _ = span_shares(q_prime, hole_radius, sliding, arm_fields, False)
     cable_force[:] = 0.0
     for c in range(cables):
         length, rate_of_length, weighted = arm.box_length_m, 0.0, arm.box_length_m
@@ -341,7 +341,7 @@ def chain_forces_into(
                 rate_of_length += terms[j, c, 1] * v_prime[j, 0] + terms[j, c, 2] * v_prime[j, 1]
                 weighted += shares[j, c] * terms[j, c, 0]
         tension, _ = cable_tension(length, unstretched_lengths[c], arm.cable_axial_rigidity_N, True)
-        if frictional:
+        if with_friction:
             tension = spool_tension(tension, length, weighted)
         if tension > 0.0:
             tension = max(tension + cable_damping * rate_of_length, 0.0)

@@ -19,6 +19,7 @@ from vdscsm_drake.arm import Arm, ArmConstants
 from vdscsm_drake.cables import equal_bend_matrix, segment_bends_from_lengths
 from vdscsm_drake.compiled import kernel, writable
 from vdscsm_drake.errors import check_in_range
+from vdscsm_drake.hole_friction import cable_sliding_array, frictional
 from vdscsm_drake.linear_solve import cholesky_solve_into
 from vdscsm_drake.statics import Loads, statics_terms_kernel
 
@@ -78,7 +79,6 @@ def forward_statics(
     check_in_range("unstretched_lengths_m", u, low=arm.box_length_m, unit="m", low_open=True)
     check_in_range("tolerance_N_m", tolerance_N_m, low=0.0, unit="N m", low_open=True)
     arm.unit.check_radius(radius_m)
-    check_in_range("cable_sliding", cable_sliding, low=-1.0, high=1.0)
     n = u.shape[0]
     if q_initial_rad is None:
         # One step of eq. (7) from the straight pose towards the equal-bend pose whose cable
@@ -95,7 +95,7 @@ def forward_statics(
     q, tensions, springs, p_AE, residual, iterations, stable, stretch = forward_statics_kernel(
         writable(q),
         writable(u),
-        writable(np.broadcast_to(cable_sliding, u.shape)),
+        cable_sliding_array(cable_sliding, count=n, arm=arm),
         float(arm.hole_radius_m(radius_m=radius_m)),
         arm.constants,
         loads.gravity_m_per_s2,
@@ -152,7 +152,7 @@ def forward_statics_kernel(
     cables = unstretched.shape[1]
     springs = 3 * ArmConstants(*arm_fields).cable_crosses_joint.shape[0]
     conservative = not (end_torque[0] != 0.0 or end_torque[1] != 0.0 or end_torque[2] != 0.0)
-    if ArmConstants(*arm_fields).hole_friction_coefficient > 0.0 and np.any(sliding != 0.0):
+    if frictional(arm_fields, sliding):
         conservative = False
     radius = np.full(1, hole_radius)
     q_out, stable_out = np.empty((n, angles)), np.empty(n, dtype=np.bool_)

@@ -42,7 +42,7 @@ import numpy as np
 
 from vdscsm_drake.arm import Arm, ArmConstants, joint_own_angles
 from vdscsm_drake.compiled import kernel, writable
-from vdscsm_drake.errors import check_in_range
+from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.joint import span_vector
 
 
@@ -108,12 +108,18 @@ def _angle_to_axis(delta, d_delta, axis, d_axis):
 
 
 @kernel
-def span_shares(q_prime, hole_radius, sliding, arm_fields):
-    """r_j of every cable at every joint it crosses, and its derivative along q, at one
-    configuration: the joints' own angles q' (2m, 2), hole radius r_c and one s per cable
-    (3m,) for all its holes. Returns share (2m, 3m), r_j where cable c crosses joint j and
-    0 elsewhere (``cable_crosses_joint`` of a frictionless arm), and d share / dq
-    (2m, 3m, 4m)."""
+def frictional(arm_fields, sliding):
+    """Whether hole friction acts: mu > 0 and some cable slides (s != 0)."""
+    return ArmConstants(*arm_fields).hole_friction_coefficient > 0.0 and np.any(sliding != 0.0)
+
+
+@kernel
+def span_shares(q_prime, hole_radius, sliding, arm_fields, derivatives):
+    """r_j of every cable at every joint it crosses, and (``derivatives``) its derivative
+    along q, at one configuration: the joints' own angles q' (2m, 2), hole radius r_c and
+    one s per cable (3m,) for all its holes. Returns share (2m, 3m), r_j where cable c
+    crosses joint j and 0 elsewhere (``cable_crosses_joint`` of a frictionless arm), and
+    d share / dq (2m, 3m, 4m; zeros without ``derivatives``)."""
     arm = ArmConstants(*arm_fields)
     joints, cables = arm.cable_crosses_joint.shape
     share, d_share = np.zeros((joints, cables)), np.zeros((joints, cables, 2 * joints))
@@ -127,19 +133,21 @@ def span_shares(q_prime, hole_radius, sliding, arm_fields):
             sign = arm.span_angle_sign[1, j, 0]
             ratio *= capstan_ratio(arm.hole_friction_coefficient, wraps[0], sliding[c])
             share[j, c] = ratio
-            d_wrap[a] += wraps[1]
-            d_wrap[b] += sign * wraps[2]
-            d_share[j, c] = -sliding[c] * arm.hole_friction_coefficient * ratio * d_wrap
+            if derivatives:
+                d_wrap[a] += wraps[1]
+                d_wrap[b] += sign * wraps[2]
+                d_share[j, c] = -sliding[c] * arm.hole_friction_coefficient * ratio * d_wrap
             ratio *= capstan_ratio(arm.hole_friction_coefficient, wraps[3], sliding[c])
-            d_wrap[a] += wraps[4]
-            d_wrap[b] += sign * wraps[5]
+            if derivatives:
+                d_wrap[a] += wraps[4]
+                d_wrap[b] += sign * wraps[5]
     return share, d_share
 
 
 @kernel
 def regularised_sliding(reel_in_speed, friction_speed):
     """s = tanh(v / v_s) of a cable whose spool reels it in at v [m/s] (negative paying
-    out): the plant's friction, regularised on the cable's speed by v_s [m/s]."""
+    out): the plant's friction, regularised on the spool's speed by v_s [m/s]."""
     return np.tanh(reel_in_speed / friction_speed)
 
 
@@ -161,11 +169,24 @@ def span_tension_shares(
     column is what reaches the cable's anchor."""
     q = arm.check_angles(q_rad).reshape(arm.num_angles)
     arm.unit.check_radius(radius_m)
-    check_in_range("cable_sliding", cable_sliding, low=-1.0, high=1.0)
     share, _ = span_shares(
         joint_own_angles(writable(q), arm.constants),
         float(arm.hole_radius_m(radius_m=radius_m)),
-        writable(np.broadcast_to(cable_sliding, (arm.num_cables,))),
+        cable_sliding_array(cable_sliding, count=1, arm=arm)[0],
         arm.constants,
+        False,
     )
     return share
+
+
+def cable_sliding_array(cable_sliding: np.ndarray | float, *, count: int, arm: Arm) -> np.ndarray:
+    """s of every cable at ``count`` configurations, (count, 3m), from a scalar, (3m,) or
+    (count, 3m), each in [-1, 1] (checked)."""
+    check_in_range("cable_sliding", cable_sliding, low=-1.0, high=1.0)
+    try:
+        return writable(np.broadcast_to(cable_sliding, (count, arm.num_cables)))
+    except ValueError:
+        raise InputError(
+            f"cable_sliding has shape {np.shape(cable_sliding)}: expected one number,"
+            f" ({arm.num_cables},) or ({count}, {arm.num_cables})"
+        ) from None

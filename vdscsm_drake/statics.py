@@ -38,7 +38,12 @@ from vdscsm_drake.cables import (
 )
 from vdscsm_drake.compiled import kernel, writable
 from vdscsm_drake.errors import InputError, check_in_range
-from vdscsm_drake.hole_friction import span_shares, spool_tension
+from vdscsm_drake.hole_friction import (
+    cable_sliding_array,
+    frictional,
+    span_shares,
+    spool_tension,
+)
 from vdscsm_drake.kinematics import (
     ChainPose,
     chain_poses_into,
@@ -172,7 +177,6 @@ def statics_terms(
     if (unstretched_lengths_m is None) == (cable_tensions is None):
         raise TypeError("give exactly one of unstretched_lengths_m and cable_tensions")
     n = q.shape[0]
-    check_in_range("cable_sliding", cable_sliding, low=-1.0, high=1.0)
     elastic = unstretched_lengths_m is not None
     given = unstretched_lengths_m if elastic else cable_tensions
     values = writable(np.broadcast_to(given, (n, arm.num_cables)))
@@ -184,7 +188,7 @@ def statics_terms(
             values,
             elastic,
             pull_only,
-            writable(np.broadcast_to(cable_sliding, (n, arm.num_cables))),
+            cable_sliding_array(cable_sliding, count=n, arm=arm),
             arm.constants,
             loads.gravity_m_per_s2,
             loads.end_force_N,
@@ -267,9 +271,8 @@ def statics_terms_kernel(
     load_Q, load_K, work = load_terms_kernel(X, arm_fields, gravity, end_force, end_torque)
     Q = load_Q.copy()
     hessian = np.empty((n, angles, angles))
-    frictional = arm.hole_friction_coefficient > 0.0 and np.any(sliding != 0.0)
     J_pull = J_Lc  # what the cable tensions pull on the chain with: -J_pull^T T_c
-    if frictional:
+    if frictional(arm_fields, sliding):
         K = cable_and_spring_stiffness_kernel(J_Lc, np.zeros((n, cables)), J_Ls, k_a)
         J_pull = np.empty((n, cables, angles))
         for i in range(n):
@@ -347,11 +350,14 @@ def frictional_cable_terms(
     (the share-weighted Hessian of the spans is ``tension_hessian_into``'s, with the
     shares for ``cable_crosses_joint``). Elastic (``values`` u): T = (E A / u)(L - u) / w,
     w = (box + sum_j r_j l_j) / L, while taut; given (``values`` T): dT/dq = (E A / L) / w
-    dL/dq, as eq. (20) takes a cable held at a tension. Writes ``tensions`` (3m,),
-    ``J_pull`` (3m, 4m) and adds to ``K`` (4m, 4m); returns the shares (2m, 3m)."""
+    dL/dq, as eq. (20) takes a cable held at a tension (so K is not -dQ/dq there, as
+    without friction). Writes ``tensions`` (3m,), ``J_pull`` (3m, 4m) and adds to ``K``
+    (4m, 4m); returns the shares (2m, 3m)."""
     arm = ArmConstants(*arm_fields)
     cables, angles = J_Lc.shape
-    share, d_share = span_shares(joint_own_angles(q, arm_fields), hole_radius, sliding, arm_fields)
+    share, d_share = span_shares(
+        joint_own_angles(q, arm_fields), hole_radius, sliding, arm_fields, True
+    )
     for c in range(cables):
         J_pull[c] = 0.0
         d_weighted = np.zeros(angles)  # d(box + sum_j r_j l_j)/dq

@@ -18,11 +18,6 @@ from vdscsm_drake.errors import InputError, check_in_range
 from vdscsm_drake.params import Params
 from vdscsm_drake.unit_conversions import A_TO_MA, M_TO_MM
 
-_DEFAULT_FIT = (
-    "cables.spool_radius_m,springs.axial_stiffness_N_per_m,cables.axial_rigidity_N,"
-    "station.pretension_N,unit.mass_kg,cable_motor.torque_constant_N_m_per_A"
-)
-
 
 def register(commands: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
     sub = commands.add_parser(
@@ -36,10 +31,9 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
     )
     sub.add_argument(
         "--fit",
-        default=_DEFAULT_FIT,
-        help="comma-separated parameters to fit; also cables.spool_radius_m,"
-        " springs.preload_N, cables.hole_friction_coefficient, encoder_offsets"
-        f" (default: {_DEFAULT_FIT})",
+        help="comma-separated parameters to fit (default: the spool radius, spring rate, E A,"
+        " pre-tension, unit mass and torque constant; the names and the others:"
+        " docs/calibration.md)",
     )
     sub.add_argument(
         "--out",
@@ -68,19 +62,18 @@ def register(commands: argparse._SubParsersAction, common: argparse.ArgumentPars
 
 
 def _progress(text: str) -> None:
-    """A fit's progress on standard error: redrawn in place on a terminal, else one line
-    per round of the fit (the library reports every model evaluation)."""
+    """A fit's progress on standard error: every model evaluation redrawn in place on a
+    terminal, else one line per round of the fit (the lines that end in "done")."""
+    final = text.endswith("done")
     if sys.stderr.isatty():
-        sys.stderr.write(f"\r{text}\x1b[K")
-    elif text.endswith("done"):
+        sys.stderr.write(f"\r{text}\x1b[K" + ("\n" if final else ""))
+    elif final:
         sys.stderr.write(f"{text}\n")
-    if text.endswith("done") and sys.stderr.isatty():
-        sys.stderr.write("\n")
     sys.stderr.flush()
 
 
 def run(args: argparse.Namespace, params: Params) -> int:
-    from analysis.calibration import calibrate
+    from analysis.calibration import DEFAULT_FIT, calibrate
     from analysis.calibration_data import read_lab_log, run_params, settled_windows
     from analysis.calibration_report import (
         calibration_data,
@@ -96,9 +89,11 @@ def run(args: argparse.Namespace, params: Params) -> int:
     prior = params if args.scenario else run_params(folder=args.logdir, assignments=args.set)
     log = read_lab_log(folder=args.logdir, params=prior, mocap=args.mocap)
     windows = settled_windows(log=log, window_s=args.window_s)
-    fit = [name.strip() for name in args.fit.split(",") if name.strip()]
-    if not fit:
-        raise InputError("--fit '': name at least one parameter")
+    fit = list(DEFAULT_FIT)
+    if args.fit is not None:
+        fit = [name.strip() for name in args.fit.split(",") if name.strip()]
+        if not fit:
+            raise InputError(f"--fit {args.fit!r}: name at least one parameter")
     calibration = calibrate(
         prior=prior,
         windows=windows,
