@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from analysis.calibration import DEFAULT_FIT, calibrate
 from analysis.calibration_data import read_lab_log, run_params, settled_windows
@@ -87,7 +88,5 @@ def _log_seconds(log_dir: Path) -> float:
 
 
 def _first_steps(count: int) -> str:
-    import yaml
-
     steps = yaml.safe_load((ROOT / "examples" / "identification.yaml").read_text())["lab"]["steps"]
     return yaml.safe_dump(steps[:count], default_flow_style=True).strip()

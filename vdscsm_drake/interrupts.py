@@ -39,13 +39,32 @@ class Interrupted(KeyboardInterrupt):
 _depth = 0
 # The stop signals recorded in the current (or the last) deferral, in order.
 received: list[int] = []
+# The stop signals the handler raised since it was installed, in order (``interrupt_behind``).
+raised: list[int] = []
 
 
 def _handle(signum: int, frame: object) -> None:
     if _depth:
         received.append(signum)
         return
+    raised.append(signum)
     raise Interrupted(signum)
+
+
+def interrupt_behind(error: BaseException) -> Interrupted | None:
+    """The stop signal that ``error`` stands for, or None. A handler runs between any two
+    bytecodes, also those of Python code that a native layer calls, and such a layer may
+    turn the ``Interrupted`` raised there into an error of its own (pybind11's argument
+    conversion reports a TypeError, numba's runtime a SystemError): so once the handler has
+    raised, whatever error ends the command is that signal's. A ``KeyboardInterrupt`` of
+    Python's own handler is SIGINT."""
+    if isinstance(error, Interrupted):
+        return error
+    if raised:
+        return Interrupted(raised[0])
+    if isinstance(error, KeyboardInterrupt):
+        return Interrupted(signal.SIGINT)
+    return None
 
 
 def _main_thread() -> bool:
@@ -58,6 +77,7 @@ def handled_signals() -> Iterator[None]:
     if not _main_thread():
         yield
         return
+    raised.clear()
     previous = {signum: signal.signal(signum, _handle) for signum in STOP_SIGNALS}
     try:
         yield

@@ -33,7 +33,7 @@ from vdscsm_drake.cli import (
 from vdscsm_drake.cli.common import Parser, common_options, join_negative_lists
 from vdscsm_drake.compiled import interpreted_kernels
 from vdscsm_drake.errors import InputError
-from vdscsm_drake.interrupts import Interrupted, handled_signals
+from vdscsm_drake.interrupts import handled_signals, interrupt_behind
 from vdscsm_drake.memory import keep_freed_memory
 from vdscsm_drake.params import load_params
 
@@ -76,10 +76,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         where = f"{error.filename}: " if error.filename else ""
         print(f"vdscsm: error: {where}{error.strerror or error}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt as interrupt:
-        code = interrupt.exit_code if isinstance(interrupt, Interrupted) else 130
-        print(f"vdscsm: interrupted ({interrupt or 'SIGINT'})", file=sys.stderr)
-        return code
+    except BaseException as error:
+        interrupt = interrupt_behind(error)
+        if interrupt is None:
+            raise
+        print(f"vdscsm: interrupted ({interrupt})", file=sys.stderr)
+        return interrupt.exit_code
 
 
 def _reader_of_stdout_gone() -> bool:

@@ -20,7 +20,6 @@ from vdscsm_drake import interrupts
 from vdscsm_drake.atomic import write_text_atomic
 from vdscsm_drake.cli.common import ProgressLine, emit, output_file, output_folder, seed
 from vdscsm_drake.errors import HardwareError, InputError
-from vdscsm_drake.interrupts import Interrupted
 from vdscsm_drake.params import Params, SimulatedDrivers, dump_params, lab_steps
 from vdscsm_drake.unit_conversions import A_TO_MA, KG_TO_G, M_TO_MM
 
@@ -133,10 +132,13 @@ def run_lab_command(args: argparse.Namespace, params: Params) -> int:
     except HardwareError as error:
         print(f"vdscsm: hardware: {error}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt as interrupt:
+    except BaseException as error:
+        interrupt = interrupts.interrupt_behind(error)
+        if interrupt is None:
+            raise
         if interface is not None:
             _say("interrupted: holding and resetting the drivers")
-        return interrupt.exit_code if isinstance(interrupt, Interrupted) else 130
+        return interrupt.exit_code
     finally:
         if interface is not None:
             interface.close()  # stops the drivers (if not yet), deferring stop signals
