@@ -103,3 +103,16 @@ def test_ctrl_c_in_a_long_command_is_one_line_and_130(argv, started, tmp_path) -
     assert code == 130
     assert rest.rstrip().splitlines()[-1] == "vdscsm: interrupted (SIGINT)"  # a line of its own
     assert "Traceback" not in seen + rest
+
+
+def test_an_interrupt_that_a_native_layer_wrapped_is_still_the_interrupt(monkeypatch) -> None:
+    """pybind11 reports an Interrupted raised inside its argument conversion as a TypeError,
+    numba's runtime as a SystemError: once the handler has raised, the error is the signal."""
+    monkeypatch.setattr(interrupts, "raised", [])
+    assert interrupts.interrupt_behind(TypeError("incompatible function arguments")) is None
+    assert interrupts.interrupt_behind(KeyboardInterrupt()).exit_code == 130
+    sigterm = Interrupted(signal.SIGTERM)
+    assert interrupts.interrupt_behind(sigterm) is sigterm
+    monkeypatch.setattr(interrupts, "raised", [signal.SIGHUP])
+    wrapped = interrupts.interrupt_behind(SystemError("returned a result with an exception set"))
+    assert wrapped is not None and wrapped.exit_code == 128 + signal.SIGHUP

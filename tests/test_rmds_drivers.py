@@ -161,7 +161,9 @@ def test_stall_protection_sends_error_frames_that_become_faults(rig) -> None:
         sim.set_load_tensions([balanced] + [5.0] * (count - 2) + [0.0])
         target = [f.position_qc for f in host.feedback]
         target[0] += 20000
-        end = time.monotonic() + 1.0
+        # 1.5 s of wall clock: the stall comes after 0.5 s, then a frame every 100 ms, so
+        # three frames need 0.7 s (a loaded machine once delivered two within 1 s).
+        end = time.monotonic() + 1.5
         while time.monotonic() < end:
             host.command(
                 positions_qc=target,
@@ -174,7 +176,7 @@ def test_stall_protection_sends_error_frames_that_become_faults(rig) -> None:
         assert all("0x01 (stall protection)" in f.reason for f in stalls)
         assert all(f.driver == 0 for f in host.faults)
         times = [f.time_s for f in stalls]
-        assert len(times) >= 3  # stalled after 0.5 s of the 1 s, then every 100 ms
+        assert len(times) >= 3  # stalled after 0.5 s of the 1.5 s, then every 100 ms
         assert np.median(np.diff(times)) == pytest.approx(0.1, abs=0.03)
     finally:
         host.bus.shutdown()
