@@ -86,7 +86,7 @@ class ArmPhysics:
             (payout_targets, [self.drives.payout_targets]),
             (
                 screw_motor_speed,
-                [self.screw.motor_speed_command, self.screw_current.get_input_port()],
+                [self.screw.motor_speed_command, self.screw_current.motor_speed],
             ),
         ):
             for k, port in enumerate(inputs):
@@ -108,10 +108,11 @@ def add_arm_physics(builder: DiagramBuilder, *, params: Params) -> ArmPhysics:
     _check_time_step(arm_plant, params)
     P = arm_plant.model_to_plant
     to_model = builder.AddNamedSystem("to_model_order", MatrixGain(np.kron(np.eye(2), P.T)))
+    mechanism = ScrewMechanism.from_params(params)
     screw = builder.AddNamedSystem(
         "screw",
         VariableDiameterScrew(
-            screw=ScrewMechanism.from_params(params),
+            screw=mechanism,
             initial_radius_m=radius0,
             period_s=station.control_period_s,
         ),
@@ -140,7 +141,12 @@ def add_arm_physics(builder: DiagramBuilder, *, params: Params) -> ArmPhysics:
     )
     currents = builder.AddNamedSystem("currents", Multiplexer([arm.num_cables, 1]))
     screw_current = builder.AddNamedSystem(
-        "screw_current", _ScrewCurrent(no_load_current_A=params.screw.motor.no_load_current_A)
+        "screw_current",
+        _ScrewCurrent(
+            no_load_current_A=params.screw.motor.no_load_current_A,
+            stall_current_A=station.drive_current_limit_A,
+            rod_angle_max_rad=float(mechanism.rod_angle_max_rad),
+        ),
     )
     end = builder.AddNamedSystem("end_position", _EndPosition(arm_plant=arm_plant))
 
@@ -153,6 +159,7 @@ def add_arm_physics(builder: DiagramBuilder, *, params: Params) -> ArmPhysics:
     builder.Connect(cables.tensions, drives.tensions)
     builder.Connect(cables.generalized_force, plant.get_applied_generalized_force_input_port())
     builder.Connect(drives.motor_currents, currents.get_input_port(0))
+    builder.Connect(screw.rod_angle, screw_current.rod_angle)
     builder.Connect(screw_current.get_output_port(), currents.get_input_port(1))
     builder.Connect(plant.get_body_poses_output_port(), end.get_input_port())
     return ArmPhysics(
@@ -181,19 +188,29 @@ def _check_time_step(arm_plant: ArmPlant, params: Params) -> None:
 
 
 class _ScrewCurrent(LeafSystem):
-    """The screw motor's current: its no-load current while it turns (the model has no load
-    on the screw), else zero [A]."""
+    """The screw motor's current [A]: its no-load current while it turns (the model has no
+    load on the screw), its driver's current limit while it is commanded to turn against
+    one of the mechanism's hard stops (the stalled motor; rod angle 0 is the closed end,
+    ``rod_angle_max_rad`` the open one, and a positive speed opens), else zero."""
 
-    def __init__(self, *, no_load_current_A: float) -> None:
+    def __init__(
+        self, *, no_load_current_A: float, stall_current_A: float, rod_angle_max_rad: float
+    ) -> None:
         super().__init__()
-        self._current = no_load_current_A
-        self._motor_speed = self.DeclareVectorInputPort("motor_speed", 1)
+        self._current, self._stall = no_load_current_A, stall_current_A
+        self._rod_angle_max = rod_angle_max_rad
+        self.motor_speed = self.DeclareVectorInputPort("motor_speed", 1)
+        self.rod_angle = self.DeclareVectorInputPort("rod_angle", 1)
         self.DeclareVectorOutputPort("current", 1, self._Calc)
 
     def _Calc(self, context: Context, output: BasicVector) -> None:
-        speed = self._motor_speed.Eval(context)[0]
-        turning = abs(speed) > _SCREW_TURNING_RAD_PER_S
-        output.SetAtIndex(0, float(np.sign(speed)) * self._current if turning else 0.0)
+        speed = self.motor_speed.Eval(context)[0]
+        if not abs(speed) > _SCREW_TURNING_RAD_PER_S:
+            output.SetAtIndex(0, 0.0)
+            return
+        rod = self.rod_angle.Eval(context)[0]
+        stalled = (speed > 0.0 and rod >= self._rod_angle_max) or (speed < 0.0 and rod <= 0.0)
+        output.SetAtIndex(0, float(np.sign(speed)) * (self._stall if stalled else self._current))
 
 
 class _EndPosition(LeafSystem):

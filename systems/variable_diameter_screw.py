@@ -11,7 +11,8 @@ the motor would then stall against them, which the current limit of its driver b
 
 Ports:
 - input ``motor_speed_command`` (1) [rad/s]: the screw motor's shaft speed;
-- output ``h`` (1) [m], ``radius`` (1) [m], ``radius_rate`` (1) [m/s].
+- output ``h`` (1) [m], ``radius`` (1) [m], ``radius_rate`` (1) [m/s], ``rod_angle`` (1)
+  [rad] (0 at the closed end).
 """
 
 from __future__ import annotations
@@ -43,6 +44,12 @@ class VariableDiameterScrew(LeafSystem):
         self.radius = self.DeclareStateOutputPort("radius", radius)
         self.radius_rate = self.DeclareVectorOutputPort(
             "radius_rate", 1, self._CalcRadiusRate, prerequisites_of_calc=rod
+        )
+        self.rod_angle = self.DeclareVectorOutputPort(
+            "rod_angle",
+            1,
+            lambda context, output: output.SetAtIndex(0, self.rod_angle_rad(context)),
+            prerequisites_of_calc=rod,
         )
 
     def rod_angle_rad(self, context: Context) -> float:

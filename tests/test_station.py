@@ -7,14 +7,17 @@ import numpy as np
 import pytest
 from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
 
 from analysis.load_tests import STIFFNESS_MASS_KG, STIFFNESS_RADII_M, run_load_case
+from systems.arm_physics import add_arm_physics
 from systems.cable_actuation import CableActuation
 from systems.simulation import StationSimulation, run_scenario
 from systems.station import build_station
 from systems.variable_diameter_screw import VariableDiameterScrew
 from tests.numerics import random_angles
-from vdscsm_drake.cables import cable_kinematics, straight_cable_lengths_m
+from vdscsm_drake.cables import cable_kinematics, spool_payouts_m, straight_cable_lengths_m
 from vdscsm_drake.params import load_params
 from vdscsm_drake.screw_mechanism import ScrewMechanism
 
@@ -165,3 +168,34 @@ def test_meshcat_on_localhost_records_a_replay(params, tmp_path) -> None:
     assert b"/vdscsm/corner_blocks/unit_1/block_1" in animation
     assert run.final.time_s == pytest.approx(0.2)
     assert not list(tmp_path.glob(".*.tmp"))  # written atomically
+
+
+def test_the_screw_motor_stalls_at_a_hard_stop(params) -> None:
+    """Its current: the no-load current while it turns, the driver's current limit while it
+    is commanded on against the open end's stop (what homing finds the stop by)."""
+    builder = DiagramBuilder()
+    physics = add_arm_physics(builder, params=params)
+    arm = physics.arm_plant.arm
+    payouts = spool_payouts_m(
+        segment_bends_rad=np.zeros(2 * arm.num_segments),
+        radius_m=params.unit.radius_m,
+        pretension_N=params.station.pretension_N,
+        arm=arm,
+    )
+    opening = 3e3  # [rad/s] at the motor: from 40 mm to the open end in about 8 s
+    physics.connect_commands(
+        builder,
+        payout_targets=builder.AddSystem(ConstantVectorSource(payouts)).get_output_port(),
+        screw_motor_speed=builder.AddSystem(ConstantVectorSource([opening])).get_output_port(),
+    )
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    currents = physics.motor_currents.get_system().GetMyContextFromRoot(context)
+    screw = physics.screw.GetMyContextFromRoot(context)
+    simulator.AdvanceTo(0.1)
+    motor = params.screw.motor
+    assert physics.motor_currents.Eval(currents)[-1] == motor.no_load_current_A
+    simulator.AdvanceTo(12.0)
+    assert physics.screw.radius.Eval(screw)[0] == pytest.approx(params.unit.radius_max_m)
+    assert physics.motor_currents.Eval(currents)[-1] == params.station.drive_current_limit_A
