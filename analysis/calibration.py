@@ -239,7 +239,7 @@ def _fit(
     def exact_jacobian(values: np.ndarray) -> np.ndarray:
         trial = x.copy()
         trial[free] = values
-        return model.jacobian(trial)[:, free]
+        return model.jacobian(trial, indices=free)
 
     low, high = model.bounds()
     result = least_squares(
@@ -437,11 +437,12 @@ class _Model:
     def residuals(self, x: np.ndarray) -> np.ndarray:
         return self._whiten(self.raw_residuals(x))
 
-    def jacobian(self, x: np.ndarray) -> np.ndarray:
-        """d residuals / dx by implicit differentiation of every window's equilibrium: at
-        fixed q the partial derivatives dQ/dx and d outputs/dx (forward differences of
-        ``statics_terms``, no solve); the equilibrium moves by dq = K^-1 dQ/dx dx (K the
-        analytic stiffness at q), and the outputs are read at q + dq."""
+    def jacobian(self, x: np.ndarray, *, indices: list[int]) -> np.ndarray:
+        """d residuals / dx_i for the entries ``indices`` of x, by implicit differentiation
+        of every window's equilibrium: at fixed q the partial derivatives dQ/dx and
+        d outputs/dx (forward differences of ``statics_terms``, no solve); the equilibrium
+        moves by dq = K^-1 dQ/dx dx (K the analytic stiffness at q), and the outputs are
+        read at q + dq."""
         arm, amps, settings = self._setting(x)
         poses = self._q
         if self._poses_x is None or not np.array_equal(self._poses_x, x):
@@ -454,7 +455,7 @@ class _Model:
         ]
         base = [self._outputs(terms, amps) for terms in at]
         columns = []
-        for i in range(len(x)):
+        for i in indices:
             stepped = x.copy()
             stepped[i] += h
             arm_i, amps_i, settings_i = self._setting(stepped)

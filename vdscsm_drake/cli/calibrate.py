@@ -85,7 +85,12 @@ def run(args: argparse.Namespace, params: Params) -> int:
     check_in_range("--window-s", args.window_s, low=0.0, high=60.0, unit="s", low_open=True)
     check_in_range("--current-noise-mA", args.current_noise_mA, low=0.0, unit="mA", low_open=True)
     check_in_range("--mocap-noise-mm", args.mocap_noise_mm, low=0.0, unit="mm", low_open=True)
-    out = args.out if args.out is not None else output_file(str(args.logdir / "calibrated.yaml"))
+    out = args.out
+    if out is None:
+        try:
+            out = output_file(str(args.logdir / "calibrated.yaml"))
+        except argparse.ArgumentTypeError as error:
+            raise InputError(f"LOGDIR/calibrated.yaml: {error}") from None
     prior = params if args.scenario else run_params(folder=args.logdir, assignments=args.set)
     log = read_lab_log(folder=args.logdir, params=prior, mocap=args.mocap)
     windows = settled_windows(log=log, window_s=args.window_s)
