@@ -2,9 +2,10 @@
 prototype build, stepped through ``lab.steps``.
 
 Each step sets its commands (radius, segment bends or end target) and payload, then runs
-for its
-duration at real time while the hardware interface logs every frame and every control
-cycle. On the prototype a payload change is the operator's: the run prints what to hang.
+for its duration at real time while the hardware interface logs every frame and every
+control cycle. A first step ``home`` homes the arm first (``systems.homing``: its cycles
+are logged from time 0, and the steps' times go on from its end). On the prototype a
+payload change is the operator's: the run prints what to hang.
 With simulated drivers (``!SimulatedDrivers``, a dry run) the payload is hung on the
 digital twin's plant (physics "plant"; with ``mocap``, its end point is sampled as a
 motion-capture system would), or (physics "quasi-static") every step gives the drivers
@@ -22,7 +23,6 @@ and a summary to ``summary.json`` (atomically) in the log folder.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +30,7 @@ import numpy as np
 
 from systems.digital_twin import MotionCapture
 from systems.hardware import HardwareInterface
+from systems.homing import Homing, HomingResult, Report
 from systems.simulation import Log, Snapshot, StationSimulation
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.atomic import write_text_atomic
@@ -40,7 +41,6 @@ from vdscsm_drake.params import LabStep, Params, lab_steps
 from vdscsm_drake.statics import Loads
 from vdscsm_drake.unit_conversions import KG_TO_G, M_TO_MM
 
-Report = Callable[[str], None]
 # The run checks for a latched fault this often [s].
 _FAULT_CHECK_S = 0.1
 
@@ -62,6 +62,7 @@ class LabRun:
     steps: list[StepResult]
     log: Log
     fault: str | None  # the latched fault's reason, None when the run finished
+    homing: HomingResult | None  # what a first step ``home`` found, None without one
 
 
 def run_lab(
@@ -84,6 +85,8 @@ def run_lab(
     end_target = np.array(params.simulation.end_target_m or horizontal_end_target_m(arm=arm))
     end_mode = params.station.control_target == "end_position"
     radius, payload = params.unit.radius_m, params.station.payload_kg
+    homing = Homing(params=params) if steps[0].home else None
+    homed = None
     interface.enable_motion()
     results: list[StepResult] = []
     for index, step in enumerate(steps):
@@ -92,6 +95,10 @@ def run_lab(
         radius = step.radius_m[0] if step.radius_m else radius
         payload = step.payload_kg[0] if step.payload_kg else payload
         report(_describe(index, len(steps), step, radius_m=radius, payload_kg=payload))
+        if step.home:
+            homed = homing.run(interface=interface, report=report)
+            if homed.homed:
+                simulation.resume_at(time_s=homed.duration_s)
         simulation.set_expected_payload(mass_kg=payload)
         simulation.command(
             segment_targets_rad=targets,
@@ -144,10 +151,13 @@ def run_lab(
         steps=results,
         log=simulation.log(),
         fault=None if interface.fault is None else interface.fault.reason,
+        homing=homed,
     )
 
 
 def _describe(index: int, count: int, step: LabStep, *, radius_m: float, payload_kg: float) -> str:
+    if step.home:
+        return f"step {index + 1}/{count}: home, then {step.duration_s:g} s"
     bends = f", bends {step.segment_targets_rad} rad" if step.segment_targets_rad else ""
     if step.end_target_m:
         bends += f", end target {[round(x * M_TO_MM, 1) for x in step.end_target_m]} mm"
@@ -186,11 +196,16 @@ def write_lab_results(run: LabRun, *, folder: Path, run_id: str) -> None:
 
 
 def lab_summary(run: LabRun) -> dict:
-    """The steps' final states (SI, unit-suffixed keys) and the fault. Tensions are the
-    estimates from the currents, the end position that of the estimated (encoder) pose;
-    dry runs add the equilibrium the simulated drivers were loaded from."""
+    """The steps' final states (SI, unit-suffixed keys), the fault, and whether the run
+    homed (``homed``; without, the pay-outs and the radius count from the start-up pose)
+    with what the homing found. Tensions are the estimates from the currents, the end
+    position that of the estimated (encoder) pose; dry runs add the equilibrium the
+    simulated drivers were loaded from."""
+    homed = run.homing is not None and run.homing.homed
     return {
         "fault": run.fault,
+        "homed": homed,
+        "homing": None if run.homing is None else run.homing.summary(),
         "steps": [_step_summary(result) for result in run.steps],
     }
 

@@ -69,6 +69,17 @@ class CableDrives(LeafSystem):
         """The pay-outs -r_s theta in ``context`` [m]."""
         return context.get_discrete_state(self._groups[3]).get_value()
 
+    def set_payouts(self, context: Context, *, payouts_m: np.ndarray) -> None:
+        """Turns the spools in ``context`` to these pay-outs, at rest [m]."""
+        payouts = np.asarray(payouts_m, dtype=float)
+        angle, speed, current, payout = (
+            context.get_mutable_discrete_state(group) for group in self._groups
+        )
+        angle.SetFromVector(-payouts / self._spool_radius)
+        speed.SetZero()
+        current.SetZero()
+        payout.SetFromVector(payouts)
+
     def _Update(self, context: Context, discrete: DiscreteValues) -> None:
         _drives_update_into(
             self.payout_targets.Eval(context),

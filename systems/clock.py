@@ -15,6 +15,7 @@ fixed epoch, so that two lockstep runs write the same log; a paced one's is the 
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 
@@ -119,3 +120,10 @@ class PacedClock(Clock):
         """The wall time [s since 1970], on the clock's scale: the start's wall time plus
         the time since."""
         return self._origin_wall + self.now()
+
+
+def first_cycle_time_s(clock: Clock, *, period_s: float) -> float:
+    """When a run of control cycles every ``period_s`` starts on ``clock`` [s]: now, or on
+    a simulated clock at its next whole period (the twin's drives run on that grid)."""
+    now = clock.now()
+    return now if clock.real_time else math.ceil(now / period_s - 1e-9) * period_s

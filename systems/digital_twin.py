@@ -16,9 +16,10 @@ A driver that is not powered (no command yet, reset, faulted) holds its shaft wh
 was when it lost power (its gearhead's friction, as in the quasi-static model). Angles
 are counted from the twin's start, the straight arm at rest at
 ``unit.radius_m`` with the drives holding the pre-tension (the pose the host's start-up
-expects). The twin's ``params`` may differ from the host's: the "true" arm behind the
-drivers against the host's model of it. Payload steps and forces on the end act on the
-plant (``set_payload_mass``, ``set_end_force``).
+expects), or, with ``initial_slack_m``, with that much more cable paid out (a lab's
+cables before homing, ``systems.homing``). The twin's ``params`` may differ from the
+host's: the "true" arm behind the drivers against the host's model of it. Payload steps
+and forces on the end act on the plant (``set_payload_mass``, ``set_end_force``).
 """
 
 from __future__ import annotations
@@ -38,9 +39,10 @@ from vdscsm_drake.params import Params
 
 class TwinArm:
     """The arm of ``params`` as the 3m + 1 shafts of the simulated drivers (cables first,
-    then the screw), at ``tick_s``: the plant's time step."""
+    then the screw), at ``tick_s``: the plant's time step; ``initial_slack_m`` (3m) is
+    paid out at the start [m]."""
 
-    def __init__(self, *, params: Params) -> None:
+    def __init__(self, *, params: Params, initial_slack_m: np.ndarray | None = None) -> None:
         builder = DiagramBuilder()
         physics = self._physics = add_arm_physics(builder, params=params)
         physics.connect_commands(
@@ -68,6 +70,11 @@ class TwinArm:
         self._spool_radius = params.cables.spool_radius_m
         self._gear = params.screw.motor.gear_ratio
         self._cables = 3 * params.chain.num_segments
+        if initial_slack_m is not None:
+            physics.drives.set_payouts(
+                physics.drives.GetMyMutableContextFromRoot(root),
+                payouts_m=physics.drives.payouts(self._drives_context) + initial_slack_m,
+            )
         self._payout0 = physics.drives.payouts(self._drives_context).copy()
         self._rod0 = float(physics.screw.rod_angle_rad(self._screw_context))
         self.set_payload_mass(mass_kg=params.station.payload_kg)
@@ -96,6 +103,15 @@ class TwinArm:
         applied.p_BoBq_B = np.zeros(3)
         applied.F_Bq_W = SpatialForce(np.zeros(3), np.asarray(force_W_N, dtype=float))
         self._end_force.FixValue(self._context, [applied])
+
+    def cable_payouts_m(self) -> np.ndarray:
+        """The drives' pay-outs now (3m) [m]: the truth that the host's encoder readings
+        estimate."""
+        return self._physics.drives.payouts(self._drives_context).copy()
+
+    def radius_m(self) -> float:
+        """The units' radius now [m]."""
+        return float(self._physics.screw.radius.Eval(self._screw_context)[0])
 
     def end_position_m(self) -> np.ndarray:
         """The end point p_WE now [m] (what a motion-capture system sees)."""

@@ -60,7 +60,7 @@ import can
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from systems.clock import LockstepClock, PacedClock
+from systems.clock import LockstepClock, PacedClock, first_cycle_time_s
 from systems.digital_twin import TwinArm
 from systems.lab_logs import FrameLog, LogFolder, StateLog
 from systems.rmds_host import POSITION_NOISE_QC, Fault, Feedback, RmdsHost
@@ -318,6 +318,26 @@ class HardwareInterface:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    @property
+    def rod_target_rad(self) -> float:
+        """The rod angle the screw's driver is sent towards [rad]."""
+        return self._rod_target
+
+    def offset_readings(
+        self, *, payout_offsets_m: np.ndarray | None = None, rod_angle_offset_rad: float = 0.0
+    ) -> None:
+        """Moves the encoders' zeros (homing, ``systems.homing``): from now on each pay-out
+        reads ``payout_offsets_m`` [m] more and the rod ``rod_angle_offset_rad`` [rad]
+        more. The references and targets move with the readings, so nothing is commanded
+        to move."""
+        offsets = np.zeros(self._cables) if payout_offsets_m is None else payout_offsets_m
+        shift = np.concatenate(
+            [np.asarray(offsets, dtype=float) / self._spool_m, [-rod_angle_offset_rad]]
+        )
+        self.home_qc = self.home_qc + shift * self._qc_per_rad
+        self._reference_m = self._reference_m + offsets
+        self._rod_target += rod_angle_offset_rad
+
     # -- the control cycle ----------------------------------------------------------------
 
     def measure(self) -> Measurement:
@@ -354,15 +374,15 @@ class HardwareInterface:
         screw_motor_speed_rad_per_s: float,
         period_s: float,
         lateness_s: float,
-        estimate_fault: str | None = None,
+        host_fault: str | None = None,
     ) -> Measurement:
         """One control cycle: read, check, command (when armed and not faulted), log.
 
         ``time_s`` is only logged; ``period_s`` advances the pay-out references and the
         screw's target; ``lateness_s`` is how far the cycle runs behind real time. A bus
         that fails to send or receive, with any exception, a command outside what the
-        module docstring allows, and ``estimate_fault`` (the host's estimates of the pose
-        did not converge: the commands answer nothing) are faults like any other.
+        module docstring allows, and ``host_fault`` (a fault of the host's own: its estimates
+        of the pose did not converge, the homing failed) are faults like any other.
         """
         bus_error = None
         try:
@@ -376,8 +396,8 @@ class HardwareInterface:
                 found = (None, bus_error)
             if found is None:
                 found = self._check_commands(payout_targets_m, screw_motor_speed_rad_per_s)
-            if found is None and estimate_fault is not None:
-                found = (None, estimate_fault)
+            if found is None and host_fault is not None:
+                found = (None, host_fault)
             if found is not None:
                 self._latch(*found)
         if self.motion_enabled:
@@ -773,7 +793,8 @@ def simulated_drivers(
     python-can ``interface``, their cables holding the pre-tension: on the host's simulated
     clock of its ``timing`` (``simulator.clock``, whose waits run them), or, ``threaded``,
     on the machine's clock in a thread of their own (started). Physics "plant": the
-    twin's arm (``TwinArm``) of the parameters with ``true_arm`` applied; "quasi-static":
+    twin's arm (``TwinArm``) of the parameters with ``true_arm`` applied, ``initial_slack_m``
+    paid out; "quasi-static":
     the drives' models."""
     if config is None:
         bus = params.hardware.bus
@@ -784,7 +805,8 @@ def simulated_drivers(
         truth = params
         if config.true_arm:
             truth = load_params(overrides=[dump_params(params), *config.true_arm])
-        arm = TwinArm(params=truth)
+        slack = np.array(config.initial_slack_m) if config.initial_slack_m else None
+        arm = TwinArm(params=truth, initial_slack_m=slack)
     clock = None
     if not threaded:
         step = params.station.plant_time_step_s
@@ -872,6 +894,12 @@ class ArmHardware(LeafSystem):
         if self.interface.clock.real_time:
             self._clock_offset_s = None
 
+    def take_measurement(self, context: Context) -> None:
+        """Sets the outputs in ``context`` to the interface's measurement now (after the
+        host moved the arm outside the diagram, as ``systems.homing`` does)."""
+        state = context.get_mutable_discrete_state(self._state)
+        state.SetFromVector(self._pack(self.interface.measure()))
+
     @staticmethod
     def _pack(measured: Measurement) -> np.ndarray:
         return np.concatenate([measured.payouts_m, measured.currents_A, [measured.radius_m]])
@@ -880,9 +908,7 @@ class ArmHardware(LeafSystem):
         time_s = context.get_time()
         clock = self.interface.clock
         if self._clock_offset_s is None:
-            start = clock.now()
-            if not clock.real_time:  # simulated: the cycles on the twin's period grid
-                start = math.ceil(start / self._period - 1e-9) * self._period
+            start = first_cycle_time_s(clock, period_s=self._period)
             self._clock_offset_s = start - time_s
         due = self._clock_offset_s + time_s
         if not clock.real_time and due < clock.now():
@@ -893,16 +919,16 @@ class ArmHardware(LeafSystem):
             due = self._clock_offset_s + time_s
         clock.advance_to(due)  # a simulated clock: the drivers and the twin run up to now
         converged = self.estimate_converged
-        estimate_fault = None
+        host_fault = None
         if converged.HasValue(context) and converged.Eval(context)[0] < 0.5:
-            estimate_fault = "estimates: the pose of the measured pay-outs did not converge"
+            host_fault = "estimates: the pose of the measured pay-outs did not converge"
         measured = self.interface.cycle(
             time_s=time_s,
             payout_targets_m=self.payout_targets.Eval(context),
             screw_motor_speed_rad_per_s=float(self.screw_motor_speed.Eval(context)[0]),
             period_s=self._period,
             lateness_s=clock.now() - due,
-            estimate_fault=estimate_fault,
+            host_fault=host_fault,
         )
         discrete.get_mutable_vector(self._state).SetFromVector(self._pack(measured))
 

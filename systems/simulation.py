@@ -265,6 +265,18 @@ class StationSimulation:
     def time_s(self) -> float:
         return self.context.get_time()
 
+    def resume_at(self, *, time_s: float) -> None:
+        """The prototype build: goes on from ``time_s`` with the interface's measurement
+        now, after the host moved the arm outside the diagram (``systems.homing``); what
+        was logged before is dropped."""
+        if self.station.arm_hardware is None:
+            raise ValueError("resume_at: only the prototype build's arm moves outside it")
+        self.context.SetTime(time_s)
+        hardware = self.station.arm_hardware
+        hardware.take_measurement(hardware.GetMyMutableContextFromRoot(self.context))
+        self._logger.FindMutableLog(self.context).Clear()
+        self.simulator.Initialize()
+
     def advance(self, *, duration_s: float, progress: Progress | None = None) -> None:
         """Simulates ``duration_s`` more, reporting progress after every chunk."""
         check_in_range("duration_s", duration_s, low=0.0, unit="s")

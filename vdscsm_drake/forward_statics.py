@@ -7,6 +7,9 @@ part of K with the absolute values of its eigenvalues (``saddle_free_solve``), s
 saddle never turns a step uphill. A step is taken only if it lowers the potential energy
 enough (Armijo; the residual near the solution or with a non-conservative end torque) and
 halved otherwise, so that it converges to a stable equilibrium (``Equilibrium.stable``).
+
+``pose_at_held_tensions`` is the same balance with the cable tensions held instead of the
+unstretched lengths (a tension servo: the homing of ``systems.homing``).
 """
 
 from __future__ import annotations
@@ -16,12 +19,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from vdscsm_drake.arm import Arm, ArmConstants
-from vdscsm_drake.cables import equal_bend_matrix, segment_bends_from_lengths
+from vdscsm_drake.cables import (
+    equal_bend_matrix,
+    payouts_from_unstretched_lengths_m,
+    segment_bends_from_lengths,
+    unstretched_lengths_m,
+)
 from vdscsm_drake.compiled import kernel, writable
 from vdscsm_drake.errors import check_in_range
 from vdscsm_drake.hole_friction import cable_sliding_array, frictional
 from vdscsm_drake.linear_solve import cholesky_solve_into
-from vdscsm_drake.statics import Loads, statics_terms_kernel
+from vdscsm_drake.statics import Loads, statics_terms, statics_terms_kernel
 
 
 @dataclass(frozen=True)
@@ -117,6 +125,56 @@ def forward_statics(
         slack=(stretch <= 0.0) if pull_only else np.zeros_like(tensions, dtype=bool),
         within_limits=np.all(np.abs(q) <= arm.joint_limit_rad, axis=1),
         over_tension_limit=np.abs(tensions) > arm.cable_tension_limit_N,
+    )
+
+
+@dataclass(frozen=True)
+class HeldTensions:
+    """The arm with its cable tensions held, and the pay-outs that hold them there."""
+
+    q_rad: np.ndarray  # (4m,)
+    payouts_m: np.ndarray  # (3m,) the spools' pay-outs at which the cables have the tensions
+    residual_N_m: float  # max |Q| at q
+    converged: bool  # residual below tolerance
+
+
+def pose_at_held_tensions(
+    *,
+    arm: Arm,
+    radius_m: float,
+    cable_tensions_N: np.ndarray,
+    loads: Loads,
+    tolerance_N_m: float = 1e-10,
+    max_iterations: int = 50,
+) -> HeldTensions:
+    """eq. (18) with the cable tensions T (3m,) held: the q where Q(q, T) = 0, by Newton's
+    method from the straight pose, with K = -dQ/dq at fixed T (``statics_terms`` with
+    given tensions, less their stretch term J_Lc^T (E A / L_c) J_Lc), and the pay-outs at
+    which the cables, stretched by T, are as long as at q (``cables.unstretched_lengths_m``).
+    No hole friction."""
+    tensions = np.asarray(cable_tensions_N, dtype=float)
+    check_in_range("cable_tensions_N", tensions, low=0.0, unit="N", low_open=True)
+    q = np.zeros(arm.num_angles)
+    for _ in range(max_iterations + 1):
+        terms = statics_terms(
+            q_rad=q, radius_m=radius_m, arm=arm, loads=loads, cable_tensions=tensions
+        )
+        Q = terms.generalized_force_N_m[0]
+        residual = float(np.abs(Q).max())
+        if residual < tolerance_N_m:
+            break
+        J_Lc, rate = terms.cables.J_Lc[0], terms.cable_rate_N_per_m[0]
+        K_held = terms.stiffness_N_m_per_rad[0] - J_Lc.T @ (rate[:, None] * J_Lc)
+        step = saddle_free_solve(K_held, Q)
+        q = q + step * min(1.0, _MAX_STEP_RAD / max(np.abs(step).max(), 1e-300))
+    u = unstretched_lengths_m(
+        cable_lengths_m=terms.cables.cable_lengths_m[0], tension_N=tensions, arm=arm
+    )
+    return HeldTensions(
+        q_rad=q,
+        payouts_m=payouts_from_unstretched_lengths_m(unstretched_lengths_m=u, arm=arm),
+        residual_N_m=residual,
+        converged=residual < tolerance_N_m,
     )
 
 

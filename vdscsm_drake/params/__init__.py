@@ -39,7 +39,7 @@ from vdscsm_drake.params.hardware_params import (
     SimulatedDrivers,
     driver_addresses,
 )
-from vdscsm_drake.params.lab_params import LabParams, LabStep, lab_steps
+from vdscsm_drake.params.lab_params import HomingParams, LabParams, LabStep, lab_steps
 from vdscsm_drake.params.loader import MAX_SCENARIO_BYTES, dump_params, load_params
 from vdscsm_drake.params.model_params import (
     MAX_SEGMENTS,
@@ -70,6 +70,7 @@ __all__ = [
     "ChainParams",
     "DriverAddress",
     "HardwareParams",
+    "HomingParams",
     "LabParams",
     "LabStep",
     "MotorParams",

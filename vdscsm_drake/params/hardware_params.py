@@ -45,6 +45,19 @@ def _overrides_load(name: str, overrides: object, params: "Params") -> None:
         raise InputError(f"{name}: {error}") from None
 
 
+def _slack_of_twin_cables(name: str, values: object, params: "Params") -> None:
+    """3m values or none, and only for the twin's cables (physics "plant")."""
+    count, expected = len(values), 3 * params.chain.num_segments  # type: ignore[arg-type]
+    if count and count != expected:
+        raise InputError(f"{name} has {count} values: expected one per cable, 3m = {expected}")
+    bus = params.hardware.bus
+    if count and isinstance(bus, SimulatedDrivers) and bus.physics != "plant":
+        raise InputError(
+            f"{name} needs physics: plant (the quasi-static drivers hold the statics'"
+            " tensions, slack or not)"
+        )
+
+
 @dataclass
 class SimulatedDrivers:
     """Simulated RMDS drivers on a python-can ``virtual`` bus in this process (the dry-run
@@ -75,6 +88,13 @@ class SimulatedDrivers:
     # The twin's "true" arm: YAML overrides of the host's parameters (``--set`` syntax,
     # e.g. "springs: {axial_stiffness_N_per_m: 4500}"); empty: the host's model is the truth.
     true_arm: list[str] = field(default_factory=list, metadata=domain(Rule(_overrides_load)))
+    # Slack of every cable at power-up (physics "plant"), in model order [m]: how much
+    # longer it is than where it holds the pre-tension in the straight pose (a lab's
+    # cables before homing, lab step ``home``); empty: none.
+    initial_slack_m: list[float] = field(
+        default_factory=list,
+        metadata=domain(Range(low=0.0, high=0.05, unit="m"), Rule(_slack_of_twin_cables)),
+    )
 
 
 @dataclass

@@ -7,14 +7,18 @@ types).
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
+from vdscsm_drake.errors import InputError
 from vdscsm_drake.params.domains import (
     MAX_DURATION_S,
     MAX_END_MASS_KG,
     EndTarget,
     Range,
+    Rule,
     SegmentBends,
     domain,
+    positive,
 )
+from vdscsm_drake.params.hardware_params import SimulatedDrivers
 from vdscsm_drake.params.model_params import operating_range
 
 if TYPE_CHECKING:
@@ -23,8 +27,12 @@ if TYPE_CHECKING:
 
 @dataclass
 class LabStep:
-    """One step of a lab run: new commands, then a recorded wait."""
+    """One step of a lab run: new commands (or the homing), then a recorded wait."""
 
+    # Home the arm (``systems.homing``): the screw to its closed stop and back to
+    # unit.radius_m, then every cable to station.pretension_N, and the encoders zeroed
+    # there. Only the first step homes, and it commands nothing else; its wait follows.
+    home: bool = False
     # How long the step lasts [s].
     duration_s: float = field(
         default=5.0, metadata=domain(Range(low=0.0, high=MAX_DURATION_S, unit="s", low_open=True))
@@ -49,13 +57,92 @@ class LabStep:
     )
 
 
+def _home_first(name: str, steps: object, params: "Params") -> None:
+    """Only the first step homes, a homing step commands nothing else, and there is a
+    stop and slack to find (the prototype, or the twin)."""
+    for index, step in enumerate(steps):  # type: ignore[attr-defined]
+        if not step.home:
+            continue
+        bus = params.hardware.bus
+        if isinstance(bus, SimulatedDrivers) and bus.physics != "plant":
+            raise InputError(
+                f"{name}[{index}].home needs the prototype or the twin (hardware.bus"
+                " physics: plant): the quasi-static drivers have no stop or slack to find"
+            )
+        if index:
+            raise InputError(
+                f"{name}[{index}].home: only the first step can home (the arm is homed"
+                " before it moves)"
+            )
+        given = [
+            key
+            for key in ("radius_m", "segment_targets_rad", "end_target_m", "payload_kg")
+            if getattr(step, key)
+        ]
+        if given:
+            raise InputError(
+                f"{name}[0] homes and sets {', '.join(given)}: a homing step commands"
+                " nothing else (give them in the next step)"
+            )
+
+
+@dataclass
+class HomingParams:
+    """The homing of a lab step ``home`` (``systems.homing``)."""
+
+    # Fastest a cable's pay-out moves while it is reeled in to the pre-tension [m/s].
+    # Assumed: 5 mm/s, 4 s for 20 mm of slack.
+    cable_speed_m_per_s: float = field(
+        default=0.005,
+        metadata=domain(
+            Range(
+                low=0.0,
+                high=lambda p: p.hardware.cable_speed_limit_m_per_s,
+                unit="m/s",
+                low_open=True,
+                hint="up to hardware.cable_speed_limit_m_per_s",
+            )
+        ),
+    )
+    # The cables have settled when, over the last settle_s, every one's mean tension (from
+    # its current) is within this of station.pretension_N [N]. Assumed: 0.3 N, about two
+    # mA of a cable motor's current.
+    tension_tolerance_N: float = field(default=0.3, metadata=domain(positive("N")))
+    # The window the settled tensions and pay-outs are averaged over [s]. Assumed: 0.5 s.
+    settle_s: float = field(
+        default=0.5, metadata=domain(Range(low=0.0, high=10.0, unit="s", low_open=True))
+    )
+    # The screw motor's current that marks the closed stop (with the rod not turning)
+    # [A]; its driver caps the current at station.drive_current_limit_A. Assumed: 1 A.
+    screw_stop_current_A: float = field(
+        default=1.0,
+        metadata=domain(
+            Range(
+                low=0.0,
+                high=lambda p: p.station.drive_current_limit_A,
+                unit="A",
+                low_open=True,
+                high_open=True,
+                hint="below station.drive_current_limit_A, above the no-load current",
+            )
+        ),
+    )
+    # The longest the homing may take; beyond it is a fault [s]. Assumed: 120 s (the
+    # screw's whole range takes 40 s each way at the defaults).
+    timeout_s: float = field(
+        default=120.0, metadata=domain(Range(low=0.0, high=MAX_DURATION_S, unit="s", low_open=True))
+    )
+
+
 @dataclass
 class LabParams:
     """A scripted experiment on the prototype."""
 
     # The steps in order; empty: the paper's load test (Section V.B): 200 g at 32 mm, then
     # the screw opens to 46 mm with 500 g, then to 58 mm with 1000 g, 42 s in all.
-    steps: list[LabStep] = field(default_factory=list)
+    steps: list[LabStep] = field(default_factory=list, metadata=domain(Rule(_home_first)))
+    # How a step ``home`` homes.
+    homing: HomingParams = field(default_factory=HomingParams)
 
 
 def lab_steps(params: "Params") -> list[LabStep]:

@@ -1,0 +1,149 @@
+"""Homing (lab step ``home``, ``systems.homing``) on the digital twin: the cables start
+with hidden slack and the screw at a hidden radius; the zeros that the host finds are
+checked against the twin's truth."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from analysis.lab_runs import lab_summary, run_lab, write_lab_results
+from systems.hardware import open_hardware
+from systems.lab_logs import LogFolder
+from vdscsm_drake.arm import Arm
+from vdscsm_drake.cables import unstretched_lengths_from_payout_m
+from vdscsm_drake.errors import InputError
+from vdscsm_drake.forward_statics import forward_statics, pose_at_held_tensions
+from vdscsm_drake.params import load_params
+from vdscsm_drake.statics import Loads
+
+
+def _twin(*, slack_m: list[float], true_radius_m: float, steps: str, homing: str = "{}"):
+    drivers = (
+        f"{{reset_time_s: 0.05, initial_slack_m: {slack_m},"
+        f" true_arm: ['unit: {{radius_m: {true_radius_m}}}']}}"
+    )
+    return load_params(
+        overrides=[
+            f"hardware: {{bus: !SimulatedDrivers {drivers}, startup_wait_s: 0.06}}",
+            f"lab: {{steps: {steps}, homing: {homing}}}",
+        ]
+    )
+
+
+def test_homing_finds_hidden_slack_and_radius(tmp_path) -> None:
+    """Random slack of up to 20 mm per cable and a radius the host does not know: after
+    homing, every pay-out reading is within 0.2 mm of the twin's true pay-out and the
+    radius within 0.5 mm of its true radius (when the homing reports its end, the arm
+    held; in motion the readings would be a feedback period old); the log's times run
+    on through the homing and the step after it."""
+    rng = np.random.default_rng(2026)
+    slack = [round(float(x), 5) for x in rng.uniform(0.0, 0.02, 6)]
+    true_radius = round(float(rng.uniform(0.037, 0.045)), 5)
+    params = _twin(
+        slack_m=slack,
+        true_radius_m=true_radius,
+        steps="[{home: true, duration_s: 0.3}, {duration_s: 0.2}]",
+    )
+    log = LogFolder(tmp_path, run_id="0123456789ab")
+    with open_hardware(params, log=log) as interface:
+        twin = interface.simulator.arm
+        before = interface.measure().payouts_m - twin.cable_payouts_m()
+        assert np.abs(before).max() > 0.005  # the slack, unseen at start-up
+        homed = {}
+
+        def report(text: str) -> None:
+            """The readings' errors when the homing reports its end (the arm held)."""
+            if text.startswith("homing: every cable"):
+                measured = interface.measure()
+                homed["payouts"] = measured.payouts_m - twin.cable_payouts_m()
+                homed["radius"] = measured.radius_m - twin.radius_m()
+
+        run = run_lab(params, interface=interface, report=report)
+        write_lab_results(run, folder=tmp_path, run_id=log.run_id)
+    log.close()
+    summary = lab_summary(run)
+    assert run.fault is None and summary["homed"], summary
+    np.testing.assert_array_less(np.abs(homed["payouts"]), 2e-4)
+    assert abs(homed["radius"]) < 5e-4
+    homing = summary["homing"]
+    assert abs(homing["start_radius_m"] - true_radius) < 5e-4
+    np.testing.assert_allclose(homing["tensions_N"], params.station.pretension_N, atol=0.3)
+    with (tmp_path / "state.csv").open() as file:
+        times = [float(row["time_s"]) for row in csv.DictReader(file)]
+    assert np.all(np.diff(times) > 0)
+    assert times[-1] == pytest.approx(homing["duration_s"] + 0.5, abs=0.02)
+    ends = [step["time_s"] for step in summary["steps"]]
+    np.testing.assert_allclose(ends, [homing["duration_s"] + 0.3, homing["duration_s"] + 0.5])
+
+
+def test_a_homing_that_runs_out_of_time_latches_a_fault() -> None:
+    """The screw needs longer than lab.homing.timeout_s to find its stop: a fault that
+    names what the homing waited for, the drivers held and reset, and a summary that says
+    the run has not homed."""
+    params = _twin(
+        slack_m=[],
+        true_radius_m=0.05,
+        steps="[{home: true}, {duration_s: 1.0}]",
+        homing="{timeout_s: 1.0}",
+    )
+    with open_hardware(params) as interface:
+        run = run_lab(params, interface=interface, report=lambda text: None)
+        assert interface.fault is not None and not interface.motion_enabled
+    summary = lab_summary(run)
+    assert "lab.homing.timeout_s = 1 s (waiting for the screw's closed stop)" in run.fault
+    assert not summary["homed"] and not summary["steps"][0]["completed"]
+    assert len(summary["steps"]) == 1
+
+
+def test_the_pose_at_held_tensions_is_the_forward_statics_of_its_payouts() -> None:
+    """``pose_at_held_tensions`` inverts forward statics: at its pay-outs the arm takes its
+    pose with its tensions (uneven ones, under a payload)."""
+    params = load_params()
+    arm = Arm.from_params(params)
+    loads = Loads.with_hanging_mass(mass_kg=0.3)
+    tensions = np.array([4.0, 7.0, 5.0, 3.0, 6.0, 8.0])
+    held = pose_at_held_tensions(arm=arm, radius_m=0.045, cable_tensions_N=tensions, loads=loads)
+    assert held.converged
+    equilibrium = forward_statics(
+        arm=arm,
+        radius_m=0.045,
+        unstretched_lengths_m=unstretched_lengths_from_payout_m(payout_m=held.payouts_m, arm=arm),
+        loads=loads,
+    )
+    np.testing.assert_allclose(equilibrium.cable_tensions_N[0], tensions, rtol=1e-8)
+    np.testing.assert_allclose(equilibrium.q_rad[0], held.q_rad, atol=1e-10)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "says"),
+    [
+        (
+            ["lab: {steps: [{duration_s: 1}, {home: true}]}"],
+            "lab.steps[1].home: only the first step can home",
+        ),
+        (
+            ["lab: {steps: [{home: true, radius_m: [0.05]}]}"],
+            "lab.steps[0] homes and sets radius_m: a homing step commands nothing else",
+        ),
+        (
+            [
+                "hardware: {bus: !SimulatedDrivers {physics: quasi-static}}",
+                "lab: {steps: [{home: true}]}",
+            ],
+            "lab.steps[0].home needs the prototype or the twin",
+        ),
+        (
+            ["hardware: {bus: !SimulatedDrivers {initial_slack_m: [0.01, 0.01]}}"],
+            "hardware.bus.initial_slack_m has 2 values: expected one per cable, 3m = 6",
+        ),
+        (
+            ["lab: {homing: {screw_stop_current_A: 2.0}}"],
+            "lab.homing.screw_stop_current_A = 2",
+        ),
+    ],
+)
+def test_bad_homing_input_is_refused(overrides, says) -> None:
+    with pytest.raises(InputError) as refused:
+        load_params(overrides=overrides)
+    assert says in str(refused.value)
