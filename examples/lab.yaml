@@ -5,12 +5,16 @@
 # This needs the prototype on can0 (ip link set can0 up type can bitrate 1000000). Without
 # it, add --dry-run (or --set 'hardware.bus=!SimulatedDrivers {}') to run these steps on
 # simulated drivers.
-# Start the arm straight at unit.radius_m (40 mm): the encoders are incremental.
+# The encoders are incremental: the first step homes the arm (the screw to its closed
+# stop, every cable to the pre-tension), with no payload hung.
 hardware:
   bus: !CanDriver {interface: socketcan, channel: can0, bitrate: 1000000}
   drivers: []            # empty: group 0, numbers 1..7 (the 3m cables in model order, then the screw)
+station:
+  payload_kg: 0.0        # nothing hung at start-up, while the arm homes
 lab:
   steps:
+    - {home: true, duration_s: 2}
     # Drive the screw to 32 mm with 200 g hung and hold the arm horizontal (the operator is
     # told when to hang each mass), then 500 g, then bend the segments with 500 g.
     - {duration_s: 12, radius_m: [0.032], payload_kg: [0.2]}

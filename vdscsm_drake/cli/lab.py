@@ -125,6 +125,18 @@ def run_lab_command(args: argparse.Namespace, params: Params) -> int:
             + ("" if s["completed"] else "  (stopped by the fault)")
             for s in summary["steps"]
         ]
+        homing = summary["homing"]
+        if summary["homed"]:
+            lines.append(
+                f"homed in {homing['duration_s']:.1f} s: the screw was at"
+                f" {homing['start_radius_m'] * M_TO_MM:.1f} mm, the pay-out readings moved by"
+                f" {[round(x * M_TO_MM, 2) for x in homing['payout_offsets_m']]} mm"
+            )
+        else:
+            lines.append(
+                "not homed: the pay-outs and the radius count from the start-up pose"
+                " (a first lab step {home: true} homes the arm)"
+            )
         if run.fault is not None:
             lines.append(f"fault: {run.fault}; the drivers were held and reset")
         emit(args, summary, lines)
