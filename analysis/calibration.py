@@ -146,10 +146,10 @@ def calibrate(
         )
     names = parameter_names(fit=fit, num_cables=3 * prior.chain.num_segments)
     for name in names:
-        if FITTABLE[_family(name)].scale is None and not _get(prior, name) > 0.0:
+        value = parameter_value(prior, name)
+        if FITTABLE[_family(name)].scale is None and not value > 0.0:
             raise InputError(
-                f"--fit {name}: its prior is {_get(prior, name):g}; a relative fit needs a"
-                " prior > 0"
+                f"--fit {name}: its prior is {value:g}; a relative fit needs a prior > 0"
             )
     model = _Model(
         prior=prior, windows=windows, names=names, noise=(current_noise_A, mocap_noise_m)
@@ -299,7 +299,7 @@ class _Model:
         self._current_noise, self._mocap_noise = noise
         self._specs = [FITTABLE[_family(name)] for name in names]
         self._priors = np.array(
-            [0.0 if _family(n) == ENCODER_OFFSETS else _get(prior, n) for n in names]
+            [0.0 if _family(n) == ENCODER_OFFSETS else parameter_value(prior, n) for n in names]
         )
         self.start = np.array([0.0 if spec.scale is not None else 1.0 for spec in self._specs])
         host_arm = Arm.from_params(prior)
@@ -340,7 +340,7 @@ class _Model:
         params = self._prior
         for i, name in enumerate(self._names):
             if (only is None or i in only) and _family(name) != ENCODER_OFFSETS:
-                params = _with(params, name, self.value(x, i))
+                params = with_parameter(params, name, self.value(x, i))
         return params
 
     def offsets_m(self, x: np.ndarray) -> np.ndarray:
@@ -484,11 +484,13 @@ def _start_payouts_m(params: Params, arm: Arm) -> np.ndarray:
     )
 
 
-def _get(params: Params, name: str) -> float:
+def parameter_value(params: Params, name: str) -> float:
+    """The value of the parameter at ``name`` ("section.field")."""
     section, field = name.split(".")
     return float(getattr(getattr(params, section), field))
 
 
-def _with(params: Params, name: str, value: float) -> Params:
+def with_parameter(params: Params, name: str, value: float) -> Params:
+    """``params`` with the parameter at ``name`` ("section.field") set to ``value``."""
     section, field = name.split(".")
     return replace(params, **{section: replace(getattr(params, section), **{field: value})})

@@ -15,6 +15,7 @@ from analysis.diameter_change import write_diameter_change
 from analysis.friction_hysteresis import write_friction_hysteresis
 from analysis.load_tests import write_load_test, write_stiffness_measurement
 from analysis.output import StudyOutput
+from analysis.paper_calibration import write_paper_calibration
 from analysis.spring_energy import write_fig11
 from analysis.step_response import write_gain_schedule
 from analysis.stiffness_studies import (
@@ -44,6 +45,7 @@ STUDIES: tuple[Study, ...] = (
     write_scaling_law,
     write_load_test,
     write_stiffness_measurement,
+    write_paper_calibration,
     write_diameter_change,
     write_gain_schedule,
     write_apertures,

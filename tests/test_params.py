@@ -168,7 +168,7 @@ def test_unknown_keys_name_the_valid_ones_and_the_line(tmp_path) -> None:
     with pytest.raises(InputError) as raised:
         load_params(scenario_file=scenario)
     assert str(raised.value) == (
-        f"{scenario}: line 6: unknown key 'lab.steps[1].mass' (valid keys here: duration_s,"
+        f"{scenario}: line 6: unknown key 'lab.steps[1].mass' (valid keys here: home, duration_s,"
         " radius_m, segment_targets_rad, end_target_m, payload_kg)"
     )
 

@@ -31,6 +31,7 @@ FAST_STUDIES = [
     "fig14",
     "fig15",
     "scaling_law",
+    "paper_calibration",
     "grasp",
 ]
 

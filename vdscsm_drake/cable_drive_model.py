@@ -96,9 +96,15 @@ class CableDriveModel:
             speed_limit_rad_per_s=motor.rated_speed_rad_per_s / motor.gear_ratio,
         )
 
+    def holding_current_A(self, tension_N: np.ndarray | float) -> np.ndarray:
+        """The coil current that holds a cable tension still, T r_s / (N eta k_t) [A]."""
+        return np.asarray(tension_N, dtype=float) * self.spool_radius_m / (
+            self.torque_per_amp_N_m_per_A
+        )
+
     def tension_from_current_N(self, current_A: np.ndarray) -> np.ndarray:
         """The cable tension a holding drive's coil current balances, i N eta k_t / r_s
-        (none for a pushing current) [N]: the inverse of the holding current."""
+        (none for a pushing current) [N]: the inverse of ``holding_current_A``."""
         return np.maximum(np.asarray(current_A) * self.torque_per_amp_N_m_per_A, 0.0) / (
             self.spool_radius_m
         )
