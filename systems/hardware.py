@@ -6,7 +6,8 @@ command watchdog. In short:
 
 - start-up (``connect``): the manual's sequence, the online check of every driver, and
   the first feedback of every driver, taken as the start-up pose (the encoders are
-  incremental: start the arm straight at ``unit.radius_m``, as the simulation starts);
+  incremental: start the arm straight at ``unit.radius_m``, as the simulation starts, or
+  home it, ``systems.homing``, which moves the zeros, ``offset_readings``);
 - nothing moves until ``enable_motion`` is called (explicit arming); then every control cycle sends
   each driver a current-velocity-position frame: the current cap
   ``station.drive_current_limit_A``, the motor's rated speed as the speed cap, and the
