@@ -356,7 +356,7 @@ class _Model:
         params = self.params(x)
         arm = Arm.from_params(params)
         drive = CableDriveModel.from_params(params)
-        amps_per_newton = drive.spool_radius_m / drive.torque_per_amp_N_m_per_A
+        amps_per_newton = float(drive.holding_current_A(1.0))
         start = _start_payouts_m(params, arm)
         offsets = self.offsets_m(x)
         scale = params.cables.spool_radius_m / self._host_spool

@@ -72,9 +72,9 @@ def run_lab(
     report: Report,
     mocap: MotionCapture | None = None,
 ) -> LabRun:
-    """Arms ``interface``, runs the steps and disarms it (holds and resets the drivers);
-    stops at a fault (the interface has then held and reset the drivers). Closing the
-    interface (and ``mocap``) is the caller's."""
+    """Arms ``interface``, runs the steps and disarms it (holds and resets the drivers),
+    whatever ends the run; stops at a fault (the interface has then held and reset the
+    drivers). Closing the interface (and ``mocap``) is the caller's."""
     arm = Arm.from_params(params)
     steps = lab_steps(params)
     simulation = StationSimulation(params, interface=interface)
@@ -89,64 +89,67 @@ def run_lab(
     homed = None
     interface.enable_motion()
     results: list[StepResult] = []
-    for index, step in enumerate(steps):
-        targets = np.array(step.segment_targets_rad) if step.segment_targets_rad else targets
-        end_target = np.array(step.end_target_m) if step.end_target_m else end_target
-        radius = step.radius_m[0] if step.radius_m else radius
-        payload = step.payload_kg[0] if step.payload_kg else payload
-        report(_describe(index, len(steps), step, radius_m=radius, payload_kg=payload))
-        if step.home:
-            homed = homing.run(interface=interface, report=report)
-            if homed.homed:
-                simulation.resume_at(time_s=homed.duration_s)
-        simulation.set_expected_payload(mass_kg=payload)
-        simulation.command(
-            segment_targets_rad=targets,
-            end_target_m=end_target if end_mode else None,
-            radius_m=radius,
-        )
-        equilibrium = None
-        if twin is not None:
-            twin.set_payload_mass(mass_kg=payload)
-        elif interface.simulator is not None:
-            loads = Loads.with_hanging_mass(mass_kg=payload)
-            if end_mode:
-                payouts = hold_end(
-                    arm=arm,
-                    p_AE_target_m=end_target,
-                    radius_m=radius,
-                    loads=loads,
-                    tension_min_N=params.station.pretension_N,
-                ).payouts_m
-            else:
-                payouts = spool_payouts_m(
-                    segment_bends_rad=targets,
-                    radius_m=radius,
-                    pretension_N=params.station.pretension_N,
-                    arm=arm,
+    try:
+        for index, step in enumerate(steps):
+            targets = np.array(step.segment_targets_rad) if step.segment_targets_rad else targets
+            end_target = np.array(step.end_target_m) if step.end_target_m else end_target
+            radius = step.radius_m[0] if step.radius_m else radius
+            payload = step.payload_kg[0] if step.payload_kg else payload
+            report(_describe(index, len(steps), step, radius_m=radius, payload_kg=payload))
+            if step.home:
+                homed = homing.run(interface=interface, report=report)
+                if homed.homed:
+                    simulation.resume_at(time_s=homed.duration_s)
+            simulation.set_expected_payload(mass_kg=payload)
+            simulation.command(
+                segment_targets_rad=targets,
+                end_target_m=end_target if end_mode else None,
+                radius_m=radius,
+            )
+            equilibrium = None
+            if twin is not None:
+                twin.set_payload_mass(mass_kg=payload)
+            elif interface.simulator is not None:
+                loads = Loads.with_hanging_mass(mass_kg=payload)
+                if end_mode:
+                    payouts = hold_end(
+                        arm=arm,
+                        p_AE_target_m=end_target,
+                        radius_m=radius,
+                        loads=loads,
+                        tension_min_N=params.station.pretension_N,
+                    ).payouts_m
+                else:
+                    payouts = spool_payouts_m(
+                        segment_bends_rad=targets,
+                        radius_m=radius,
+                        pretension_N=params.station.pretension_N,
+                        arm=arm,
+                    )
+                equilibrium = _load_simulated_drivers(
+                    interface, arm=arm, payouts_m=payouts, radius_m=radius, loads=loads
                 )
-            equilibrium = _load_simulated_drivers(
-                interface, arm=arm, payouts_m=payouts, radius_m=radius, loads=loads
+            elif step.payload_kg:
+                report(f"operator: hang {payload * KG_TO_G:.0f} g at the end now")
+            end = simulation.time_s + step.duration_s
+            while simulation.time_s < end - 1e-9 and interface.fault is None:
+                simulation.advance(duration_s=min(_FAULT_CHECK_S, end - simulation.time_s))
+            completed = interface.fault is None
+            results.append(
+                StepResult(
+                    index=index,
+                    payload_kg=payload,
+                    completed=completed,
+                    final=simulation.snapshot(),
+                    equilibrium=equilibrium,
+                )
             )
-        elif step.payload_kg:
-            report(f"operator: hang {payload * KG_TO_G:.0f} g at the end now")
-        end = simulation.time_s + step.duration_s
-        while simulation.time_s < end - 1e-9 and interface.fault is None:
-            simulation.advance(duration_s=min(_FAULT_CHECK_S, end - simulation.time_s))
-        completed = interface.fault is None
-        results.append(
-            StepResult(
-                index=index,
-                payload_kg=payload,
-                completed=completed,
-                final=simulation.snapshot(),
-                equilibrium=equilibrium,
-            )
-        )
-        if not completed:
-            break
-    # Stop the drivers before anything slow: an armed host must keep cycling.
-    interface.disable_motion()
+            if not completed:
+                break
+    finally:
+        # Stop the drivers before anything slow (an armed host must keep cycling), and
+        # on every way out.
+        interface.disable_motion()
     return LabRun(
         steps=results,
         log=simulation.log(),
@@ -197,8 +200,9 @@ def write_lab_results(run: LabRun, *, folder: Path, run_id: str) -> None:
 
 def lab_summary(run: LabRun) -> dict:
     """The steps' final states (SI, unit-suffixed keys), the fault, and whether the run
-    homed (``homed``; without, the pay-outs and the radius count from the start-up pose)
-    with what the homing found. Tensions are the estimates from the currents, the end
+    homed (``homed``; without a homing step the pay-outs and the radius count from the
+    start-up pose, and a homing that failed says why in ``homing``) with what the homing
+    found. Tensions are the estimates from the currents, the end
     position that of the estimated (encoder) pose; dry runs add the equilibrium the
     simulated drivers were loaded from."""
     homed = run.homing is not None and run.homing.homed

@@ -8,12 +8,16 @@ What the paper reports, and what each number pins:
   holding current of each case (statics: the least-tension pose that holds the end at
   z = 0, ``end_hold.hold_end``, which the simulated load test settles to; the paper's arm
   was held still).
-  - Their level pins the current per newton of cable tension, r_s / (N eta k_t), and no
-    one factor of it: the paper names the gearhead (N = 62) and the motor (a DCX22S, but
-    not its winding, which sets k_t), not the spool (r_s) nor the efficiency (eta). The
-    calibrated set carries it in the torque constant k_t, which changes the currents and
-    nothing else: a spool radius would also change the drives' dynamics in cable terms
-    (their position loops are tuned at the spool), which nothing in the paper pins.
+  - Their level pins the current per newton of cable tension, r_s / (N eta k_t), as a
+    whole, and it is 3.2-4.2 times below what the model draws with the named motor's
+    constants (the DCX22S 24 V winding, k_t = 18.4 mNm/A; N = 62; eta = 74 %) and a 6 mm
+    spool. The paper does not give the spool: 1.65 mm would do it, but the simulated
+    station's drives, tuned at a 6 mm spool, then do not hold the load test (their
+    currents reach the 1.5 A cap and the arm does not settle), and nothing in the paper
+    pins their tuning. So the calibrated set carries the factor as an effective torque constant,
+    67 mNm/A: a lumped current-per-newton factor, not a property of the motor. It scales
+    the current readings (and the tension at the drivers' current cap, which these
+    experiments do not reach) and nothing in the statics or the motion.
   - Their ratio, 1.61, is not fitted. In this model it depends on the assumed parameters
     only near the buckling edge of the 32 mm case (``ratio_matches``): the spring rate or
     the unit mass that give 1.61 leave the arm unable to hold 200 g horizontal at 30 mm,
@@ -139,9 +143,9 @@ def paper_currents_A(params: Params) -> np.ndarray:
 
 
 def ratio_matches(params: Params) -> list[RatioMatch]:
-    """For each of ``RATIO_PARAMETERS``, the value in its range (scanned, then Brent's
-    method on the log ratio) that gives the paper's current ratio, and whether the arm
-    then still holds 200 g horizontal at 30 mm (Fig. 18(a))."""
+    """For each of ``RATIO_PARAMETERS``, the value in its range nearest to the assumed one
+    (scanned, then Brent's method on the log ratio) that gives the paper's current ratio,
+    and whether the arm then still holds 200 g horizontal at 30 mm (Fig. 18(a))."""
     matches = []
     for name, (low, high) in RATIO_PARAMETERS.items():
         assumed = parameter_value(params, name)
@@ -152,17 +156,18 @@ def ratio_matches(params: Params) -> list[RatioMatch]:
 
         values = assumed * np.geomspace(low, high, _RATIO_SCAN)
         errors = [mismatch(v) for v in values]
-        value = np.nan
-        for k in range(len(values) - 1):  # the crossing nearest to the assumed value
-            pair = (errors[k], errors[k + 1])
-            if np.all(np.isfinite(pair)) and pair[0] * pair[1] <= 0.0:
-                value = brentq(mismatch, values[k], values[k + 1], xtol=1e-9 * assumed)
-                if low == 1.0:  # searching upwards: the first crossing is the nearest
-                    break
+        crossings = [
+            brentq(mismatch, values[k], values[k + 1], xtol=1e-9 * assumed)
+            for k in range(len(values) - 1)
+            if np.isfinite(errors[k] * errors[k + 1]) and errors[k] * errors[k + 1] <= 0.0
+        ]
+        value = min(crossings, key=lambda v: abs(np.log(v / assumed)), default=np.nan)
         holds = (
-            bool(np.isfinite(value))
+            bool(crossings)
             and held_case(
-                with_parameter(params, name, value), radius_m=0.030, mass_kg=STIFFNESS_MASS_KG
+                with_parameter(params, name, value),
+                radius_m=STIFFNESS_RADII_M[0],
+                mass_kg=STIFFNESS_MASS_KG,
             ).held
         )
         matches.append(RatioMatch(name=name, value=float(value), holds_fig18a=holds))
@@ -194,8 +199,10 @@ def scenario_text(fit: PaperFit) -> str:
             "# analysis/paper_calibration.py): what the paper's numbers pin, and nothing more.",
             "# The load test's peak currents, 109 mA (32 mm, 200 g) and 175 mA (58 mm, 1000 g),",
             "# the end held horizontal, pin the current per newton of cable tension,",
-            "# r_s / (N eta k_t), carried by the cable motors' torque constant (the paper does",
-            "# not name the DCX22S's winding): "
+            "# r_s / (N eta k_t), as a whole. It is carried here as an effective torque",
+            "# constant, a lumped factor and not the motor's (the DCX22S 24 V winding has",
+            "# 18.4 mNm/A; a 1.65 mm spool would also do, but the station's drives are tuned",
+            "# at 6 mm): "
             f"{fit.assumed_torque_constant_N_m_per_A * 1e3:.3g} mNm/A assumed ->"
             f" {fit.torque_constant_N_m_per_A * 1e3:.4g} mNm/A.",
             "# Their ratio, the 5 mm rise, the apertures and Fig. 19 pin nothing: every other",
@@ -332,7 +339,8 @@ def _summary(fit: PaperFit, results: dict) -> str:
         "|---|---|---|---|",
         f"| `{TORQUE_CONSTANT}` | {fit.assumed_torque_constant_N_m_per_A:.4g} |"
         f" {fit.torque_constant_N_m_per_A:.4g} | the currents' level: the current per newton"
-        " of tension, r_s / (N eta k_t), which the paper pins as a whole |",
+        " of tension, r_s / (N eta k_t), which the paper pins as a whole (an effective value,"
+        " a lumped factor, not the motor's) |",
         f"| every other parameter | assumed | unchanged | nothing: the currents' ratio"
         f" {PAPER_RATIO:.2f} is met only by {ratio_text} |",
         "",
@@ -373,9 +381,9 @@ def _summary(fit: PaperFit, results: dict) -> str:
         "The experiments in statics: the settled states, which the simulated load test and"
         " stiffness measurement match. The 5 mm rise (the paper held the end by hand, the"
         " controller holds z = 0), the 55 / 35 mm apertures (choices inside the range) and"
-        " Fig. 19 (its values are not in the text) pin nothing. With the datasheet's"
-        f" {fit.assumed_torque_constant_N_m_per_A * 1e3:.3g} mNm/A and a 6 mm spool the"
-        " modelled tensions draw the assumed column's currents: the paper's are that much"
-        " lower.",
+        " Fig. 19 (its values are not in the text) pin nothing. With this run's"
+        f" {fit.assumed_torque_constant_N_m_per_A * 1e3:.3g} mNm/A and"
+        f" {fit.params.cables.spool_radius_m * M_TO_MM:.3g} mm spool the modelled tensions"
+        " draw the assumed column's currents.",
     ]
     return "\n".join(lines)

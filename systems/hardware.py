@@ -14,7 +14,8 @@ command watchdog. In short:
   target. A cable's target is its pay-out reference, which follows the commanded pay-out
   at most at ``hardware.cable_speed_limit_m_per_s`` (a step is ramped); the screw's
   target follows the commanded screw speed, capped at the screw motor's rated speed,
-  inside the rod angles of the operating radius range;
+  inside the rod angles of the operating radius range (or, after ``offset_readings`` put
+  it outside them, only towards them);
 - every cycle checks, in this order: a stop signal (deferred from ``enable_motion`` to the end of
   the stop, ``vdscsm_drake.interrupts``), faults the host saw (CAN error frames, 0xD
   error frames, corrupt frames from a driver, command frames to a driver or its group
@@ -330,11 +331,19 @@ class HardwareInterface:
         """Moves the encoders' zeros (homing, ``systems.homing``): from now on each pay-out
         reads ``payout_offsets_m`` [m] more and the rod ``rod_angle_offset_rad`` [rad]
         more. The references and targets move with the readings, so nothing is commanded
-        to move."""
+        to move (a rod target that the offset puts outside the range moves only towards
+        it)."""
         offsets = np.zeros(self._cables) if payout_offsets_m is None else payout_offsets_m
-        shift = np.concatenate(
-            [np.asarray(offsets, dtype=float) / self._spool_m, [-rod_angle_offset_rad]]
-        )
+        offsets = np.asarray(offsets, dtype=float)
+        if (
+            offsets.shape != (self._cables,)
+            or not np.isfinite([*offsets, rod_angle_offset_rad]).all()
+        ):
+            raise ValueError(
+                f"offset_readings: {self._cables} finite pay-out offsets and a finite rod"
+                f" offset expected, got {offsets.tolist()} and {rod_angle_offset_rad}"
+            )
+        shift = np.concatenate([offsets / self._spool_m, [-rod_angle_offset_rad]])
         self.home_qc = self.home_qc + shift * self._qc_per_rad
         self._reference_m = self._reference_m + offsets
         self._rod_target += rod_angle_offset_rad
@@ -431,7 +440,11 @@ class HardwareInterface:
         cap = self._rod_speed_cap_rad_per_s
         rod_speed = min(max(screw_speed_rad_per_s / self.params.screw.motor.gear_ratio, -cap), cap)
         rod_target = self._rod_target + period_s * rod_speed
-        self._rod_target = float(min(max(rod_target, 0.0), self._screw.rod_angle_max_rad))
+        # Inside the range; a target outside it (readings offset by ``offset_readings``)
+        # moves only towards it.
+        low = min(0.0, self._rod_target)
+        high = max(self._screw.rod_angle_max_rad, self._rod_target)
+        self._rod_target = float(min(max(rod_target, low), high))
         turns = np.concatenate(
             [
                 (self.initial_payouts_m - self._reference_m) / self._spool_m,

@@ -7,11 +7,14 @@ straight arm at ``unit.radius_m`` with every cable at the pre-tension
 drivers through ``HardwareInterface.cycle`` (armed, every latched check in force), one
 control period at a time on the host's clock:
 
-1. the screw: the rod reading is set to the open end of the range (the farthest the rod
-   can be from its closed stop), and the screw closes at its speed cap until its motor's
-   current reaches ``lab.homing.screw_stop_current_A`` with the rod no longer turning: the
-   closed stop, the radius zero (found within two control periods, long before the
-   driver's stall protection). The rod then reads 0 there and turns to ``unit.radius_m``;
+1. the screw: the rod reading is set half a turn beyond the open end of the range
+   (farther from the closed stop than the rod can be: the rod's range check guards
+   nothing until the stop is found), and the screw closes at the interface's rod-speed
+   cap until its motor's current reaches ``lab.homing.screw_stop_current_A`` with the rod
+   no longer turning for two control periods: the closed stop, rod angle 0, the radius
+   zero (on the twin, whose current jumps to the driver's cap there, found 20 ms after it
+   is reached, long before the simulated drivers' 0.5 s stall protection). The rod then
+   reads 0 there and turns to ``unit.radius_m``;
 2. the cables: each cable's pay-out reference moves at 0.2 mm/s per newton of its tension
    error, at most at ``lab.homing.cable_speed_m_per_s``. The tension is the one its mean
    current over the last 0.1 s holds (``CableDriveModel.tension_from_current_N``), the
@@ -30,7 +33,8 @@ control period at a time on the host's clock:
 It ends when its next cycle would be due: the run's cycles go on from there
 (``HomingResult.duration_s`` on the host's clock, its cycles logged from 0). A failure
 (no stop found, the tensions not settled within ``lab.homing.timeout_s``, the model's pose
-not converged) latches a fault like any other: the drivers are held and reset. Hole
+not converged) latches a fault like any other: the drivers are held and reset. Every other
+check of ``HardwareInterface`` stays in force throughout. Hole
 friction (``cables.hole_friction_coefficient``) is not in the conversion: with friction the
 settled tensions hold the arm anywhere inside the hysteresis band.
 """
@@ -47,6 +51,7 @@ from systems.clock import first_cycle_time_s
 from systems.hardware import HardwareInterface, Measurement
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cable_drive_model import CableDriveModel
+from vdscsm_drake.errors import HardwareError
 from vdscsm_drake.forward_statics import pose_at_held_tensions
 from vdscsm_drake.params import Params
 from vdscsm_drake.screw_mechanism import ScrewMechanism
@@ -68,6 +73,9 @@ _SETTLED_MOTION_M = 5e-5
 # in a control period, for this many periods in a row (with the current at the stop's).
 _STOPPED_FRACTION = 0.05
 _STOPPED_PERIODS = 2
+# Before the screw closes, the rod reads this much more than the open end of the range
+# [rad] (half a turn, inside the interface's range check of one turn beyond).
+_ROD_MARGIN_RAD = np.pi
 # The rod has reached its radius within this angle [rad] (a thousandth of a turn).
 _ROD_REACHED_RAD = 2 * np.pi / 1000
 
@@ -166,13 +174,15 @@ class Homing:
     def run(self, *, interface: HardwareInterface, report: Report) -> HomingResult:
         """Homes the arm through ``interface`` (connected and armed); the readings count
         from the zeros found from then on. A fault ends it (not homed)."""
+        if not interface.motion_enabled:
+            raise HardwareError("homing needs an armed interface: call enable_motion() first")
         homing = self._params.lab.homing
         cycles = _Cycles(
             interface, period_s=self._params.station.control_period_s, timeout_s=homing.timeout_s
         )
         cables = self._arm.num_cables
         taut = np.full(cables, np.nan)
-        start_radius, tensions, offsets = np.nan, np.full(cables, np.nan), np.zeros(cables)
+        start_radius, tensions = np.nan, np.full(cables, np.nan)
         try:
             start_radius = self._home_screw(cycles, report)
             tensions, payouts = self._tension_cables(cycles, taut)
@@ -220,7 +230,10 @@ class Homing:
         returns the radius it was at when homing began [m]."""
         interface, screw = cycles.interface, self._screw
         start = interface.measure().rod_angle_rad
-        interface.offset_readings(rod_angle_offset_rad=screw.rod_angle_max_rad - start)
+        # Farther from the stop than the rod can be, so that the target (which the
+        # interface keeps inside the range, or moving towards it) reaches past the stop.
+        beyond = screw.rod_angle_max_rad + _ROD_MARGIN_RAD
+        interface.offset_readings(rod_angle_offset_rad=beyond - start)
         report("homing: closing the screw to its stop")
         # The interface caps the speed (``HardwareInterface`` module docstring).
         cycles.screw_motor_speed_rad_per_s = -self._params.screw.motor.rated_speed_rad_per_s
@@ -234,11 +247,11 @@ class Homing:
             turned = abs(measured.rod_angle_rad - previous)
             stopped = stopped + 1 if at_stop and turned < still else 0
             previous = measured.rod_angle_rad
-        # The reading at the stop is how far the rod was from it at the start, less the
-        # whole range (the reading the start got).
+        # The reading at the stop is what the start read less how far the rod was from
+        # the stop then.
         stop = interface.measure().rod_angle_rad
         interface.offset_readings(rod_angle_offset_rad=-stop)
-        from_stop = min(max(screw.rod_angle_max_rad - stop, 0.0), screw.rod_angle_max_rad)
+        from_stop = min(max(beyond - stop, 0.0), screw.rod_angle_max_rad)
         start_radius = float(screw.radius_at_rod_angle_m(rod_angle_rad=from_stop))
         radius = self._params.unit.radius_m
         report(

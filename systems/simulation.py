@@ -266,16 +266,20 @@ class StationSimulation:
         return self.context.get_time()
 
     def resume_at(self, *, time_s: float) -> None:
-        """The prototype build: goes on from ``time_s`` with the interface's measurement
-        now, after the host moved the arm outside the diagram (``systems.homing``); what
-        was logged before is dropped."""
+        """The prototype build: goes on with the interface's measurement now, its next
+        control cycle at ``time_s`` (a whole number of control periods), after the host
+        moved the arm outside the diagram (``systems.homing``); what was logged before is
+        dropped."""
         if self.station.arm_hardware is None:
             raise ValueError("resume_at: only the prototype build's arm moves outside it")
-        self.context.SetTime(time_s)
+        # From half a period before, on to time_s: the next periodic events are then
+        # the ones at time_s, whatever the rounding of time_s / period.
+        self.context.SetTime(time_s - 0.5 * self.params.station.control_period_s)
         hardware = self.station.arm_hardware
         hardware.take_measurement(hardware.GetMyMutableContextFromRoot(self.context))
-        self._logger.FindMutableLog(self.context).Clear()
         self.simulator.Initialize()
+        self.simulator.AdvanceTo(time_s)
+        self._logger.FindMutableLog(self.context).Clear()
 
     def advance(self, *, duration_s: float, progress: Progress | None = None) -> None:
         """Simulates ``duration_s`` more, reporting progress after every chunk."""

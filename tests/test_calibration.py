@@ -21,7 +21,6 @@ from analysis.load_tests import PAPER_PEAK_CURRENTS_A
 from analysis.paper_calibration import (
     SCENARIO_NAME,
     fit_paper,
-    held_case,
     paper_currents_A,
     scenario_text,
 )
@@ -207,8 +206,8 @@ def test_an_unknown_parameter_is_named(development_log, tmp_path) -> None:
 def test_the_paper_calibrated_scenario_is_what_the_papers_currents_pin() -> None:
     """``examples/paper-calibrated.yaml`` is the fit as written (one edit of the model
     that moves it fails here), its held currents have the paper's level (their geometric
-    mean is that of 109 and 175 mA), the torque constant changes no statics (the stiffness
-    cases are as assumed), and the ratio 1.61 is met only where Fig. 18(a)'s case buckles."""
+    mean is that of 109 and 175 mA), and the ratio 1.61 is met only where Fig. 18(a)'s case
+    buckles."""
     params = load_params()
     fit = fit_paper(params)
     shipped = Path(__file__).resolve().parents[1] / "examples" / SCENARIO_NAME
@@ -217,8 +216,6 @@ def test_the_paper_calibrated_scenario_is_what_the_papers_currents_pin() -> None
     currents = paper_currents_A(calibrated)
     # (to the six digits the scenario writes)
     assert np.prod(currents) == pytest.approx(np.prod(PAPER_PEAK_CURRENTS_A), rel=1e-5)
-    assumed, held = (held_case(p, radius_m=0.03, mass_kg=0.2) for p in (params, calibrated))
-    assert held.stiffness_held_z_N_per_m == pytest.approx(assumed.stiffness_held_z_N_per_m)
     for match in fit.ratio_matches:
         light, heavy = paper_currents_A(with_parameter(params, match.name, match.value))
         assert heavy / light == pytest.approx(175 / 109, rel=1e-6)

@@ -14,7 +14,7 @@ from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import unstretched_lengths_from_payout_m
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.forward_statics import forward_statics, pose_at_held_tensions
-from vdscsm_drake.params import load_params
+from vdscsm_drake.params import dump_params, load_params
 from vdscsm_drake.statics import Loads
 
 
@@ -71,10 +71,30 @@ def test_homing_finds_hidden_slack_and_radius(tmp_path) -> None:
     np.testing.assert_allclose(homing["tensions_N"], params.station.pretension_N, atol=0.3)
     with (tmp_path / "state.csv").open() as file:
         times = [float(row["time_s"]) for row in csv.DictReader(file)]
-    assert np.all(np.diff(times) > 0)
+    np.testing.assert_allclose(np.diff(times), params.station.control_period_s, atol=1e-6)
     assert times[-1] == pytest.approx(homing["duration_s"] + 0.5, abs=0.02)
     ends = [step["time_s"] for step in summary["steps"]]
     np.testing.assert_allclose(ends, [homing["duration_s"] + 0.3, homing["duration_s"] + 0.5])
+
+
+def test_homing_closes_a_fully_open_screw_onto_its_stop() -> None:
+    """The screw at the open end of its range at start-up (the host assumes 40 mm): it
+    still closes onto the stop and the radius is right (a screw motor three times as fast
+    as the prototype's, in host and twin alike, keeps the test short)."""
+    params = _twin(
+        slack_m=[],
+        true_radius_m=0.06,
+        steps="[{home: true, duration_s: 0.1}]",
+    )
+    params = load_params(
+        overrides=[dump_params(params), "screw: {motor: {rated_speed_rad_per_s: 3400}}"]
+    )
+    with open_hardware(params) as interface:
+        run = run_lab(params, interface=interface, report=lambda text: None)
+        radius_error = interface.measure().radius_m - interface.simulator.arm.radius_m()
+    assert run.fault is None and run.homing.homed, run.fault
+    assert run.homing.start_radius_m == pytest.approx(0.06, abs=5e-4)
+    assert abs(radius_error) < 5e-4
 
 
 def test_a_homing_that_runs_out_of_time_latches_a_fault() -> None:
@@ -134,8 +154,17 @@ def test_the_pose_at_held_tensions_is_the_forward_statics_of_its_payouts() -> No
             "lab.steps[0].home needs the prototype or the twin",
         ),
         (
+            ["station: {pretension_N: 0}", "lab: {steps: [{home: true}]}"],
+            "lab.steps[0].home tensions every cable to station.pretension_N = 0 N: it needs"
+            " one > 0",
+        ),
+        (
             ["hardware: {bus: !SimulatedDrivers {initial_slack_m: [0.01, 0.01]}}"],
             "hardware.bus.initial_slack_m has 2 values: expected one per cable, 3m = 6",
+        ),
+        (
+            ["lab: {steps: [{home: true}], homing: {tension_tolerance_N: 2.5}}"],
+            "lab.homing.tension_tolerance_N = 2.5 N: homing needs it below half",
         ),
         (
             ["lab: {homing: {screw_stop_current_A: 2.0}}"],

@@ -98,8 +98,10 @@ class CableDriveModel:
 
     def holding_current_A(self, tension_N: np.ndarray | float) -> np.ndarray:
         """The coil current that holds a cable tension still, T r_s / (N eta k_t) [A]."""
-        return np.asarray(tension_N, dtype=float) * self.spool_radius_m / (
-            self.torque_per_amp_N_m_per_A
+        return (
+            np.asarray(tension_N, dtype=float)
+            * self.spool_radius_m
+            / (self.torque_per_amp_N_m_per_A)
         )
 
     def tension_from_current_N(self, current_A: np.ndarray) -> np.ndarray:

@@ -155,13 +155,13 @@ def pose_at_held_tensions(
     tensions = np.asarray(cable_tensions_N, dtype=float)
     check_in_range("cable_tensions_N", tensions, low=0.0, unit="N", low_open=True)
     q = np.zeros(arm.num_angles)
-    for _ in range(max_iterations + 1):
+    for iteration in range(max_iterations + 1):
         terms = statics_terms(
             q_rad=q, radius_m=radius_m, arm=arm, loads=loads, cable_tensions=tensions
         )
         Q = terms.generalized_force_N_m[0]
         residual = float(np.abs(Q).max())
-        if residual < tolerance_N_m:
+        if residual < tolerance_N_m or iteration == max_iterations:
             break
         J_Lc, rate = terms.cables.J_Lc[0], terms.cable_rate_N_per_m[0]
         K_held = terms.stiffness_N_m_per_rad[0] - J_Lc.T @ (rate[:, None] * J_Lc)

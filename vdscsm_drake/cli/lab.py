@@ -132,6 +132,8 @@ def run_lab_command(args: argparse.Namespace, params: Params) -> int:
                 f" {homing['start_radius_m'] * M_TO_MM:.1f} mm, the pay-out readings moved by"
                 f" {[round(x * M_TO_MM, 2) for x in homing['payout_offsets_m']]} mm"
             )
+        elif homing is not None:
+            lines.append(f"not homed: {homing['reason']}")
         else:
             lines.append(
                 "not homed: the pay-outs and the radius count from the start-up pose"

@@ -58,11 +58,24 @@ class LabStep:
 
 
 def _home_first(name: str, steps: object, params: "Params") -> None:
-    """Only the first step homes, a homing step commands nothing else, and there is a
-    stop and slack to find (the prototype, or the twin)."""
+    """Only the first step homes, a homing step commands nothing else, there is a
+    pre-tension to tension the cables to, and a stop and slack to find (the prototype, or
+    the twin)."""
     for index, step in enumerate(steps):  # type: ignore[attr-defined]
         if not step.home:
             continue
+        if not params.station.pretension_N > 0.0:
+            raise InputError(
+                f"{name}[{index}].home tensions every cable to station.pretension_N ="
+                f" {params.station.pretension_N:g} N: it needs one > 0"
+            )
+        tolerance = params.lab.homing.tension_tolerance_N
+        if not tolerance < 0.5 * params.station.pretension_N:
+            raise InputError(
+                f"lab.homing.tension_tolerance_N = {tolerance:g} N: homing needs it below half"
+                f" station.pretension_N ({0.5 * params.station.pretension_N:g} N), or a slack"
+                " cable would pass for a taut one"
+            )
         bus = params.hardware.bus
         if isinstance(bus, SimulatedDrivers) and bus.physics != "plant":
             raise InputError(
@@ -105,8 +118,8 @@ class HomingParams:
         ),
     )
     # The cables have settled when, over the last settle_s, every one's mean tension (from
-    # its current) is within this of station.pretension_N [N]. Assumed: 0.3 N, about two
-    # mA of a cable motor's current.
+    # its current) is within this of station.pretension_N [N], below half of it. Assumed:
+    # 0.3 N, about two mA of a cable motor's current.
     tension_tolerance_N: float = field(default=0.3, metadata=domain(positive("N")))
     # The window the settled tensions and pay-outs are averaged over [s]. Assumed: 0.5 s.
     settle_s: float = field(
@@ -118,12 +131,12 @@ class HomingParams:
         default=1.0,
         metadata=domain(
             Range(
-                low=0.0,
+                low=lambda p: p.screw.motor.no_load_current_A,
                 high=lambda p: p.station.drive_current_limit_A,
                 unit="A",
                 low_open=True,
                 high_open=True,
-                hint="below station.drive_current_limit_A, above the no-load current",
+                hint="above screw.motor.no_load_current_A, below station.drive_current_limit_A",
             )
         ),
     )
