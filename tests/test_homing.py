@@ -9,6 +9,7 @@ import pytest
 
 from analysis.lab_runs import lab_summary, run_lab, write_lab_results
 from systems.hardware import open_hardware
+from systems.homing import Homing
 from systems.lab_logs import LogFolder
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import unstretched_lengths_from_payout_m
@@ -114,6 +115,23 @@ def test_a_homing_that_runs_out_of_time_latches_a_fault() -> None:
     assert "lab.homing.timeout_s = 1 s (waiting for the screw's closed stop)" in run.fault
     assert not summary["homed"] and not summary["steps"][0]["completed"]
     assert len(summary["steps"]) == 1
+
+
+def test_ctrl_c_while_homing_holds_and_resets_the_drivers(monkeypatch) -> None:
+    """A stop signal in the middle of the homing (here while the cables are tensioned)
+    leaves ``run_lab`` with the drivers held and reset, not armed."""
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Homing, "_tension_cables", interrupted)
+    params = _twin(slack_m=[], true_radius_m=0.041, steps="[{home: true}]")
+    with open_hardware(params) as interface:
+        with pytest.raises(KeyboardInterrupt):
+            run_lab(params, interface=interface, report=lambda text: None)
+        assert not interface.motion_enabled
+        drivers = interface.simulator
+        assert all(drivers.mode(k) is None for k in range(len(interface.host.addresses)))
 
 
 def test_the_pose_at_held_tensions_is_the_forward_statics_of_its_payouts() -> None:
