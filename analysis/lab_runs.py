@@ -73,8 +73,9 @@ def run_lab(
     mocap: MotionCapture | None = None,
 ) -> LabRun:
     """Arms ``interface``, runs the steps and disarms it (holds and resets the drivers),
-    whatever ends the run; stops at a fault (the interface has then held and reset the
-    drivers). Closing the interface (and ``mocap``) is the caller's."""
+    at the end and on an error; stops at a fault (the interface has then held and reset
+    the drivers). Closing the interface (and ``mocap``), which stops the drivers on a stop
+    signal too, is the caller's."""
     arm = Arm.from_params(params)
     steps = lab_steps(params)
     simulation = StationSimulation(params, interface=interface)
@@ -146,10 +147,13 @@ def run_lab(
             )
             if not completed:
                 break
-    finally:
-        # Stop the drivers before anything slow (an armed host must keep cycling), and
-        # on every way out.
+    except Exception:
+        # An error ends the run disarmed (a stop signal is the caller's: its close stops
+        # the drivers and says what else arrived meanwhile).
         interface.disable_motion()
+        raise
+    # Stop the drivers before anything slow: an armed host must keep cycling.
+    interface.disable_motion()
     return LabRun(
         steps=results,
         log=simulation.log(),

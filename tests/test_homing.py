@@ -117,21 +117,25 @@ def test_a_homing_that_runs_out_of_time_latches_a_fault() -> None:
     assert len(summary["steps"]) == 1
 
 
-def test_ctrl_c_while_homing_holds_and_resets_the_drivers(monkeypatch) -> None:
-    """A stop signal in the middle of the homing (here while the cables are tensioned)
-    leaves ``run_lab`` with the drivers held and reset, not armed."""
+@pytest.mark.parametrize("error", [KeyboardInterrupt, RuntimeError])
+def test_a_homing_cut_short_leaves_the_drivers_held_and_reset(monkeypatch, error) -> None:
+    """A stop signal or an error in the middle of the homing (here while the cables are
+    tensioned): an error leaves ``run_lab`` disarmed, and either way the drivers are held
+    and reset once the interface closes (the ``with`` block, the CLI's ``finally``)."""
 
-    def interrupted(*args, **kwargs):
-        raise KeyboardInterrupt
+    def cut_short(*args, **kwargs):
+        raise error
 
-    monkeypatch.setattr(Homing, "_tension_cables", interrupted)
+    monkeypatch.setattr(Homing, "_tension_cables", cut_short)
     params = _twin(slack_m=[], true_radius_m=0.041, steps="[{home: true}]")
-    with open_hardware(params) as interface:
-        with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(error), open_hardware(params) as interface:
+        try:
             run_lab(params, interface=interface, report=lambda text: None)
-        assert not interface.motion_enabled
-        drivers = interface.simulator
-        assert all(drivers.mode(k) is None for k in range(len(interface.host.addresses)))
+        finally:
+            armed_after = interface.motion_enabled
+    assert armed_after == (error is KeyboardInterrupt)
+    drivers = interface.simulator
+    assert all(drivers.mode(k) is None for k in range(len(interface.host.addresses)))
 
 
 def test_the_pose_at_held_tensions_is_the_forward_statics_of_its_payouts() -> None:
