@@ -807,9 +807,8 @@ def simulated_drivers(
     python-can ``interface``, their cables holding the pre-tension: on the host's simulated
     clock of its ``timing`` (``simulator.clock``, whose waits run them), or, ``threaded``,
     on the machine's clock in a thread of their own (started). Physics "plant": the
-    twin's arm (``TwinArm``) of the parameters with ``true_arm`` applied, ``initial_slack_m``
-    paid out; "quasi-static":
-    the drives' models."""
+    twin's arm (``TwinArm``) of the parameters with ``true_arm`` applied, its cables with
+    ``initial_slack_m`` paid out; "quasi-static": the drives' models."""
     if config is None:
         bus = params.hardware.bus
         config = bus if isinstance(bus, SimulatedDrivers) else SimulatedDrivers()
