@@ -100,8 +100,8 @@ def test_homing_closes_a_fully_open_screw_onto_its_stop() -> None:
 
 def test_a_homing_that_runs_out_of_time_latches_a_fault() -> None:
     """The screw needs longer than lab.homing.timeout_s to find its stop: a fault that
-    names what the homing waited for, the drivers held and reset, and a summary that says
-    the run has not homed."""
+    names what the homing waited for, no motion command from its cycle on, the drivers
+    held and reset, and a summary that says the run has not homed."""
     params = _twin(
         slack_m=[],
         true_radius_m=0.05,
@@ -111,6 +111,14 @@ def test_a_homing_that_runs_out_of_time_latches_a_fault() -> None:
     with open_hardware(params) as interface:
         run = run_lab(params, interface=interface, report=lambda text: None)
         assert interface.fault is not None and not interface.motion_enabled
+        # One motion command per driver in every cycle before the latching one, none
+        # in it or after it.
+        drivers = interface.simulator
+        sent = list(drivers.motion_commands)
+        interface.clock.sleep(0.2)
+        assert list(drivers.motion_commands) == sent
+        period = params.station.control_period_s
+        assert set(sent) == {round(run.homing.duration_s / period) - 1}
     summary = lab_summary(run)
     assert "lab.homing.timeout_s = 1 s (waiting for the screw's closed stop)" in run.fault
     assert not summary["homed"] and not summary["steps"][0]["completed"]
