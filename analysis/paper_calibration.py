@@ -15,9 +15,13 @@ What the paper reports, and what each number pins:
     station's drives, tuned at a 6 mm spool, then do not hold the load test (their
     currents reach the 1.5 A cap and the arm does not settle), and nothing in the paper
     pins their tuning. So the calibrated set carries the factor as an effective torque constant,
-    67 mNm/A: a lumped current-per-newton factor, not a property of the motor. It scales
-    the current readings (and the tension at the drivers' current cap, which these
-    experiments do not reach) and nothing in the statics or the motion.
+    67 mNm/A: a lumped current-per-newton factor, not a property of the motor. In the
+    simulated station it scales the current readings (and the tension at the drivers'
+    current cap, which these experiments do not reach) and nothing in the statics or the
+    motion. Behind drivers that report whole mA (the twin, the prototype) one mA is then
+    0.51 N of tension instead of 0.14 N: the host's tension estimates, and with them the
+    homing's 0.3 N tolerance, are 3.6 times coarser, and ``hardware.current_fault_A``
+    stands for 3.6 times the tension.
   - Their ratio, 1.61, is not fitted. In this model it depends on the assumed parameters
     only near the buckling edge of the 32 mm case (``ratio_matches``): the spring rate or
     the unit mass that give 1.61 leave the arm unable to hold 200 g horizontal at 30 mm,

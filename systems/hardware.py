@@ -14,8 +14,9 @@ command watchdog. In short:
   target. A cable's target is its pay-out reference, which follows the commanded pay-out
   at most at ``hardware.cable_speed_limit_m_per_s`` (a step is ramped); the screw's
   target follows the commanded screw speed, capped at the screw motor's rated speed,
-  inside the rod angles of the operating radius range (or, after ``offset_readings`` put
-  it outside them, only towards them);
+  never away from the rod angles of the operating radius range (inside them it stays
+  inside; a target outside them, as the homing's reading offset leaves it, moves only
+  towards them);
 - every cycle checks, in this order: a stop signal (deferred from ``enable_motion`` to the end of
   the stop, ``vdscsm_drake.interrupts``), faults the host saw (CAN error frames, 0xD
   error frames, corrupt frames from a driver, command frames to a driver or its group

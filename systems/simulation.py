@@ -278,8 +278,8 @@ class StationSimulation:
         hardware = self.station.arm_hardware
         hardware.take_measurement(hardware.GetMyMutableContextFromRoot(self.context))
         self.simulator.Initialize()
-        self.simulator.AdvanceTo(time_s)
         self._logger.FindMutableLog(self.context).Clear()
+        self.simulator.AdvanceTo(time_s)  # (its log sample at time_s is the first one)
 
     def advance(self, *, duration_s: float, progress: Progress | None = None) -> None:
         """Simulates ``duration_s`` more, reporting progress after every chunk."""

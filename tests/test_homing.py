@@ -16,6 +16,7 @@ from vdscsm_drake.cables import unstretched_lengths_from_payout_m
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.forward_statics import forward_statics, pose_at_held_tensions
 from vdscsm_drake.params import dump_params, load_params
+from vdscsm_drake.screw_mechanism import ScrewMechanism
 from vdscsm_drake.statics import Loads
 
 
@@ -68,7 +69,7 @@ def test_homing_finds_hidden_slack_and_radius(tmp_path) -> None:
     np.testing.assert_array_less(np.abs(homed["payouts"]), 2e-4)
     assert abs(homed["radius"]) < 5e-4
     homing = summary["homing"]
-    assert abs(homing["start_radius_m"] - true_radius) < 5e-4
+    assert abs(homing["start_radius_m"] - true_radius) < 5e-5  # (half a rod turn: 0.27 mm)
     np.testing.assert_allclose(homing["tensions_N"], params.station.pretension_N, atol=0.3)
     with (tmp_path / "state.csv").open() as file:
         times = [float(row["time_s"]) for row in csv.DictReader(file)]
@@ -96,6 +97,34 @@ def test_homing_closes_a_fully_open_screw_onto_its_stop() -> None:
     assert run.fault is None and run.homing.homed, run.fault
     assert run.homing.start_radius_m == pytest.approx(0.06, abs=5e-4)
     assert abs(radius_error) < 5e-4
+
+
+def test_an_offset_rod_target_outside_the_range_moves_only_towards_it() -> None:
+    """After ``offset_readings`` reads the rod half a turn beyond the open end (the
+    homing's first step), a command to open further leaves the target where it is, one to
+    close moves it; a pay-out offset that is not finite is refused."""
+    params = _twin(slack_m=[], true_radius_m=0.04, steps="[{duration_s: 1}]")
+    with open_hardware(params) as interface:
+        interface.enable_motion()
+        rod_max = ScrewMechanism.from_params(params).rod_angle_max_rad
+        reading = interface.measure().rod_angle_rad
+        interface.offset_readings(rod_angle_offset_rad=rod_max + np.pi - reading)
+        beyond = interface.rod_target_rad
+        assert beyond == pytest.approx(rod_max + np.pi)
+        hold = interface.measure().payouts_m
+        for speed, moved in ((1000.0, 0.0), (-1000.0, -1.0)):
+            interface.clock.sleep(params.station.control_period_s)
+            interface.cycle(
+                time_s=0.0,
+                payout_targets_m=hold,
+                screw_motor_speed_rad_per_s=speed,
+                period_s=params.station.control_period_s,
+                lateness_s=0.0,
+            )
+            assert np.sign(interface.rod_target_rad - beyond) == moved
+        with pytest.raises(ValueError, match="finite pay-out offsets"):
+            interface.offset_readings(payout_offsets_m=np.full(6, np.nan))
+        assert interface.fault is None
 
 
 def test_a_homing_that_runs_out_of_time_latches_a_fault() -> None:

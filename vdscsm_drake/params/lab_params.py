@@ -119,7 +119,7 @@ class HomingParams:
     )
     # The cables have settled when, over the last settle_s, every one's mean tension (from
     # its current) is within this of station.pretension_N [N], below half of it. Assumed:
-    # 0.3 N, about two mA of a cable motor's current.
+    # 0.3 N, about two mA of a cable motor's current at the data sheet's torque constant.
     tension_tolerance_N: float = field(default=0.3, metadata=domain(positive("N")))
     # The window the settled tensions and pay-outs are averaged over [s]. Assumed: 0.5 s.
     settle_s: float = field(
