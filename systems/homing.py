@@ -34,9 +34,9 @@ It ends when its next cycle would be due: the run's cycles go on from there
 (``HomingResult.duration_s`` on the host's clock, its cycles logged from 0). A failure
 (no stop found, the tensions not settled within ``lab.homing.timeout_s``, the model's pose
 not converged) latches a fault like any other: the drivers are held and reset. Every other
-check of ``HardwareInterface`` stays in force throughout. Hole
-friction (``cables.hole_friction_coefficient``) is not in the conversion: with friction the
-settled tensions hold the arm anywhere inside the hysteresis band.
+check of ``HardwareInterface`` stays in force throughout. Hole friction
+(``cables.hole_friction_coefficient``) is not in the conversion: with friction the settled
+tensions hold the arm anywhere inside the hysteresis band.
 """
 
 from __future__ import annotations
