@@ -68,6 +68,8 @@ from vdscsm_drake.unit_conversions import A_TO_MA, KG_TO_G, M_TO_MM
 TORQUE_CONSTANT = "cable_motor.torque_constant_N_m_per_A"
 # The cases of the paper's currents: the first and last of the load test.
 CURRENT_CASES = (LOAD_TEST_CASES[0], LOAD_TEST_CASES[-1])
+# (radius [m], mass [kg]) -> the paper's peak current there [A].
+PAPER_CURRENTS_A = dict(zip(CURRENT_CASES, PAPER_PEAK_CURRENTS_A, strict=True))
 PAPER_RATIO = PAPER_PEAK_CURRENTS_A[1] / PAPER_PEAK_CURRENTS_A[0]
 STIFFNESS_MASS_KG = 0.2  # Fig. 18: 200 g hung at each radius
 # The assumed parameters that could move the currents' ratio, and the range (times the
@@ -231,7 +233,6 @@ def write_paper_calibration(*, params: Params, out_dir: Path) -> StudyOutput:
         for experiment, pairs in cases.items()
         for label, p in sets
     }
-    paper = dict(zip(CURRENT_CASES, PAPER_PEAK_CURRENTS_A, strict=True))
     rows = []
     for experiment in cases:
         for assumed, calibrated in zip(
@@ -243,7 +244,7 @@ def write_paper_calibration(*, params: Params, out_dir: Path) -> StudyOutput:
                     experiment,
                     assumed.radius_m * M_TO_MM,
                     assumed.mass_kg * KG_TO_G,
-                    paper[key] * A_TO_MA if key in paper else "",
+                    PAPER_CURRENTS_A[key] * A_TO_MA if key in PAPER_CURRENTS_A else "",
                     *(
                         value
                         for case in (assumed, calibrated)
@@ -284,9 +285,8 @@ def _plot(results: dict, path: Path) -> Path:
     figure = Figure(figsize=(10.0, 3.8))
     currents, stiffness = figure.subplots(1, 2)
     load = results["load test", "assumed"]
-    paper = dict(zip(CURRENT_CASES, PAPER_PEAK_CURRENTS_A, strict=True))
     bars = {
-        "paper": [paper.get((c.radius_m, c.mass_kg), np.nan) * A_TO_MA for c in load],
+        "paper": [PAPER_CURRENTS_A.get((c.radius_m, c.mass_kg), np.nan) * A_TO_MA for c in load],
         **{
             label: [c.largest_current_A * A_TO_MA for c in results["load test", label]]
             for label in ("assumed", "calibrated")
@@ -351,10 +351,9 @@ def _summary(fit: PaperFit, results: dict) -> str:
         "| experiment | paper | assumed | paper-calibrated |",
         "|---|---|---|---|",
     ]
-    paper = dict(zip(CURRENT_CASES, PAPER_PEAK_CURRENTS_A, strict=True))
     assumed, calibrated = (results["load test", label] for label in ("assumed", "calibrated"))
     for a, c in zip(assumed, calibrated, strict=True):
-        stated = paper.get((a.radius_m, a.mass_kg))
+        stated = PAPER_CURRENTS_A.get((a.radius_m, a.mass_kg))
         lines.append(
             f"| load test, {a.radius_m * M_TO_MM:.0f} mm with {a.mass_kg * KG_TO_G:.0f} g:"
             f" largest current | {'-' if stated is None else f'{stated * A_TO_MA:.0f} mA'} |"
