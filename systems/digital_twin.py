@@ -34,6 +34,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from systems.arm_physics import add_arm_physics
+from vdscsm_drake.compiled import kernel
 from vdscsm_drake.params import Params
 
 
@@ -50,7 +51,7 @@ class TwinArm:
         )
         plant = physics.arm_plant.plant
         builder.ExportInput(plant.get_applied_spatial_force_input_port(), "end_force")
-        for name in ("joint_state", "motor_currents", "end_position"):
+        for name in ("joint_state", "end_position"):
             builder.ExportOutput(getattr(physics, name), name)
         self._diagram = builder.Build()
         self._simulator = Simulator(self._diagram)
@@ -58,12 +59,20 @@ class TwinArm:
         self._plant_context = plant.GetMyMutableContextFromRoot(root)
         self._drives_context = physics.drives.GetMyContextFromRoot(root)
         self._screw_context = physics.screw.GetMyContextFromRoot(root)
-        self._payout_targets = self._diagram.GetInputPort("payout_targets")
-        self._screw_speed = self._diagram.GetInputPort("screw_motor_speed")
+        self._screw_current = physics.screw_current.get_output_port()
+        self._screw_current_context = physics.screw_current.GetMyContextFromRoot(root)
+        # The commands' values, fixed once and then written in place every tick (cheaper
+        # than fixing new ones: the ports' dependents are notified all the same).
+        self._payout_targets, self._screw_speed = (
+            self._diagram.GetInputPort(name).FixValue(root, np.zeros(size))
+            for name, size in (
+                ("payout_targets", 3 * params.chain.num_segments),
+                ("screw_motor_speed", 1),
+            )
+        )
         self._end_force = self._diagram.GetInputPort("end_force")
-        self._joint_state, self._motor_currents, self._end_position = (
-            self._diagram.GetOutputPort(name)
-            for name in ("joint_state", "motor_currents", "end_position")
+        self._joint_state, self._end_position = (
+            self._diagram.GetOutputPort(name) for name in ("joint_state", "end_position")
         )
         self.tick_s = params.station.plant_time_step_s
         self._control_period = params.station.control_period_s
@@ -150,15 +159,17 @@ class TwinArm:
         if self._mocap is not None:
             self._mocap.sample(time_s=self.time_s, p_WE_m=self._end_position.Eval(self._context))
         drives, screw = self._physics.drives, self._physics.screw
-        c = self._cables
-        angle, speed, current = np.empty(c + 1), np.empty(c + 1), np.empty(c + 1)
-        angle[:c] = (self._payout0 - drives.payouts(self._drives_context)) / self._spool_radius
-        speed[:c] = drives.speeds(self._drives_context)
-        current[:c] = drives.currents(self._drives_context)
-        angle[c] = screw.rod_angle_rad(self._screw_context) - self._rod0
-        speed[c] = screw.rod_speed_rad_per_s(self._screw_context)
-        current[c] = self._motor_currents.Eval(self._context)[c]
-        return angle, speed, np.where(powered, current, 0.0)
+        return _shafts(
+            self._payout0,
+            drives.payouts(self._drives_context),
+            drives.speeds(self._drives_context),
+            drives.currents(self._drives_context),
+            self._spool_radius,
+            screw.rod_angle_rad(self._screw_context) - self._rod0,
+            screw.rod_speed_rad_per_s(self._screw_context),
+            self._screw_current.Eval(self._screw_current_context)[0],
+            powered,
+        )
 
     def _hold(
         self, *, powered: np.ndarray, target_rad: np.ndarray | None, speed: np.ndarray | None
@@ -170,13 +181,31 @@ class TwinArm:
         payouts = self._payout0
         if target_rad is not None:
             payouts = self._payout0 - self._spool_radius * np.asarray(target_rad[:c])
-        self._payout_targets.FixValue(self._context, payouts)
+        self._payout_targets.GetMutableData().get_mutable_value().SetFromVector(payouts)
         rod_speed = 0.0
         if target_rad is not None and powered[c]:
             rod = self._physics.screw.rod_angle_rad(self._screw_context) - self._rod0
             cap = float(speed[c])
             rod_speed = min(max((target_rad[c] - rod) / self._control_period, -cap), cap)
-        self._screw_speed.FixValue(self._context, [rod_speed * self._gear])
+        self._screw_speed.GetMutableData().get_mutable_value().SetAtIndex(0, rod_speed * self._gear)
+
+
+@kernel
+def _shafts(
+    payout0, payouts, speeds, currents, spool_radius, rod_angle, rod_speed, screw_current, powered
+):
+    """Each shaft's angle from the start [rad], speed [rad/s] and motor current [A] (0
+    unpowered): the spools' (turned by (payout0 - payout) / r_s), then the rod's."""
+    c = payouts.shape[0]
+    angle, speed, current = np.empty(c + 1), np.empty(c + 1), np.empty(c + 1)
+    for k in range(c):
+        angle[k] = (payout0[k] - payouts[k]) / spool_radius
+        speed[k], current[k] = speeds[k], currents[k]
+    angle[c], speed[c], current[c] = rod_angle, rod_speed, screw_current
+    for k in range(c + 1):
+        if not powered[k]:
+            current[k] = 0.0
+    return angle, speed, current
 
 
 class MotionCapture:

@@ -53,11 +53,14 @@ from systems.rmds_protocol import (
     FrameError,
     Function,
     Mode,
+    arbitration_id,
     decode,
+    encode_columns,
     encode_fields,
     id_fields,
 )
 from vdscsm_drake.cable_drive_model import CableDriveModel, quadrature_counts_per_rad
+from vdscsm_drake.compiled import kernel
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.unit_conversions import A_TO_MA, RAD_PER_S_TO_RPM
 
@@ -147,6 +150,7 @@ class SimulatedRmds:
             for a in addresses
         ]
         self._by_address = {(a.group, a.number): k for k, a in enumerate(addresses)}
+        self._feedback_ids = [arbitration_id(a, Function.FEEDBACK) for a in addresses]
         stacked = {
             f.name: np.array([getattr(d, f.name) for d in drives], dtype=float)
             for f in dataclasses.fields(CableDriveModel)
@@ -402,13 +406,16 @@ class SimulatedRmds:
             self._angle = np.where(powered, step.angle_rad, self._angle)
             self._speed = np.where(powered, step.speed_rad_per_s, 0.0)
             self._current = np.where(powered, step.current_A, 0.0)
-        stalling = (
-            powered
-            & (np.abs(self._current) >= _STALL_CURRENT_FRACTION * self._current_limit)
-            & (np.abs(self._speed) <= _STALL_SPEED_FRACTION * self._speed_limit + 1e-12)
-        )
-        self._stalled_for_s = np.where(stalling, self._stalled_for_s + self._tick, 0.0)
-        if self._stalled_for_s.max() >= self._stall_time:
+        if _count_stalls(
+            powered,
+            self._current,
+            self._speed,
+            self._current_limit,
+            self._speed_limit,
+            self._tick,
+            self._stall_time,
+            self._stalled_for_s,
+        ):
             for index in np.flatnonzero(self._stalled_for_s >= self._stall_time):
                 self._stalled_for_s[index] = 0.0
                 self._fault(
@@ -416,42 +423,51 @@ class SimulatedRmds:
                 )
 
     def _send_due(self, now: float) -> None:
+        feeding = []  # the drivers whose feedback frame is due and not suppressed
         for index, driver in enumerate(self._drivers):
             if driver.error is not None and now >= driver.next_error_s:
                 self._send(driver.address, Function.ERROR, now, error=driver.error)
                 driver.next_error_s = now + ERROR_PERIOD_S
-            feeding = driver.mode is not None and driver.feedback_period_s > 0.0
-            if feeding and now >= driver.next_feedback_s:
+            due = driver.mode is not None and driver.feedback_period_s > 0.0
+            if due and now >= driver.next_feedback_s:
                 driver.next_feedback_s += driver.feedback_period_s
-                self._send_feedback(index, driver, now)
+                faults = self.faults[index]
+                if faults.drop_next > 0:
+                    faults.drop_next -= 1
+                elif not faults.stopped:
+                    feeding.append(index)
+        if feeding:
+            self._send_feedback(feeding, now)
         while self._delayed and self._delayed[0][0] <= now:
             self._transmit(self._delayed.pop(0)[1], now)
 
-    def _send_feedback(self, index: int, driver: _Driver, now: float) -> None:
-        faults = self.faults[index]
-        if faults.drop_next > 0:
-            faults.drop_next -= 1
-            return
-        if faults.stopped:
-            return
-        rpm = self._speed[index] * self._gear[index] * RAD_PER_S_TO_RPM
-        current_mA = float(self._current[index]) * A_TO_MA
+    def _send_feedback(self, indices: list[int], now: float) -> None:
+        """The feedback frames of the drivers ``indices`` (in order), encoded together, each
+        with its driver's faults."""
+        current_mA = self._current[indices] * A_TO_MA
         if self._current_noise_mA > 0.0:
-            current_mA += self._rng.normal(0.0, self._current_noise_mA)
-        can_id, data = encode_fields(
-            driver.address,
-            Function.FEEDBACK,
-            current_mA=min(max(round(current_mA), -32768), 32767)
-            if faults.current_mA is None
-            else faults.current_mA,
-            velocity_rpm=min(max(round(float(rpm)), -32768), 32767),
-            position_qc=self.position_qc(index) + faults.position_offset_qc,
-        )
-        message = _message(can_id, data[:6] if faults.corrupt else data)
-        if faults.delay_s > 0.0:
-            self._delayed.append((now + faults.delay_s, message))
-        else:
-            self._transmit(message, now)
+            current_mA += self._rng.normal(0.0, self._current_noise_mA, len(indices))
+        rpm = self._speed[indices] * self._gear[indices] * RAD_PER_S_TO_RPM
+        columns = {
+            "current_mA": np.clip(np.rint(current_mA), -32768, 32767).astype(int).tolist(),
+            "velocity_rpm": np.clip(np.rint(rpm), -32768, 32767).astype(int).tolist(),
+            "position_qc": np.rint(self._angle[indices] * self._qc_per_rad[indices])
+            .astype(int)
+            .tolist(),
+        }
+        for k, index in enumerate(indices):
+            faults = self.faults[index]
+            if faults.current_mA is not None:
+                columns["current_mA"][k] = faults.current_mA
+            columns["position_qc"][k] += faults.position_offset_qc
+        frames = encode_columns(function=Function.FEEDBACK, **columns)
+        for index, data in zip(indices, frames, strict=True):
+            faults = self.faults[index]
+            message = _message(self._feedback_ids[index], data[:6] if faults.corrupt else data)
+            if faults.delay_s > 0.0:
+                self._delayed.append((now + faults.delay_s, message))
+            else:
+                self._transmit(message, now)
 
     def _send(self, address: Address, function: Function, now: float, **fields: int) -> None:
         self._transmit(_message(*encode_fields(address, function, **fields)), now)
@@ -462,6 +478,25 @@ class SimulatedRmds:
         # A host that closed its end: a real driver's frame would go unanswered too.
         with contextlib.suppress(can.CanError):
             self.bus.send(message)
+
+
+@kernel
+def _count_stalls(
+    powered, current, speed, current_limit, speed_limit, tick, stall_time, stalled_for
+):
+    """Adds one tick to the time each powered motor has been at its current cap and not
+    turning (``_STALL_CURRENT_FRACTION``, ``_STALL_SPEED_FRACTION``), zero for the others,
+    in place; returns whether one has been so for ``stall_time`` [s]."""
+    stalled = False
+    for k in range(stalled_for.shape[0]):
+        stalling = (
+            powered[k]
+            and abs(current[k]) >= _STALL_CURRENT_FRACTION * current_limit[k]
+            and abs(speed[k]) <= _STALL_SPEED_FRACTION * speed_limit[k] + 1e-12
+        )
+        stalled_for[k] = stalled_for[k] + tick if stalling else 0.0
+        stalled = stalled or stalled_for[k] >= stall_time
+    return stalled
 
 
 def _message(can_id: int, data: bytes) -> can.Message:
