@@ -54,7 +54,7 @@ from systems.rmds_protocol import (
     Function,
     Mode,
     arbitration_id,
-    decode,
+    decode_fields,
     encode_columns,
     encode_fields,
     id_fields,
@@ -320,18 +320,19 @@ class SimulatedRmds:
         if not targets:
             return
         try:
-            frame = decode(can_id, bytes(message.data))
+            _, function, values = decode_fields(can_id=can_id, data=bytes(message.data))
         except FrameError:
             self.ignored_frames += 1
             return
         with self._lock:
             now = self.clock.now()
             for index in targets:
-                self._handle(index, frame.function, dict(frame.fields), now, message.timestamp)
+                self._handle(index, function, values, now, message.timestamp)
 
     def _handle(
-        self, index: int, function: Function, fields: dict[str, int], now: float, sent_s: float
+        self, index: int, function: Function, values: tuple[int, ...], now: float, sent_s: float
     ) -> None:
+        """A frame of ``function`` with these field values (in the layout's order)."""
         driver = self._drivers[index]
         if function in (Function.FEEDBACK, Function.MISC_FEEDBACK, Function.ERROR):
             return  # another driver's (or our own) upstream frame
@@ -349,25 +350,24 @@ class SimulatedRmds:
             self.ignored_frames += 1
         elif function is Function.MODE_SELECT:
             if driver.mode_open:
-                driver.mode, driver.mode_open = Mode(fields["mode"]), False
+                driver.mode, driver.mode_open = Mode(values[0]), False
             else:
                 self.ignored_frames += 1
         elif function is Function.CONFIG and driver.mode is not None:
-            driver.feedback_period_s = fields["feedback_period_ms"] / 1000.0
+            driver.feedback_period_s = values[0] / 1000.0  # feedback_period_ms
             driver.next_feedback_s = now + driver.feedback_period_s
         elif (
             function is Function.CURRENT_VELOCITY_POSITION
             and driver.mode is Mode.CURRENT_VELOCITY_POSITION
         ):
+            current_limit_mA, velocity_limit_rpm, position_qc = values
             # A frame with a zero speed cap holds the motor where it is: not a motion.
-            self.motion_commands[index] += fields["velocity_limit_rpm"] > 0
+            self.motion_commands[index] += velocity_limit_rpm > 0
             if driver.error is None:
                 self._powered[index] = True
-                self._current_limit[index] = fields["current_limit_mA"] / A_TO_MA
-                self._speed_limit[index] = (
-                    fields["velocity_limit_rpm"] / RAD_PER_S_TO_RPM / self._gear[index]
-                )
-                self._target[index] = fields["position_qc"] / self._qc_per_rad[index]
+                self._current_limit[index] = current_limit_mA / A_TO_MA
+                self._speed_limit[index] = velocity_limit_rpm / RAD_PER_S_TO_RPM / self._gear[index]
+                self._target[index] = position_qc / self._qc_per_rad[index]
         else:
             self.ignored_frames += 1
 
