@@ -166,8 +166,10 @@ def _build_program(arm_plant: ArmPlant, *, equal_bend: bool) -> _Program:
             differences @ P.T, np.zeros(2 * arm.num_segments), q_vars
         )
     # SNOPT's default feasibility tolerance (1e-6, relative) is the size of the accepted
-    # residual; tighten it so that the solver meets the target well inside tolerance_m.
-    program.SetSolverOption(SnoptSolver().solver_id(), "Major feasibility tolerance", 1e-10)
+    # residual; tighten it so that the solver meets the target well inside tolerance_m
+    # (1e-8: at most 2e-8 m on the benchmark's 200 targets, m = 2 and 6; 1e-10 met them
+    # to round-off in 2 % more time).
+    program.SetSolverOption(SnoptSolver().solver_id(), "Major feasibility tolerance", 1e-8)
     weight = _GUESS_WEIGHT * np.eye(arm.num_angles)
     guess_cost = program.AddQuadraticErrorCost(weight, np.zeros(arm.num_angles), q_vars)
     return _Program(
