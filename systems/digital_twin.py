@@ -94,6 +94,7 @@ class TwinArm:
         # Python systems): the host's stop then still steps the arm.
         self._cut_short = False
         self._simulator.Initialize()
+        self._shafts(np.zeros(self._cables + 1, dtype=bool))  # compiled now, not in a tick
 
     @property
     def time_s(self) -> float:
@@ -158,6 +159,10 @@ class TwinArm:
             self._physics.follow_radius(root_context=self._context)
         if self._mocap is not None:
             self._mocap.sample(time_s=self.time_s, p_WE_m=self._end_position.Eval(self._context))
+        return self._shafts(powered)
+
+    def _shafts(self, powered: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each shaft's angle from the start, speed and motor current now (``_shafts``)."""
         drives, screw = self._physics.drives, self._physics.screw
         return _shafts(
             self._payout0,

@@ -287,8 +287,8 @@ def encode_fields(address: Address, function: Function, **fields: int) -> tuple[
 def encode_columns(*, function: Function, **columns: Sequence[int]) -> list[bytes]:
     """The 8 data bytes of one ``function`` frame per index of ``columns`` (a sequence of
     values for each field, all of one length), every value checked as ``make_frame``
-    checks it before any frame is packed: a control cycle's frames to all its drivers in
-    one call (the control loop's path)."""
+    checks it before any frame is packed: a control cycle's frames in one call (the
+    control loop's path: the host's commands, the simulated drivers' feedback)."""
     _check_names(function, columns)
     codec = _CODECS[function]
     checked = [
@@ -306,7 +306,7 @@ def encode(frame: Frame) -> tuple[int, bytes]:
 def decode_fields(*, can_id: int, data: bytes) -> tuple[Address, Function, tuple[int, ...]]:
     """(address, function, field values in layout order) of the frame that (ID, data)
     encodes, checked as ``decode`` checks it, without building a ``Frame`` (the control
-    loop's path)."""
+    loop's path, on the host and in the simulated drivers)."""
     address, function = split_id(can_id)
     if len(data) != DLC:
         raise FrameError(f"ID 0x{can_id:03X}: {len(data)} data bytes, RMDS frames have {DLC}")

@@ -176,7 +176,10 @@ class SimulatedRmds:
             self._speed_limit,
         )
         self._model = CableDriveModel(**stacked)
-        # One step now compiles the drive law (``compiled``), not in the drivers' thread.
+        self._powered = np.zeros(count, dtype=bool)
+        self._stalled_for_s = np.zeros(count)
+        # One step of the drive law and of the stall timers (every driver unpowered: they
+        # stay zero) compiles them now (``compiled``), not in the drivers' thread.
         self._model.step(
             angle_rad=self._angle,
             speed_rad_per_s=self._speed,
@@ -184,8 +187,7 @@ class SimulatedRmds:
             tension_N=np.zeros(count),
             period_s=self._tick,
         )
-        self._powered = np.zeros(count, dtype=bool)
-        self._stalled_for_s = np.zeros(count)
+        self._count_stalls()
         self._load = np.zeros(count)
         self.faults = [FeedbackFaults() for _ in addresses]
         self.interval_violations = 0
@@ -297,7 +299,11 @@ class SimulatedRmds:
         return self._arm
 
     def position_qc(self, index: int) -> int:
-        return round(self._angle[index] * self._qc_per_rad[index])
+        return self._positions_qc([index])[0]
+
+    def _positions_qc(self, indices: list[int]) -> list[int]:
+        """The encoders' counts of the drivers ``indices`` (rounded half to even)."""
+        return np.rint(self._angle[indices] * self._qc_per_rad[indices]).astype(int).tolist()
 
     def mode(self, index: int) -> Mode | None:
         return self._drivers[index].mode
@@ -406,8 +412,17 @@ class SimulatedRmds:
             self._angle = np.where(powered, step.angle_rad, self._angle)
             self._speed = np.where(powered, step.speed_rad_per_s, 0.0)
             self._current = np.where(powered, step.current_A, 0.0)
-        if _count_stalls(
-            powered,
+        if self._count_stalls():
+            for index in np.flatnonzero(self._stalled_for_s >= self._stall_time):
+                self._stalled_for_s[index] = 0.0
+                self._fault(
+                    self._drivers[index], int(index), code=ERROR_STALL, now_s=self._next_tick
+                )
+
+    def _count_stalls(self) -> bool:
+        """One tick more on the stall timers (``_count_stalls``); whether one ran out."""
+        return _count_stalls(
+            self._powered,
             self._current,
             self._speed,
             self._current_limit,
@@ -415,19 +430,17 @@ class SimulatedRmds:
             self._tick,
             self._stall_time,
             self._stalled_for_s,
-        ):
-            for index in np.flatnonzero(self._stalled_for_s >= self._stall_time):
-                self._stalled_for_s[index] = 0.0
-                self._fault(
-                    self._drivers[index], int(index), code=ERROR_STALL, now_s=self._next_tick
-                )
+        )
 
     def _send_due(self, now: float) -> None:
-        feeding = []  # the drivers whose feedback frame is due and not suppressed
+        """The error and feedback frames due at ``now``, driver by driver in address order
+        (each driver's error frame before its feedback frame), the feedback frames of the
+        tick encoded together."""
+        erring, feeding = [], []  # (feedback frames encoded as one batch)
         for index, driver in enumerate(self._drivers):
             if driver.error is not None and now >= driver.next_error_s:
-                self._send(driver.address, Function.ERROR, now, error=driver.error)
                 driver.next_error_s = now + ERROR_PERIOD_S
+                erring.append(index)
             due = driver.mode is not None and driver.feedback_period_s > 0.0
             if due and now >= driver.next_feedback_s:
                 driver.next_feedback_s += driver.feedback_period_s
@@ -436,14 +449,25 @@ class SimulatedRmds:
                     faults.drop_next -= 1
                 elif not faults.stopped:
                     feeding.append(index)
-        if feeding:
-            self._send_feedback(feeding, now)
+        feedback = dict(zip(feeding, self._feedback_messages(feeding), strict=True))
+        for index in sorted({*erring, *feeding}):
+            if index in erring:
+                driver = self._drivers[index]
+                self._send(driver.address, Function.ERROR, now, error=driver.error)
+            if index in feedback:
+                delay = self.faults[index].delay_s
+                if delay > 0.0:
+                    self._delayed.append((now + delay, feedback[index]))
+                else:
+                    self._transmit(feedback[index], now)
         while self._delayed and self._delayed[0][0] <= now:
             self._transmit(self._delayed.pop(0)[1], now)
 
-    def _send_feedback(self, indices: list[int], now: float) -> None:
+    def _feedback_messages(self, indices: list[int]) -> list[can.Message]:
         """The feedback frames of the drivers ``indices`` (in order), encoded together, each
-        with its driver's faults."""
+        with its driver's faults (noise drawn driver by driver, in that order)."""
+        if not indices:
+            return []
         current_mA = self._current[indices] * A_TO_MA
         if self._current_noise_mA > 0.0:
             current_mA += self._rng.normal(0.0, self._current_noise_mA, len(indices))
@@ -451,9 +475,7 @@ class SimulatedRmds:
         columns = {
             "current_mA": np.clip(np.rint(current_mA), -32768, 32767).astype(int).tolist(),
             "velocity_rpm": np.clip(np.rint(rpm), -32768, 32767).astype(int).tolist(),
-            "position_qc": np.rint(self._angle[indices] * self._qc_per_rad[indices])
-            .astype(int)
-            .tolist(),
+            "position_qc": self._positions_qc(indices),
         }
         for k, index in enumerate(indices):
             faults = self.faults[index]
@@ -461,13 +483,10 @@ class SimulatedRmds:
                 columns["current_mA"][k] = faults.current_mA
             columns["position_qc"][k] += faults.position_offset_qc
         frames = encode_columns(function=Function.FEEDBACK, **columns)
-        for index, data in zip(indices, frames, strict=True):
-            faults = self.faults[index]
-            message = _message(self._feedback_ids[index], data[:6] if faults.corrupt else data)
-            if faults.delay_s > 0.0:
-                self._delayed.append((now + faults.delay_s, message))
-            else:
-                self._transmit(message, now)
+        return [
+            _message(self._feedback_ids[index], data[:6] if self.faults[index].corrupt else data)
+            for index, data in zip(indices, frames, strict=True)
+        ]
 
     def _send(self, address: Address, function: Function, now: float, **fields: int) -> None:
         self._transmit(_message(*encode_fields(address, function, **fields)), now)
