@@ -29,6 +29,15 @@ def _check(result, target, arm) -> None:
     assert result.solver in ("SNOPT", "IPOPT")
 
 
+def test_a_tight_tolerance_is_met(arm_plant, rng) -> None:
+    """SNOPT's feasibility tolerance follows tolerance_m: 10 nm is met, by the model."""
+    arm = arm_plant.arm
+    for q in random_angles(arm, rng, 10):
+        target = forward_kinematics(q_rad=q, arm=arm).p_AE[0]
+        result = drake_ik(arm_plant=arm_plant, p_AE_target_m=target, tolerance_m=1e-8)
+        assert result.success and result.residual_m < 1e-8, result
+
+
 def test_reachable_targets_are_solved_from_the_arc_and_from_a_near_straight_guess(
     arm_plant, rng
 ) -> None:

@@ -53,6 +53,13 @@ from vdscsm_drake.plant import ArmPlant
 
 # Weight of the distance to the initial guess [1/rad^2]: small against the constraints.
 _GUESS_WEIGHT = 1e-3
+# SNOPT's default major feasibility tolerance (1e-6, relative) is about the size of the
+# residual it accepts; each solve tightens it so that the solver meets the target well
+# inside tolerance_m: to this, or to 1 % of tolerance_m when that is smaller (at 1e-8 the
+# residuals were at most 2e-8 m on the benchmark's 200 targets, m = 2 and 6; 1e-10 met
+# them to round-off in about 5 % more time).
+_FEASIBILITY_TOLERANCE = 1e-8
+_SNOPT = SnoptSolver().solver_id()
 
 
 @dataclass(frozen=True)
@@ -165,11 +172,6 @@ def _build_program(arm_plant: ArmPlant, *, equal_bend: bool) -> _Program:
         program.AddLinearEqualityConstraint(
             differences @ P.T, np.zeros(2 * arm.num_segments), q_vars
         )
-    # SNOPT's default feasibility tolerance (1e-6, relative) is the size of the accepted
-    # residual; tighten it so that the solver meets the target well inside tolerance_m
-    # (1e-8: at most 2e-8 m on the benchmark's 200 targets, m = 2 and 6; 1e-10 met them
-    # to round-off in 2 % more time).
-    program.SetSolverOption(SnoptSolver().solver_id(), "Major feasibility tolerance", 1e-8)
     weight = _GUESS_WEIGHT * np.eye(arm.num_angles)
     guess_cost = program.AddQuadraticErrorCost(weight, np.zeros(arm.num_angles), q_vars)
     return _Program(
@@ -207,6 +209,9 @@ def _solve_from(
             -2.0 * _GUESS_WEIGHT * guess_plant,
             _GUESS_WEIGHT * float(guess_plant @ guess_plant),
             is_convex=True,
+        )
+        program.program.SetSolverOption(
+            _SNOPT, "Major feasibility tolerance", min(_FEASIBILITY_TOLERANCE, 0.01 * tolerance_m)
         )
         result = program.solver.Solve(program.program, guess_plant)
         q = P.T @ result.get_x_val()
