@@ -61,7 +61,7 @@ from pathlib import Path
 
 import can
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from systems.clock import LockstepClock, PacedClock, first_cycle_time_s
 from systems.digital_twin import TwinArm
@@ -883,23 +883,22 @@ class ArmHardware(LeafSystem):
         super().__init__()
         self.interface = interface
         self._period = period_s
-        self._cables = cables = len(interface.initial_payouts_m)
+        cables = len(interface.initial_payouts_m)
         self._clock_offset_s: float | None = None
-        first = interface.measure()
-        self._state = self.DeclareDiscreteState(self._pack(first))
+        # The latest measurement, one state group per output (state output ports: no
+        # Python call when they are evaluated).
+        self._groups = [
+            self.DeclareDiscreteState(value) for value in self._values(interface.measure())
+        ]
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._Update)
         self.payout_targets = self.DeclareVectorInputPort("payout_targets", cables)
         self.screw_motor_speed = self.DeclareVectorInputPort("screw_motor_speed", 1)
         self.estimate_converged = self.DeclareVectorInputPort("estimate_converged", 1)
-        ticket = {self.xd_ticket()}
-        self.spool_payouts = self.DeclareVectorOutputPort(
-            "spool_payouts", cables, self._CalcPayouts, prerequisites_of_calc=ticket
-        )
-        self.motor_currents = self.DeclareVectorOutputPort(
-            "motor_currents", cables + 1, self._CalcCurrents, prerequisites_of_calc=ticket
-        )
-        self.radius = self.DeclareVectorOutputPort(
-            "radius", 1, self._CalcRadius, prerequisites_of_calc=ticket
+        self.spool_payouts, self.motor_currents, self.radius = (
+            self.DeclareStateOutputPort(name, group)
+            for name, group in zip(
+                ("spool_payouts", "motor_currents", "radius"), self._groups, strict=True
+            )
         )
 
     def restart_pacing(self) -> None:
@@ -911,12 +910,16 @@ class ArmHardware(LeafSystem):
     def take_measurement(self, context: Context) -> None:
         """Sets the outputs in ``context`` to the interface's measurement now (after the
         host moved the arm outside the diagram, as ``systems.homing`` does)."""
-        state = context.get_mutable_discrete_state(self._state)
-        state.SetFromVector(self._pack(self.interface.measure()))
+        self._store(context.get_mutable_discrete_state(), self.interface.measure())
 
     @staticmethod
-    def _pack(measured: Measurement) -> np.ndarray:
-        return np.concatenate([measured.payouts_m, measured.currents_A, [measured.radius_m]])
+    def _values(measured: Measurement) -> tuple[np.ndarray, np.ndarray, list[float]]:
+        """The state groups' values of a measurement: pay-outs, currents, radius."""
+        return measured.payouts_m, measured.currents_A, [measured.radius_m]
+
+    def _store(self, discrete: DiscreteValues, measured: Measurement) -> None:
+        for group, value in zip(self._groups, self._values(measured), strict=True):
+            discrete.get_mutable_vector(group).SetFromVector(value)
 
     def _Update(self, context: Context, discrete: DiscreteValues) -> None:
         time_s = context.get_time()
@@ -944,14 +947,4 @@ class ArmHardware(LeafSystem):
             lateness_s=clock.now() - due,
             host_fault=host_fault,
         )
-        discrete.get_mutable_vector(self._state).SetFromVector(self._pack(measured))
-
-    def _CalcPayouts(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(context.get_discrete_state(self._state).get_value()[: self._cables])
-
-    def _CalcCurrents(self, context: Context, output: BasicVector) -> None:
-        c = self._cables
-        output.SetFromVector(context.get_discrete_state(self._state).get_value()[c : 2 * c + 1])
-
-    def _CalcRadius(self, context: Context, output: BasicVector) -> None:
-        output.SetAtIndex(0, context.get_discrete_state(self._state).get_value()[-1])
+        self._store(discrete, measured)
