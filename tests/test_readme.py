@@ -57,7 +57,7 @@ INSTALL_LINE = "python3 -m venv .venv && . .venv/bin/activate && pip install . &
 RUN_INSTEAD = {INSTALL_LINE: "vdscsm reproduce"}
 # Lines of bash blocks that are not run, and why.
 NOT_RUN = {
-    "pip install '.[test]' && python -m pytest -q": "the test command itself (.ci/run runs it)",
+    "pip install -e '.[test]' && python -m pytest -q": "the test command itself (.ci/run runs it)",
     "VDSCSM_CAN_INTERFACE=socketcan VDSCSM_CAN_CHANNEL=can0 python -m pytest -q"
     " tests/test_rmds_drivers.py tests/test_hardware_station.py": "needs the prototype on can0",
 }
@@ -216,9 +216,9 @@ def test_every_bash_line_is_run_or_listed() -> None:
 def test_readme_starts_with_the_two_commands() -> None:
     """.ci/run runs the second one verbatim."""
     start = "# vdscsm-drake\n\n```bash\n" + INSTALL_LINE + "\n```\n```bash\n"
-    start += "pip install '.[test]' && python -m pytest -q\n```\n"
+    start += "pip install -e '.[test]' && python -m pytest -q\n```\n"
     assert (ROOT / "README.md").read_text(encoding="utf-8").startswith(start)
-    assert "pip install '.[test]' && python -m pytest -q" in (ROOT / ".ci" / "run").read_text()
+    assert "pip install -e '.[test]' && python -m pytest -q" in (ROOT / ".ci" / "run").read_text()
 
 
 def test_every_example_loads_and_is_used() -> None:
