@@ -53,6 +53,7 @@ from systems.rmds_protocol import (
     encode_fields,
     id_fields,
 )
+from vdscsm_drake import interrupts
 from vdscsm_drake.errors import InputError
 
 # A frame the bus refused is sent once more after this wait [s] (a full transmit queue).
@@ -269,12 +270,15 @@ class RmdsHost:
         """Handles the frames received so far, at most ``MAX_FRAMES_PER_POLL`` (waiting up
         to ``timeout_s`` for the first); returns how many."""
         count = 0
-        message = self.clock.receive(self.bus, timeout_s=timeout_s)
-        while message is not None:
-            count += 1
-            self._receive(message)
-            # A flooded bus must not hold the control cycle: the rest waits for the next.
-            message = self.bus.recv(timeout=0.0) if count < MAX_FRAMES_PER_POLL else None
+        # A stop signal comes after the poll, never inside python-can (which could keep a
+        # lock of its own: the stop's frames would wait for it forever).
+        with interrupts.deferred(install_handler=False):
+            message = self.clock.receive(self.bus, timeout_s=timeout_s)
+            while message is not None:
+                count += 1
+                self._receive(message)
+                # A flooded bus must not hold the control cycle: the rest waits for the next.
+                message = self.bus.recv(timeout=0.0) if count < MAX_FRAMES_PER_POLL else None
         if self._stopped:  # a driver that reappears after the stop is reset again
             self._reset(self._still_reporting())
         return count
@@ -386,7 +390,8 @@ class RmdsHost:
         # Remembered before it is sent: a signal raised right after the send must not
         # leave its echo unknown (an unsent frame remembered does no harm).
         self._sent[index].append((function, data))
-        self.bus.send(message)
+        with interrupts.deferred(install_handler=False):  # (as in ``poll``)
+            self.bus.send(message)
         self._last_sent[index] = self.clock.now()
         if function is Function.RESET:
             self._reset_at[index] = self._last_sent[index]

@@ -59,6 +59,7 @@ from systems.rmds_protocol import (
     encode_fields,
     id_fields,
 )
+from vdscsm_drake import interrupts
 from vdscsm_drake.cable_drive_model import CableDriveModel, quadrature_counts_per_rad
 from vdscsm_drake.compiled import kernel
 from vdscsm_drake.errors import InputError
@@ -243,15 +244,18 @@ class SimulatedRmds:
     def process(self, now_s: float | None = None) -> None:
         """Handles every frame received so far, then ``advance_to`` ``now_s`` (by hand;
         None: the clock's now). A simulated clock's world."""
-        message = self.bus.recv(timeout=0.0)
-        while message is not None:
-            self.handle(message)
+        # A stop signal (in the main thread: a lockstep world) comes after the drivers'
+        # step, never inside python-can (which could keep a lock of its own).
+        with interrupts.deferred(install_handler=False):
             message = self.bus.recv(timeout=0.0)
-        self.advance_to(self.clock.now() if now_s is None else now_s)
+            while message is not None:
+                self.handle(message)
+                message = self.bus.recv(timeout=0.0)
+            self.advance_to(self.clock.now() if now_s is None else now_s)
 
     def advance_to(self, now_s: float) -> None:
         """Steps the motors tick by tick up to ``now_s`` and sends what is due."""
-        with self._lock:
+        with interrupts.deferred(install_handler=False), self._lock:  # (as in ``process``)
             self._advance_to(now_s)
 
     def _advance_to(self, now_s: float) -> None:

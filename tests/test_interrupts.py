@@ -7,9 +7,13 @@ import signal
 import subprocess
 import sys
 import time
+import uuid
 
+import can
 import pytest
 
+from systems.rmds_host import RmdsHost
+from systems.rmds_protocol import Address
 from vdscsm_drake import interrupts
 from vdscsm_drake.interrupts import Interrupted, deferred, handled_signals
 
@@ -59,6 +63,32 @@ def test_deferral_works_without_the_cli_handlers_too() -> None:
         reached_the_end = True
     assert reached_the_end
     assert interrupts.received == [signal.SIGINT]
+
+
+def test_a_stop_signal_during_a_bus_call_comes_after_it() -> None:
+    """The host's frames leave whole: a signal that arrives while python-can sends one is
+    raised after the send (a signal raised inside the ``virtual`` bus's queue could keep
+    its lock, and every later frame, the stop's too, would wait for it forever)."""
+    channel = uuid.uuid4().hex
+    bus, driver = (can.Bus(interface="virtual", channel=channel) for _ in range(2))
+    host = RmdsHost(bus=bus, addresses=[Address(group=0, number=1)])
+    send = bus.send
+
+    def signalled_send(message: can.Message, timeout: float | None = None) -> None:
+        os.kill(os.getpid(), signal.SIGINT)
+        _let_handlers_run()  # the handler runs here, inside python-can's send
+        send(message, timeout)
+
+    bus.send = signalled_send
+    try:
+        with pytest.raises(Interrupted), handled_signals():
+            host.command(positions_qc=[0], current_limits_mA=[100], velocity_limits_rpm=[0])
+        frame = driver.recv(timeout=1.0)
+        assert frame is not None and frame.arbitration_id == 0x019  # the frame went out
+        assert interrupts.received == [signal.SIGINT]
+    finally:
+        bus.shutdown()
+        driver.shutdown()
 
 
 def test_a_signal_the_caller_ignores_stays_ignored() -> None:

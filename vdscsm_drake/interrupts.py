@@ -97,25 +97,44 @@ def install() -> None:
             signal.signal(signum, _handle)
 
 
-@contextmanager
-def deferred() -> Iterator[None]:
-    """Stop signals are recorded inside the block, then the first is raised (see the
-    module docstring); nested blocks share the outermost one's record."""
-    global _depth
-    if not _main_thread():
-        yield
-        return
-    if _depth == 0:
-        install()
-        received.clear()
-    _depth += 1
-    failed = False
-    try:
-        yield
-    except BaseException:
-        failed = True
-        raise
-    finally:
+class _Deferral:
+    """The block of ``deferred``: a class, not a generator (it runs around every bus call of
+    the control loop)."""
+
+    __slots__ = ("_active", "_install")
+
+    def __init__(self, *, install_handler: bool) -> None:
+        self._install = install_handler
+        self._active = False
+
+    def __enter__(self) -> None:
+        global _depth
+        self._active = _main_thread()
+        if not self._active:
+            return
+        if _depth == 0:
+            if self._install:
+                install()
+            received.clear()
+        _depth += 1
+
+    def __exit__(self, error_type: type | None, error: object, traceback: object) -> bool:
+        global _depth
+        if not self._active:
+            return False
         _depth -= 1
-        if _depth == 0 and received and not failed:
+        if _depth == 0 and received and error_type is None:
             raise Interrupted(received[0])
+        return False
+
+
+def deferred(*, install_handler: bool = True) -> _Deferral:
+    """Stop signals are recorded inside the block, then the first is raised (see the
+    module docstring); nested blocks share the outermost one's record.
+
+    ``install_handler`` False leaves the handlers as they are (``install`` reads every
+    stop signal's handler, about 15 us): for the bus calls of the host and the simulated
+    drivers, which run many times a control cycle under the CLI's or the hardware's
+    handler, so that a signal never stops python-can halfway (its ``virtual`` bus would
+    keep a queue's lock, and the stop's frames would wait for it forever)."""
+    return _Deferral(install_handler=install_handler)
