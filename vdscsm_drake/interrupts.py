@@ -7,14 +7,14 @@ installs the handler for its whole run (``handled_signals``), the hardware when 
 (``install``; a signal whose handler is not Python's default, one ignored under ``nohup``
 or a handler of the caller's own, is left alone).
 
-Inside ``deferred()`` (every stop of the drivers) the same handler only records the
-signal: Python runs signal handlers in the main thread, whichever thread the kernel
-delivered the signal to, so the handler is the one place that sees every signal, and the
-handlers never change while a stop runs. When the outermost deferral ends, the first
-recorded signal is raised as ``Interrupted``, unless an exception is already on its way
-out. Deferral works in the main thread only; elsewhere it changes nothing. SIGKILL and a
-power loss cannot be caught: ``systems.supervisor`` covers those.
-"""
+Inside ``deferred()`` (every stop of the drivers, and every bus call of the host and of
+the simulated drivers) the same handler only records the signal: Python runs signal
+handlers in the main thread, whichever thread the kernel delivered the signal to, so the
+handler is the one place that sees every signal, and the handlers never change while a
+stop runs. When the outermost deferral ends, the first recorded signal is raised as
+``Interrupted``, unless an exception is already on its way out. Deferral works in the
+main thread only; elsewhere it changes nothing. SIGKILL and a power loss cannot be
+caught: ``systems.supervisor`` covers those."""
 
 from __future__ import annotations
 
