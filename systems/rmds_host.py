@@ -39,6 +39,7 @@ from dataclasses import dataclass
 
 import can
 
+from systems.can_message import data_frame
 from systems.clock import Clock
 from systems.rmds_protocol import (
     ERROR_NAMES,
@@ -380,12 +381,8 @@ class RmdsHost:
             # frame, a stop's above all, from the bus.
             with contextlib.suppress(Exception):
                 self.clock.sleep(wait)
-        message = can.Message(
-            timestamp=self.clock.timestamp(),
-            arbitration_id=can_id,
-            is_extended_id=False,
-            data=data,
-            is_rx=False,
+        message = data_frame(
+            can_id=can_id, data=data, timestamp_s=self.clock.timestamp(), is_rx=False
         )
         # Remembered before it is sent: a signal raised right after the send must not
         # leave its echo unknown (an unsent frame remembered does no harm).

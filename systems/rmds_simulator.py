@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING
 import can
 import numpy as np
 
+from systems.can_message import data_frame
 from systems.clock import Clock
 from systems.rmds_protocol import (
     ERROR_STALL,
@@ -488,12 +489,16 @@ class SimulatedRmds:
             columns["position_qc"][k] += faults.position_offset_qc
         frames = encode_columns(function=Function.FEEDBACK, **columns)
         return [
-            _message(self._feedback_ids[index], data[:6] if self.faults[index].corrupt else data)
+            data_frame(
+                can_id=self._feedback_ids[index],
+                data=data[:6] if self.faults[index].corrupt else data,
+            )
             for index, data in zip(indices, frames, strict=True)
         ]
 
     def _send(self, address: Address, function: Function, now: float, **fields: int) -> None:
-        self._transmit(_message(*encode_fields(address, function, **fields)), now)
+        can_id, data = encode_fields(address, function, **fields)
+        self._transmit(data_frame(can_id=can_id, data=data), now)
 
     def _transmit(self, message: can.Message, now: float) -> None:
         """Sends ``message`` stamped at ``now`` (the clock's time) on the bus's time scale."""
@@ -520,7 +525,3 @@ def _count_stalls(
         stalled_for[k] = stalled_for[k] + tick if stalling else 0.0
         stalled = stalled or stalled_for[k] >= stall_time
     return stalled
-
-
-def _message(can_id: int, data: bytes) -> can.Message:
-    return can.Message(arbitration_id=can_id, is_extended_id=False, data=data)

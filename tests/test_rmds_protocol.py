@@ -1,10 +1,13 @@
 """The RMDS CAN codec: golden frames from the manual, round trips, range checks, garbage."""
 
 import contextlib
+import copy
 
+import can
 import numpy as np
 import pytest
 
+from systems.can_message import data_frame
 from systems.rmds_protocol import (
     _LAYOUTS,
     Address,
@@ -230,3 +233,31 @@ def test_decode_fields_is_decode_without_the_frame(rng) -> None:
         )
     with pytest.raises(FrameError, match=r"MODE_SELECT.mode = 9 outside \[1, 8\]"):
         decode_fields(can_id=0x011, data=bytes([9] + [0x55] * 7))
+
+
+def test_a_data_frame_deep_copies_as_python_can_does() -> None:
+    """The frames' cheaper deep copy (what the ``virtual`` bus gives each receiver) equals
+    python-can's own field for field and shares nothing."""
+    can_id, data = encode_fields(
+        DRIVER, Function.FEEDBACK, current_mA=-5, velocity_rpm=7, position_qc=-253952
+    )
+    frame = data_frame(can_id=can_id, data=data, timestamp_s=12.5, is_rx=False)
+    frame.channel = ["vcan", 0]  # a mutable channel, to see it copied too
+    ours, theirs = copy.deepcopy(frame), can.Message.__deepcopy__(frame, {})
+    assert type(ours) is can.Message and ours.equals(theirs, timestamp_delta=0.0)
+    assert ours.data is not frame.data and ours.channel is not frame.channel
+    assert bytes(ours.data) == data and ours.channel == ["vcan", 0]
+    ours.data[0] ^= 0xFF
+    assert bytes(frame.data) == data
+
+
+def test_a_data_frame_crosses_the_virtual_bus_whole() -> None:
+    can_id, data = encode_fields(DRIVER, Function.RESET)
+    with (
+        can.Bus(interface="virtual", channel="data_frame") as sender,
+        can.Bus(interface="virtual", channel="data_frame") as receiver,
+    ):
+        sender.send(data_frame(can_id=can_id, data=data))
+        received = receiver.recv(timeout=1.0)
+    assert received is not None and received.arbitration_id == can_id == 0x010
+    assert bytes(received.data) == data and not received.is_extended_id and received.dlc == 8
