@@ -158,6 +158,7 @@ class SimulatedRmds:
             for f in dataclasses.fields(CableDriveModel)
         }
         self._gear = np.asarray(gear_ratios, dtype=float)
+        self._gear_list = self._gear.tolist()
         self._qc_per_rad = np.array(
             [
                 quadrature_counts_per_rad(counts_per_turn=counts_per_turn, gear_ratio=n)
@@ -473,21 +474,28 @@ class SimulatedRmds:
         with its driver's faults (noise drawn driver by driver, in that order)."""
         if not indices:
             return []
-        current_mA = self._current[indices] * A_TO_MA
+        # Python floats, not numpy calls: a handful of drivers (the same IEEE operations).
+        current, speed, gear = (self._current.tolist(), self._speed.tolist(), self._gear_list)
+        noise = [0.0] * len(indices)
         if self._current_noise_mA > 0.0:
-            current_mA += self._rng.normal(0.0, self._current_noise_mA, len(indices))
-        rpm = self._speed[indices] * self._gear[indices] * RAD_PER_S_TO_RPM
-        columns = {
-            "current_mA": np.clip(np.rint(current_mA), -32768, 32767).astype(int).tolist(),
-            "velocity_rpm": np.clip(np.rint(rpm), -32768, 32767).astype(int).tolist(),
-            "position_qc": self._positions_qc(indices),
-        }
+            noise = self._rng.normal(0.0, self._current_noise_mA, len(indices)).tolist()
+        currents_mA, speeds_rpm = [], []
         for k, index in enumerate(indices):
-            faults = self.faults[index]
-            if faults.current_mA is not None:
-                columns["current_mA"][k] = faults.current_mA
-            columns["position_qc"][k] += faults.position_offset_qc
-        frames = encode_columns(function=Function.FEEDBACK, **columns)
+            fixed = self.faults[index].current_mA
+            currents_mA.append(
+                _int16(current[index] * A_TO_MA + noise[k]) if fixed is None else fixed
+            )
+            speeds_rpm.append(_int16(speed[index] * gear[index] * RAD_PER_S_TO_RPM))
+        positions_qc = [
+            qc + self.faults[index].position_offset_qc
+            for index, qc in zip(indices, self._positions_qc(indices), strict=True)
+        ]
+        frames = encode_columns(
+            function=Function.FEEDBACK,
+            current_mA=currents_mA,
+            velocity_rpm=speeds_rpm,
+            position_qc=positions_qc,
+        )
         return [
             data_frame(
                 can_id=self._feedback_ids[index],
@@ -506,6 +514,11 @@ class SimulatedRmds:
         # A host that closed its end: a real driver's frame would go unanswered too.
         with contextlib.suppress(can.CanError):
             self.bus.send(message)
+
+
+def _int16(value: float) -> int:
+    """A driver's 16-bit reading of ``value``: saturated, then rounded half to even."""
+    return round(min(max(value, -32768.0), 32767.0))
 
 
 @kernel
