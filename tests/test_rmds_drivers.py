@@ -15,6 +15,7 @@ from systems.rmds_protocol import (
     encode,
     make_frame,
 )
+from systems.rmds_simulator import _int16
 from tests.can_rig import REAL_BUS, STARTUP_WAIT_S, simulated_only
 from vdscsm_drake.cable_drive_model import CableDriveModel
 from vdscsm_drake.errors import InputError
@@ -291,3 +292,28 @@ def test_a_command_with_a_value_out_of_range_sends_no_frame() -> None:
     finally:
         observer.shutdown()
         host_bus.shutdown()
+
+
+@pytest.mark.parametrize(
+    "value",
+    [
+        -4e4,
+        -32768.5,
+        -32767.5,
+        -2.5,
+        -0.5,
+        0.0,
+        0.5,
+        1.5,
+        2.5,
+        41.49999,
+        32766.5,
+        32767.5,
+        1e9,
+        np.inf,
+        -np.inf,
+    ],
+)
+def test_a_simulated_feedback_field_rounds_and_saturates_as_numpy_does(value: float) -> None:
+    """The simulated drivers' 16-bit readings in Python floats are numpy's rint and clip."""
+    assert _int16(value) == int(np.clip(np.rint(value), -32768, 32767))
