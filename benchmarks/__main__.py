@@ -27,7 +27,7 @@ from benchmarks import (
     station,
     twin,
 )
-from benchmarks.timing import machine
+from benchmarks.timing import calibration_us, machine
 from vdscsm_drake.atomic import write_text_atomic
 from vdscsm_drake.memory import keep_freed_memory
 
@@ -64,14 +64,18 @@ def main(argv: list[str] | None = None) -> int:
         "machine": {**machine(), "malloc_keeps_freed_memory": malloc_tuned},
         "suites": {},
     }
+    # The VM's speed can change within a run: the calibration again after every suite.
+    report["calibration_us_after_suite"] = {}
     for name in args.only or sorted(SUITES):
         print(f"running {name} ...", file=sys.stderr, flush=True)
         report["suites"][name] = SUITES[name](quick=args.quick)
+        report["calibration_us_after_suite"][name] = calibration_us()
     write_text_atomic(args.out, json.dumps(report, indent=2) + "\n")
     print(format_table(report))
+    after = ", ".join(f"{k} {v:.1f}" for k, v in report["calibration_us_after_suite"].items())
     print(
         f"calibration: {report['machine']['calibration_us']:.1f} us for 100 small numpy"
-        " operations (divide by it to compare runs)"
+        f" operations at the start; after each suite: {after} (divide by it to compare runs)"
     )
     print(f"saved {args.out}", file=sys.stderr)
     return 0

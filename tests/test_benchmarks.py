@@ -35,6 +35,9 @@ def test_quick_benchmarks_write_json_with_every_suite_and_figure(tmp_path) -> No
     assert report["machine"]["versions"]["drake"]
     # Without --only, every suite runs and reports at least one figure, each named once.
     assert set(report["suites"]) == SUITES
+    # The VM's speed is sampled again after every suite.
+    assert set(report["calibration_us_after_suite"]) == SUITES
+    assert all(value > 0 for value in report["calibration_us_after_suite"].values())
     for suite, figures in report["suites"].items():
         assert figures, f"suite {suite} reported no figure"
     names = [f["name"] for figures in report["suites"].values() for f in figures]
