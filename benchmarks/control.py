@@ -173,7 +173,7 @@ def _control_step_us(
         # cached estimate).
         started = time.perf_counter_ns()
         estimates.spool_payouts.FixValue(estimates_context, payouts)
-        estimates.motor_currents.FixValue(estimates_context, currents)
+        estimates.cable_currents.FixValue(estimates_context, currents[: len(payouts)])
         estimates.radius.FixValue(estimates_context, [radius])
         controller.radius.FixValue(controller_context, [radius])
         controller.end_position.FixValue(

@@ -146,6 +146,12 @@ class EndTargetStatus:
     # Where the refused target was tried: the measured radius [m] and the payload [kg].
     refused_at: tuple[float, float] = (math.nan, math.nan)
 
+    def __deepcopy__(self, memo: dict[int, object]) -> EndTargetStatus:
+        # Frozen, of immutable fields: a copy is the status itself. (Drake copies the
+        # abstract state by ``copy.deepcopy`` at every unrestricted update, twice a period
+        # in the end mode; the generic copy took about a tenth of that mode's run.)
+        return self
+
 
 class ArmController(LeafSystem):
     """Segment-angle PI or end-position hold through the cable model, and the radius loop

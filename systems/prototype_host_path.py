@@ -10,7 +10,7 @@ feedback into its state; the estimates read it at the next cycle). This system d
 
 - output ``payout_references`` (3m) [m]: the ramp of its references towards the input
   ``payout_targets`` (3m) [m] by one period, the references the drives follow;
-- outputs ``spool_payouts`` (3m) [m], ``motor_currents`` (3m + 1) [A] and ``radius`` (1) [m]:
+- outputs ``spool_payouts`` (3m) [m], ``cable_currents`` (3m) [A] and ``radius`` (1) [m]:
   the inputs of the same names as sampled at the last update.
 
 The screw's speed command passes straight on (the host's rod target follows it within the
@@ -41,12 +41,12 @@ class PrototypeHostPath(LeafSystem):
         self._step = cable_speed_limit_m_per_s * period_s
         self._cables = cables
         self._references = self.DeclareDiscreteState(np.asarray(initial_payouts_m, dtype=float))
-        measured = np.concatenate([initial_payouts_m, np.zeros(cables + 1), [initial_radius_m]])
+        measured = np.concatenate([initial_payouts_m, np.zeros(cables), [initial_radius_m]])
         self._measured = self.DeclareDiscreteState(measured)
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._Update)
         self.payout_targets = self.DeclareVectorInputPort("payout_targets", cables)
         self.spool_payouts_in = self.DeclareVectorInputPort("spool_payouts_in", cables)
-        self.motor_currents_in = self.DeclareVectorInputPort("motor_currents_in", cables + 1)
+        self.cable_currents_in = self.DeclareVectorInputPort("cable_currents_in", cables)
         self.radius_in = self.DeclareVectorInputPort("radius_in", 1)
         self.payout_references = self.DeclareVectorOutputPort(
             "payout_references", cables, self._CalcReferences
@@ -55,8 +55,8 @@ class PrototypeHostPath(LeafSystem):
         self.spool_payouts = self.DeclareVectorOutputPort(
             "spool_payouts", cables, self._CalcPayouts, prerequisites_of_calc=measured_ticket
         )
-        self.motor_currents = self.DeclareVectorOutputPort(
-            "motor_currents", cables + 1, self._CalcCurrents, prerequisites_of_calc=measured_ticket
+        self.cable_currents = self.DeclareVectorOutputPort(
+            "cable_currents", cables, self._CalcCurrents, prerequisites_of_calc=measured_ticket
         )
         self.radius = self.DeclareVectorOutputPort(
             "radius", 1, self._CalcRadius, prerequisites_of_calc=measured_ticket
@@ -78,7 +78,7 @@ class PrototypeHostPath(LeafSystem):
             np.concatenate(
                 [
                     self.spool_payouts_in.Eval(context),
-                    self.motor_currents_in.Eval(context),
+                    self.cable_currents_in.Eval(context),
                     self.radius_in.Eval(context),
                 ]
             )
@@ -92,7 +92,7 @@ class PrototypeHostPath(LeafSystem):
 
     def _CalcCurrents(self, context: Context, output: BasicVector) -> None:
         c = self._cables
-        output.SetFromVector(self._measurement(context)[c : 2 * c + 1])
+        output.SetFromVector(self._measurement(context)[c : 2 * c])
 
     def _CalcRadius(self, context: Context, output: BasicVector) -> None:
         output.SetAtIndex(0, self._measurement(context)[-1])

@@ -30,10 +30,13 @@ The pose, the tensions and the fit are computed once per input change (cached, w
 feedthrough, like the drivers' feedback they come from); the periodic update stores q
 (the next warm start), v and the filtered payload.
 
-Ports: inputs ``spool_payouts`` (3m) [m], ``motor_currents`` (3m + 1) [A], ``radius`` (1)
-[m], optional ``end_position_measured`` (4): [x, y, z [m], fresh (1) or not (0)];
-outputs ``joint_state`` (8m) [rad, rad/s], ``cable_tensions`` (3m) [N], ``end_position``
-(3) [m], ``payload`` (1) [kg], ``estimate_converged`` (1).
+Ports: inputs ``spool_payouts`` (3m) [m], ``cable_currents`` (3m) [A] (the cable motors'
+coil currents: the estimates use no other, and the simulated screw motor's current follows
+the controller's speed command, so that an input holding it would have the estimate
+computed again after every update of the controller), ``radius`` (1) [m], optional
+``end_position_measured`` (4): [x, y, z [m], fresh (1) or not (0)]; outputs
+``joint_state`` (8m) [rad, rad/s], ``cable_tensions`` (3m) [N], ``end_position`` (3) [m],
+``payload`` (1) [kg], ``estimate_converged`` (1).
 """
 
 from __future__ import annotations
@@ -89,7 +92,7 @@ class StaticsEstimates(LeafSystem):
         self._straight_lengths_m = straight_cable_lengths_m(arm=arm)
         n = arm.num_angles
         self.spool_payouts = self.DeclareVectorInputPort("spool_payouts", arm.num_cables)
-        self.motor_currents = self.DeclareVectorInputPort("motor_currents", arm.num_cables + 1)
+        self.cable_currents = self.DeclareVectorInputPort("cable_currents", arm.num_cables)
         self.radius = self.DeclareVectorInputPort("radius", 1)
         self.end_position_measured = self.DeclareVectorInputPort("end_position_measured", 4)
         # [q at the last update [rad]; v over the last period [rad/s]; payload [kg]]
@@ -103,7 +106,7 @@ class StaticsEstimates(LeafSystem):
             ),
             {
                 self.spool_payouts.ticket(),
-                self.motor_currents.ticket(),
+                self.cable_currents.ticket(),
                 self.radius.ticket(),
                 self.xd_ticket(),
             },
@@ -121,7 +124,7 @@ class StaticsEstimates(LeafSystem):
             self,
             inputs={
                 "spool_payouts": np.zeros(arm.num_cables),
-                "motor_currents": np.zeros(arm.num_cables + 1),
+                "cable_currents": np.zeros(arm.num_cables),
                 "radius": [params.unit.radius_m],
                 "end_position_measured": np.zeros(4),
             },
@@ -152,9 +155,7 @@ class StaticsEstimates(LeafSystem):
             _MAX_ITERATIONS,
             True,
         )
-        tensions = self._drive.tension_from_current_N(
-            self.motor_currents.Eval(context)[: arm.num_cables]
-        )
+        tensions = self._drive.tension_from_current_N(self.cable_currents.Eval(context))
         fit = hung_mass_fit_kernel(
             q[0],
             hole_radius,

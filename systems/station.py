@@ -65,6 +65,7 @@ from pydrake.systems.framework import (
     DiagramBuilder,
     OutputPort,
 )
+from pydrake.systems.primitives import Demultiplexer
 
 from systems.arm_physics import ArmPhysics, add_arm_physics
 from systems.controller import ArmController
@@ -161,14 +162,14 @@ def build_station(
         )
         builder.Connect(controller.payout_targets, host.payout_targets)
         builder.Connect(physics.drives.spool_payouts, host.spool_payouts_in)
-        builder.Connect(physics.motor_currents, host.motor_currents_in)
+        builder.Connect(physics.drives.motor_currents, host.cable_currents_in)
         builder.Connect(screw.radius, host.radius_in)
         payout_targets = host.payout_references
         estimates = _add_estimates(
             builder,
             params,
             spool_payouts=host.spool_payouts,
-            motor_currents=host.motor_currents,
+            cable_currents=host.cable_currents,
             radius=host.radius,
         )
         builder.Connect(estimates.joint_state, controller.joint_state)
@@ -179,7 +180,7 @@ def build_station(
                 builder,
                 params,
                 spool_payouts=physics.drives.spool_payouts,
-                motor_currents=physics.motor_currents,
+                cable_currents=physics.drives.motor_currents,
                 radius=screw.radius,
             )
     if estimates is not None:
@@ -228,11 +229,16 @@ def _hardware_station(
     hardware = builder.AddNamedSystem(
         "arm_hardware", ArmHardware(interface=interface, period_s=period)
     )
+    # The cable motors' currents of the drivers' (3m + 1), for the estimates.
+    currents = builder.AddNamedSystem(
+        "measured_currents", Demultiplexer([3 * params.chain.num_segments, 1])
+    )
+    builder.Connect(hardware.motor_currents, currents.get_input_port())
     estimates = _add_estimates(
         builder,
         params,
         spool_payouts=hardware.spool_payouts,
-        motor_currents=hardware.motor_currents,
+        cable_currents=currents.get_output_port(0),
         radius=hardware.radius,
     )
     builder.Connect(controller.payout_targets, hardware.payout_targets)
@@ -279,7 +285,7 @@ def _add_estimates(
     params: Params,
     *,
     spool_payouts: OutputPort,
-    motor_currents: OutputPort,
+    cable_currents: OutputPort,
     radius: OutputPort,
 ) -> StaticsEstimates:
     """The estimates from the drives' measurements (``StaticsEstimates``)."""
@@ -287,7 +293,7 @@ def _add_estimates(
         "estimates", StaticsEstimates(params=params, period_s=params.station.control_period_s)
     )
     builder.Connect(spool_payouts, estimates.spool_payouts)
-    builder.Connect(motor_currents, estimates.motor_currents)
+    builder.Connect(cable_currents, estimates.cable_currents)
     builder.Connect(radius, estimates.radius)
     return estimates
 

@@ -2,6 +2,7 @@
 held poses against forward statics, the simulated and the prototype station (on the
 digital twin) holding the paper's load tests, refusals, gain scheduling, unit inertia."""
 
+import copy
 import itertools
 import math
 
@@ -252,7 +253,7 @@ def _estimates_at(params, *, payouts, currents, radius):
     estimates = StaticsEstimates(params=params, period_s=0.01)
     context = estimates.CreateDefaultContext()
     estimates.spool_payouts.FixValue(context, payouts)
-    estimates.motor_currents.FixValue(context, [*currents, 0.03])
+    estimates.cable_currents.FixValue(context, currents)
     estimates.radius.FixValue(context, [radius])
     return estimates, context
 
@@ -302,13 +303,13 @@ def test_a_fresh_motion_capture_sample_is_the_end_estimate(params, tmp_path) -> 
     replay = builder.AddSystem(MotionCaptureReplay(samples=samples, max_age_s=0.05))
     estimates = builder.AddSystem(StaticsEstimates(params=params, period_s=0.01))
     builder.Connect(replay.end_position_measured, estimates.end_position_measured)
-    for port in (estimates.spool_payouts, estimates.motor_currents, estimates.radius):
+    for port in (estimates.spool_payouts, estimates.cable_currents, estimates.radius):
         builder.ExportInput(port, port.get_name())
     builder.ExportOutput(estimates.end_position, "end_position")
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     diagram.GetInputPort("spool_payouts").FixValue(context, np.zeros(6))
-    diagram.GetInputPort("motor_currents").FixValue(context, np.zeros(7))
+    diagram.GetInputPort("cable_currents").FixValue(context, np.zeros(6))
     diagram.GetInputPort("radius").FixValue(context, [0.04])
     end = diagram.GetOutputPort("end_position")
     for time_s, expected in ((0.0, [0.64, 0.001, -0.002]), (0.12, [0.641, 0.0, -0.003])):
@@ -460,6 +461,27 @@ def test_the_controller_holds_its_pay_outs_while_the_estimate_has_not_converged(
     assert not np.array_equal(period(), held)  # the integral lifts the end again
     status = controller.end_target_status.Eval(context)
     assert not status.paused and status.reason.startswith("held again")
+
+
+def test_the_end_mode_computes_its_estimate_once_a_period(monkeypatch) -> None:
+    """The controller's update reads the estimate, the estimates' update stores it: one
+    forward statics for both (the estimates take no input that the controller's update
+    changes), and the status is copied as itself (frozen, of immutable fields)."""
+    calls = []
+    compute = StaticsEstimates._CalcEstimate
+
+    def counted(self, context, value) -> None:
+        calls.append(context.get_time())
+        compute(self, context, value)
+
+    monkeypatch.setattr(StaticsEstimates, "_CalcEstimate", counted)
+    simulation = StationSimulation(load_params(overrides=[END_MODE]))
+    simulation.advance(duration_s=0.05)
+    calls.clear()
+    simulation.advance(duration_s=0.1)
+    assert len(calls) == 10 and len(set(calls)) == 10  # one per period, each at its own
+    status = simulation.end_target_status
+    assert copy.deepcopy(status) is status and status.held_target_m
 
 
 def test_an_estimate_beyond_the_joint_limits_says_so_and_keeps_the_last_one(params) -> None:
