@@ -39,7 +39,8 @@ z [m], fresh 0/1] of an external measurement (on the prototype build with
 
 The estimates come from the encoders and currents (``StaticsEstimates``: the pose by
 forward statics of the measured pay-outs under the estimated payload, so the sag of the
-springs under a load is seen as far as the model holds; the payload from the currents).
+springs under a load is seen as far as the model holds; the payload from the cable motors'
+currents).
 On the simulated build in the end-position mode the controller reads the payload there
 and, with feedback "plant", the end position from the plant. The prototype build
 (``prototype=True``) opens the bus of ``params.hardware.bus`` (or uses the ``interface``
