@@ -63,7 +63,7 @@ from systems.rmds_protocol import (
 from vdscsm_drake import interrupts
 from vdscsm_drake.cable_drive_model import CableDriveModel, quadrature_counts_per_rad
 from vdscsm_drake.compiled import kernel
-from vdscsm_drake.errors import InputError
+from vdscsm_drake.errors import HardwareError, InputError
 from vdscsm_drake.unit_conversions import A_TO_MA, RAD_PER_S_TO_RPM
 
 if TYPE_CHECKING:
@@ -483,9 +483,11 @@ class SimulatedRmds:
         for k, index in enumerate(indices):
             fixed = self.faults[index].current_mA
             currents_mA.append(
-                _int16(current[index] * A_TO_MA + noise[k]) if fixed is None else fixed
+                _int16(current[index] * A_TO_MA + noise[k], "current_mA")
+                if fixed is None
+                else fixed
             )
-            speeds_rpm.append(_int16(speed[index] * gear[index] * RAD_PER_S_TO_RPM))
+            speeds_rpm.append(_int16(speed[index] * gear[index] * RAD_PER_S_TO_RPM, "velocity_rpm"))
         positions_qc = [
             qc + self.faults[index].position_offset_qc
             for index, qc in zip(indices, self._positions_qc(indices), strict=True)
@@ -516,8 +518,14 @@ class SimulatedRmds:
             self.bus.send(message)
 
 
-def _int16(value: float) -> int:
-    """A driver's 16-bit reading of ``value``: saturated, then rounded half to even."""
+def _int16(value: float, name: str) -> int:
+    """A driver's 16-bit reading ``name`` of ``value``: saturated, then rounded half to
+    even; HardwareError if it is NaN (the motor's model, or the twin's plant, diverged)."""
+    if value != value:
+        raise HardwareError(
+            f"a simulated driver's {name} reading is NaN: the motor's model, or the twin's"
+            " plant, diverged"
+        )
     return round(min(max(value, -32768.0), 32767.0))
 
 

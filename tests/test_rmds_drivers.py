@@ -1,5 +1,6 @@
 """The driver layer (RmdsHost) against the simulated RMDS drivers, or real ones (can_rig)."""
 
+import math
 import time
 
 import can
@@ -18,7 +19,7 @@ from systems.rmds_protocol import (
 from systems.rmds_simulator import _int16
 from tests.can_rig import REAL_BUS, STARTUP_WAIT_S, simulated_only
 from vdscsm_drake.cable_drive_model import CableDriveModel
-from vdscsm_drake.errors import InputError
+from vdscsm_drake.errors import HardwareError, InputError
 
 HOST_SENT = {Function.CURRENT_VELOCITY_POSITION, Function.RESET}
 
@@ -316,4 +317,10 @@ def test_a_command_with_a_value_out_of_range_sends_no_frame() -> None:
 )
 def test_a_simulated_feedback_field_rounds_and_saturates_as_numpy_does(value: float) -> None:
     """The simulated drivers' 16-bit readings in Python floats are numpy's rint and clip."""
-    assert _int16(value) == int(np.clip(np.rint(value), -32768, 32767))
+    assert _int16(value, "current_mA") == int(np.clip(np.rint(value), -32768, 32767))
+
+
+def test_a_simulated_reading_that_is_nan_is_a_hardware_error() -> None:
+    """A diverged model is named as such, not sent as a wrapped-around integer."""
+    with pytest.raises(HardwareError, match="current_mA reading is NaN"):
+        _int16(math.nan, "current_mA")
