@@ -21,7 +21,7 @@ class DataFrame(can.Message):
 
     __slots__ = ()
 
-    def __deepcopy__(self, memo: dict[int, object] | None) -> can.Message:
+    def __deepcopy__(self, memo: dict[int, object]) -> can.Message:
         duplicate = copy.copy(self)  # python-can's ``__copy__``: every field, the data shared
         duplicate.data = bytearray(self.data)
         duplicate.channel = copy.deepcopy(self.channel, memo)

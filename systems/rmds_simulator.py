@@ -49,6 +49,7 @@ from systems.can_message import data_frame
 from systems.clock import Clock
 from systems.rmds_protocol import (
     ERROR_STALL,
+    INT16,
     MIN_COMMAND_INTERVAL_S,
     Address,
     FrameError,
@@ -526,7 +527,8 @@ def _int16(value: float, name: str) -> int:
             f"a simulated driver's {name} reading is NaN: the motor's model, or the twin's"
             " plant, diverged"
         )
-    return round(min(max(value, -32768.0), 32767.0))
+    low, high = INT16
+    return round(min(max(value, float(low)), float(high)))
 
 
 @kernel

@@ -31,12 +31,12 @@ feedthrough, like the drivers' feedback they come from); the periodic update sto
 (the next warm start), v and the filtered payload.
 
 Ports: inputs ``spool_payouts`` (3m) [m], ``cable_currents`` (3m) [A] (the cable motors'
-coil currents: the estimates use no other, and the simulated screw motor's current follows
-the controller's speed command, so that an input holding it would have the estimate
-computed again after every update of the controller), ``radius`` (1) [m], optional
-``end_position_measured`` (4): [x, y, z [m], fresh (1) or not (0)]; outputs
-``joint_state`` (8m) [rad, rad/s], ``cable_tensions`` (3m) [N], ``end_position`` (3) [m],
-``payload`` (1) [kg], ``estimate_converged`` (1).
+coil currents), ``radius`` (1) [m], optional ``end_position_measured`` (4): [x, y, z [m],
+fresh (1) or not (0)]; outputs ``joint_state`` (8m) [rad, rad/s], ``cable_tensions`` (3m)
+[N], ``end_position`` (3) [m], ``payload`` (1) [kg], ``estimate_converged`` (1). The
+estimates take no other current: in the simulated station the screw motor's follows the
+controller's speed command, and an input that held it would have the estimate computed
+again after every update of the controller.
 """
 
 from __future__ import annotations

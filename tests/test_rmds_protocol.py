@@ -252,6 +252,7 @@ def test_a_data_frame_deep_copies_as_python_can_does() -> None:
 
 
 def test_a_data_frame_crosses_the_virtual_bus_whole() -> None:
+    """What the receiver of a DataFrame gets is the frame sent, field by field."""
     can_id, data = encode_fields(DRIVER, Function.RESET)
     with (
         can.Bus(interface="virtual", channel="data_frame") as sender,
