@@ -9,6 +9,8 @@ windows and fits.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import tempfile
 import time
 from pathlib import Path
@@ -36,9 +38,14 @@ def run(*, quick: bool) -> list[dict]:
         lab = ["lab", "--dry-run", "--scenario", str(ROOT / "examples" / "identification.yaml")]
         if quick:  # the first three steps
             lab += ["--set", "lab.steps=" + _first_steps(3)]
-        code = main([*lab, "--log", str(log_dir), "--set", TRUTH])
+        # The dry run's own report stays out of the benchmark's table (shown if it fails).
+        output = io.StringIO()
+        with contextlib.redirect_stdout(output), contextlib.redirect_stderr(output):
+            code = main([*lab, "--log", str(log_dir), "--set", TRUTH])
         if code != 0:
-            raise RuntimeError(f"the identification dry run failed (exit {code})")
+            raise RuntimeError(
+                f"the identification dry run failed (exit {code}):\n{output.getvalue()}"
+            )
         log_seconds = _log_seconds(log_dir)
         times = {
             jacobian: [_one_fit(log_dir, jacobian) for _ in range(repeats)]
