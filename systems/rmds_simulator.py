@@ -159,7 +159,6 @@ class SimulatedRmds:
             for f in dataclasses.fields(CableDriveModel)
         }
         self._gear = np.asarray(gear_ratios, dtype=float)
-        self._gear_list = self._gear.tolist()
         self._qc_per_rad = np.array(
             [
                 quadrature_counts_per_rad(counts_per_turn=counts_per_turn, gear_ratio=n)
@@ -476,7 +475,7 @@ class SimulatedRmds:
         if not indices:
             return []
         # Python floats, not numpy calls: a handful of drivers (the same IEEE operations).
-        current, speed, gear = (self._current.tolist(), self._speed.tolist(), self._gear_list)
+        current, speed, gear = (self._current.tolist(), self._speed.tolist(), self._gear.tolist())
         noise = [0.0] * len(indices)
         if self._current_noise_mA > 0.0:
             noise = self._rng.normal(0.0, self._current_noise_mA, len(indices)).tolist()

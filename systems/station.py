@@ -232,7 +232,7 @@ def _hardware_station(
     )
     # The cable motors' currents of the drivers' (3m + 1), for the estimates.
     currents = builder.AddNamedSystem(
-        "measured_currents", Demultiplexer([3 * params.chain.num_segments, 1])
+        "measured_currents", Demultiplexer([hardware.spool_payouts.size(), 1])
     )
     builder.Connect(hardware.motor_currents, currents.get_input_port())
     estimates = _add_estimates(
