@@ -37,6 +37,7 @@ Ports (every vector SI; spring 3 j + i for joint j and hole i):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -92,6 +93,7 @@ class CableActuation(LeafSystem):
         super().__init__()
         n = arm.num_angles
         self._check_radius = arm.unit.check_radius
+        self._radius_checked = math.nan  # the last radius found in range (it rarely moves)
         # _forces_into's arguments after the inputs.
         self._constants = (
             cables.straight_cable_lengths_m(arm=arm),
@@ -137,7 +139,9 @@ class CableActuation(LeafSystem):
     def _CalcForces(self, context: Context, value: AbstractValue) -> None:
         forces: _ChainForces = value.get_mutable_value()
         radius = self.radius.Eval(context)[0]
-        self._check_radius(radius)
+        if radius != self._radius_checked:  # (NaN never equals: always checked)
+            self._check_radius(radius)
+            self._radius_checked = radius
         _forces_into(
             self.plant_state.Eval(context),
             radius,

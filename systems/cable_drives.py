@@ -10,8 +10,10 @@ is -r_s theta.
 ``motor_currents`` is the coil current, positive when the motor pulls; it leaves out the
 no-load current (35.9 mA while the motor turns), which a real driver's reading includes.
 
-The discrete state is four groups: the spool angles [rad], their speeds [rad/s], the coil
-currents [A] and the pay-outs -r_s theta [m]; the outputs are the last two, as they are.
+The discrete state is five groups: the spool angles [rad], their speeds [rad/s], the coil
+currents [A], the pay-outs -r_s theta [m] and the reel-in speeds r_s theta_dot [m/s]; the
+outputs are the last three, as they are (state output ports: Drake copies them without
+calling Python, and the cables read the reel-in speeds at every plant step).
 
 Ports:
 - input ``payout_targets`` (3m) [m]; input ``tensions`` (3m) [N] (from ``CableActuation``);
@@ -40,22 +42,23 @@ class CableDrives(LeafSystem):
         self._spool_radius = float(model.spool_radius_m)
         self._laws = model.law_table(count=count)
         angle = -np.asarray(initial_payouts_m, dtype=float) / model.spool_radius_m
-        angle, speed, current, payout = (
+        angle, speed, current, payout, reel_in = (
             self.DeclareDiscreteState(value)
-            for value in (angle, np.zeros(count), np.zeros(count), -model.spool_radius_m * angle)
+            for value in (
+                angle,
+                np.zeros(count),
+                np.zeros(count),
+                -model.spool_radius_m * angle,
+                np.zeros(count),
+            )
         )
-        self._groups = [int(group) for group in (angle, speed, current, payout)]
+        self._groups = [int(group) for group in (angle, speed, current, payout, reel_in)]
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._Update)
         self.payout_targets = self.DeclareVectorInputPort("payout_targets", count)
         self.tensions = self.DeclareVectorInputPort("tensions", count)
         self.spool_payouts = self.DeclareStateOutputPort("spool_payouts", payout)
         self.motor_currents = self.DeclareStateOutputPort("motor_currents", current)
-        self.reel_in_speeds = self.DeclareVectorOutputPort(
-            "reel_in_speeds",
-            count,
-            lambda context, output: output.SetFromVector(self._spool_radius * self.speeds(context)),
-            prerequisites_of_calc={self.xd_ticket()},
-        )
+        self.reel_in_speeds = self.DeclareStateOutputPort("reel_in_speeds", reel_in)
 
     def speeds(self, context: Context) -> np.ndarray:
         """The spools' speeds in ``context`` [rad/s] (positive reeling in)."""
@@ -72,13 +75,14 @@ class CableDrives(LeafSystem):
     def set_payouts(self, context: Context, *, payouts_m: np.ndarray) -> None:
         """Turns the spools in ``context`` to these pay-outs, at rest [m]."""
         payouts = np.asarray(payouts_m, dtype=float)
-        angle, speed, current, payout = (
+        angle, speed, current, payout, reel_in = (
             context.get_mutable_discrete_state(group) for group in self._groups
         )
         angle.SetFromVector(-payouts / self._spool_radius)
         speed.SetZero()
         current.SetZero()
         payout.SetFromVector(payouts)
+        reel_in.SetZero()
 
     def _Update(self, context: Context, discrete: DiscreteValues) -> None:
         _drives_update_into(
@@ -93,12 +97,14 @@ class CableDrives(LeafSystem):
 
 @kernel
 def _drives_update_into(
-    payout_targets, tensions, period, spool_radius, laws, angle, speed, current, payout
+    payout_targets, tensions, period, spool_radius, laws, angle, speed, current, payout, reel_in
 ):
     """One period of every drive (``drive_step``) towards the angle -target / r_s, in
-    place: the angles, speeds and currents, and the pay-outs -r_s theta."""
+    place: the angles, speeds and currents, the pay-outs -r_s theta and the reel-in speeds
+    r_s theta_dot."""
     for k in range(angle.shape[0]):
         angle[k], speed[k], current[k] = drive_step(
             angle[k], speed[k], payout_targets[k] / -spool_radius, tensions[k], period, laws, k
         )
         payout[k] = -spool_radius * angle[k]
+        reel_in[k] = spool_radius * speed[k]

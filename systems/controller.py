@@ -123,13 +123,15 @@ _RESOLVE_PERIODS = 50
 
 @dataclass
 class _RodAngles:
-    """The screw's rod angles [rad] at the last radius target and measured radius [m]
-    (NaN until the first evaluation)."""
+    """The screw's rod angles [rad] at the last radius target and measured radius [m], and
+    the segment loop's gains (K_p [-], K_i [1/s]) at that measured radius (NaN until the
+    first evaluation)."""
 
     target_radius_m: float = math.nan
     target_rad: float = math.nan
     radius_m: float = math.nan
     measured_rad: float = math.nan
+    gains: tuple[float, float] = (math.nan, math.nan)
 
 
 @dataclass(frozen=True)
@@ -213,7 +215,7 @@ class ArmController(LeafSystem):
         self.payload = self.DeclareVectorInputPort("payload", 1)
         self.estimate_converged = self.DeclareVectorInputPort("estimate_converged", 1)
         self._rod_angles = self.DeclareCacheEntry(
-            "rod angles of the radius target and of the measured radius",
+            "rod angles of the radius target and of the measured radius, gains at the latter",
             ValueProducer(
                 allocate=lambda: AbstractValue.Make(_RodAngles()), calc=self._CalcRodAngles
             ),
@@ -261,7 +263,8 @@ class ArmController(LeafSystem):
         return self._kp * scale, self._ki * scale
 
     def _CalcRodAngles(self, context: Context, value: AbstractValue) -> None:
-        """Each rod angle anew only where its radius changed (it rarely does)."""
+        """Each rod angle, and the gains, anew only where its radius changed (it rarely
+        does)."""
         angles: _RodAngles = value.get_mutable_value()
         screw = self._screw
         target = float(self.radius_target.Eval(context)[0])
@@ -271,6 +274,7 @@ class ArmController(LeafSystem):
         radius = float(self.radius.Eval(context)[0])
         if radius != angles.radius_m:
             angles.measured_rad = float(screw.rod_angle_for_radius_rad(radius_m=radius))
+            angles.gains = self.segment_gains(radius_m=radius)
             angles.radius_m = radius
 
     def _CalcStatus(self, context: Context, output: AbstractValue) -> None:
@@ -296,7 +300,7 @@ class ArmController(LeafSystem):
             motor_speed[0] = 0.0
             return
         motor_speed[0], angles = self._screw_speed(context)
-        kp, ki = self.segment_gains(radius_m=angles.radius_m)
+        kp, ki = angles.gains
         _segment_loop_into(
             self.segment_targets.Eval(context),
             self.joint_state.Eval(context),

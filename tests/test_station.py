@@ -13,10 +13,13 @@ from pydrake.systems.primitives import ConstantVectorSource
 from analysis.load_tests import STIFFNESS_MASS_KG, STIFFNESS_RADII_M, run_load_case
 from systems.arm_physics import add_arm_physics
 from systems.cable_actuation import CableActuation
+from systems.cable_drives import CableDrives
+from systems.controller import ArmController
 from systems.simulation import StationSimulation, run_scenario
 from systems.station import build_station
 from systems.variable_diameter_screw import VariableDiameterScrew
 from tests.numerics import random_angles
+from vdscsm_drake.cable_drive_model import CableDriveModel
 from vdscsm_drake.cables import cable_kinematics, spool_payouts_m, straight_cable_lengths_m
 from vdscsm_drake.params import load_params
 from vdscsm_drake.screw_mechanism import ScrewMechanism
@@ -140,6 +143,47 @@ def test_the_screw_follows_its_command_inside_the_range(params) -> None:
     np.testing.assert_allclose(
         system.h.Eval(context)[0], screw.h_m(rod_angle_rad=rod_angle), rtol=1e-12
     )
+
+
+def test_the_drives_reel_in_speeds_are_r_s_times_their_spool_speeds(params) -> None:
+    """The reel-in speeds (a state of their own, read by the cables every plant step) are
+    r_s theta_dot of the spools' speeds, while the spools move and after a reset."""
+    model = CableDriveModel.from_params(params)
+    start = np.zeros(6)
+    drives = CableDrives(model=model, initial_payouts_m=start, period_s=0.005)
+    context = drives.CreateDefaultContext()
+    drives.payout_targets.FixValue(context, start + np.array([-4, -2, 0, 1, 3, 5]) * 1e-3)
+    drives.tensions.FixValue(context, np.full(6, 10.0))
+    Simulator(drives, context).AdvanceTo(0.02)  # mid-move
+    speeds = drives.speeds(context)
+    assert np.abs(speeds).max() > 1.0  # [rad/s]
+    np.testing.assert_array_equal(
+        drives.reel_in_speeds.Eval(context), model.spool_radius_m * speeds
+    )
+    drives.set_payouts(context, payouts_m=np.full(6, 1e-3))
+    np.testing.assert_array_equal(drives.reel_in_speeds.Eval(context), np.zeros(6))
+
+
+def test_the_segment_loop_takes_the_gains_of_the_radius_it_measures(params) -> None:
+    """A controller that measured 30 mm and then 55 mm commands at 55 mm what one that
+    measured 55 mm from the start commands (the gains are kept with the rod angles, anew
+    when the measured radius changes), and not what it commands at 30 mm."""
+    m = params.chain.num_segments
+
+    def command(*radii_m: float) -> np.ndarray:
+        controller = ArmController(params=params, period_s=0.01, initial_radius_m=0.04)
+        context = controller.CreateDefaultContext()
+        controller.segment_targets.FixValue(context, np.full(2 * m, 0.05))
+        controller.joint_state.FixValue(context, np.zeros(8 * m))
+        controller.radius_target.FixValue(context, [radii_m[-1]])
+        for radius in radii_m:
+            controller.radius.FixValue(context, [radius])
+            update = controller.EvalUniquePeriodicDiscreteUpdate(context)
+        return update.get_vector(1).CopyToVector()
+
+    assert params.station.segment_gain_schedule == "stiffness"
+    np.testing.assert_array_equal(command(0.030, 0.055), command(0.055))
+    assert not np.allclose(command(0.030, 0.055), command(0.030))
 
 
 def test_a_damped_arm_held_by_its_drives_comes_to_rest(params) -> None:

@@ -531,14 +531,23 @@ def payouts_at_bends_into(
     bends, hole_radius, pretension, equal_bend, straight_lengths, arm_fields, payouts
 ):
     """The pay-outs (3m) that pose the arm at the segment bends (2m), q = S bends
-    (``equal_bend_matrix``), with holes at r_c and the pre-tension in every cable: the cable
-    lengths L (eq. 3-5) as unstretched lengths u at the pre-tension (``unstretched_length``),
-    less the straight-pose lengths (the inverse of ``unstretched_length_from_payout``)."""
-    arm = ArmConstants(*arm_fields)
+    (``equal_bend_matrix``), with holes at r_c and the pre-tension in every cable
+    (``payouts_at_pose_into``)."""
     q = (equal_bend @ bends).reshape(1, -1)
+    tensions = np.full(payouts.shape[0], pretension)
+    payouts_at_pose_into(q, hole_radius, tensions, straight_lengths, arm_fields, payouts)
+
+
+@kernel
+def payouts_at_pose_into(q, hole_radius, tensions, straight_lengths, arm_fields, payouts):
+    """The pay-outs (3m) whose cables, stretched to their lengths at q (1, 4m) (eq. 3-5)
+    with holes at r_c, carry the tensions (3m): those lengths L as unstretched lengths u at
+    the tensions (``unstretched_length``), less the straight-pose lengths (the inverse of
+    ``unstretched_length_from_payout``)."""
+    arm = ArmConstants(*arm_fields)
     _, L_c, _, _, _ = cable_kinematics_of(q, np.full(1, hole_radius), arm_fields)
     for c in range(L_c.shape[1]):
-        u = unstretched_length(L_c[0, c], pretension, arm.cable_axial_rigidity_N)
+        u = unstretched_length(L_c[0, c], tensions[c], arm.cable_axial_rigidity_N)
         payouts[c] = u - straight_lengths[c]
 
 

@@ -28,11 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vdscsm_drake.arm import Arm, ArmConstants
-from vdscsm_drake.cables import (
-    cable_lengths_m,
-    payouts_from_unstretched_lengths_m,
-    unstretched_lengths_m,
-)
+from vdscsm_drake.cables import payouts_at_pose_into, straight_cable_lengths_m
 from vdscsm_drake.compiled import kernel, writable
 from vdscsm_drake.kinematics import chain_jacobian_into
 from vdscsm_drake.statics import Loads, tension_upper_bound_N, terms_at_tensions_kernel
@@ -72,13 +68,19 @@ def held_pose_payouts_m(
     *, arm: Arm, q_rad: np.ndarray, cable_tensions_N: np.ndarray, radius_m: float
 ) -> np.ndarray:
     """The spool pay-outs whose cables, stretched to their lengths at q (eq. 3-5), carry
-    these tensions: u = L(q) / (1 + T / E A), pay-out = u - straight-pose length, (3m,) [m]."""
-    u = unstretched_lengths_m(
-        cable_lengths_m=cable_lengths_m(q_rad=q_rad, radius_m=radius_m, arm=arm)[0],
-        tension_N=cable_tensions_N,
-        arm=arm,
+    these tensions: u = L(q) / (1 + T / E A), pay-out = u - straight-pose length, (3m,) [m]
+    (``cables.payouts_at_pose_into``)."""
+    arm.unit.check_radius(radius_m)
+    payouts = np.empty(arm.num_cables)
+    payouts_at_pose_into(
+        writable(arm.check_angles(q_rad)).reshape(1, arm.num_angles),
+        float(arm.hole_radius_m(radius_m=radius_m)),
+        writable(cable_tensions_N),
+        straight_cable_lengths_m(arm=arm),
+        arm.constants,
+        payouts,
     )
-    return payouts_from_unstretched_lengths_m(unstretched_lengths_m=u, arm=arm)
+    return payouts
 
 
 def hold_end(
