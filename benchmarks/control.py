@@ -12,8 +12,8 @@ the diameter change under load (200 g, the end held horizontal while the screw o
 Each run checks that the controller held its target and the estimate converged.
 
 Station: the real-time factor of the simulated station with the end-position controller
-holding 200 g at 32 mm (2 s from the straight start), next to the segment-bend mode's on
-the same run.
+holding 200 g at 32 mm (2 s from the straight start), target RTF >= 30 (issue 12: the
+model-based controller at 100 Hz, m = 2), next to the segment-bend mode's on the same run.
 """
 
 from __future__ import annotations
@@ -34,6 +34,8 @@ from vdscsm_drake.statics import Loads
 from vdscsm_drake.statics_ik import holdable_targets
 
 SIMULATED_S = 2.0
+# The station with the model-based controller at 100 Hz, m = 2 (issue 12) [x real time].
+END_MODE_RTF_TARGET = 30.0
 # m = 6: the prototype's springs hold no horizontal six-segment arm, and Newton's method
 # finds no held pose for a new target from the straight pose; SNOPT holds the end point of
 # the second stable equilibrium of random pay-outs of ``holdable_targets`` (seed 1) with
@@ -81,16 +83,22 @@ def run(*, quick: bool) -> list[dict]:
             started = time.perf_counter()
             simulation.advance(duration_s=duration)
             factors.append(duration / (time.perf_counter() - started))
+        stats = {
+            "median": float(np.median(factors)),
+            "min": float(np.min(factors)),
+            "max": float(np.max(factors)),
+            "runs": len(factors),
+        }
+        # The model-based controller's target (issue 12); the segment mode's is the
+        # station suite's, at its default radius.
+        end_mode = mode == "end_position"
         results.append(
             figure(
                 f"station real-time factor, {mode} mode, m=2, r=32 mm, 200 g, {duration:g} s",
                 "x real time",
-                {
-                    "median": float(np.median(factors)),
-                    "min": float(np.min(factors)),
-                    "max": float(np.max(factors)),
-                    "runs": len(factors),
-                },
+                stats,
+                target=f">= {END_MODE_RTF_TARGET:g} (m = 2)" if end_mode else None,
+                met=stats["median"] >= END_MODE_RTF_TARGET if end_mode and not quick else None,
             )
         )
     return results
