@@ -75,7 +75,7 @@ def held_pose_payouts_m(
     payouts_at_pose_into(
         writable(arm.check_angles(q_rad)).reshape(1, arm.num_angles),
         float(arm.hole_radius_m(radius_m=radius_m)),
-        writable(cable_tensions_N),
+        writable(cable_tensions_N).reshape(arm.num_cables),
         straight_cable_lengths_m(arm=arm),
         arm.constants,
         payouts,
