@@ -89,13 +89,13 @@ from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import (
     equal_bend_matrix,
     payouts_at_bends_into,
+    payouts_at_pose_m,
     spool_payouts_m,
     straight_cable_lengths_m,
 )
 from vdscsm_drake.compiled import kernel
 from vdscsm_drake.end_hold import (
     HeldPose,
-    held_pose_payouts_m,
     hold_end,
     horizontal_end_target_m,
     track_held_pose,
@@ -428,8 +428,8 @@ class ArmController(LeafSystem):
         """Stores the held pose and commands its pay-outs (in place)."""
         n = self._arm.num_angles
         pose[:n], pose[n:] = q_rad, tensions_N
-        payout_targets[:] = held_pose_payouts_m(
-            arm=self._arm, q_rad=q_rad, cable_tensions_N=tensions_N, radius_m=radius_m
+        payout_targets[:] = payouts_at_pose_m(
+            q_rad=q_rad, cable_tensions_N=tensions_N, radius_m=radius_m, arm=self._arm
         )
 
 

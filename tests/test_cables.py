@@ -11,7 +11,10 @@ from vdscsm_drake.cables import (
     cable_kinematics,
     equal_bend_matrix,
     joint_angles_from_cable_lengths,
+    payouts_at_pose_m,
+    spool_payouts_m,
     straight_cable_lengths_m,
+    unstretched_lengths_from_payout_m,
 )
 from vdscsm_drake.errors import InputError
 from vdscsm_drake.kinematics import hole_frames_by_eq2
@@ -124,3 +127,46 @@ def test_radius_outside_the_range_is_rejected(arm) -> None:
 def test_wrong_number_of_angles_is_rejected(arm) -> None:
     with pytest.raises(InputError, match=r"q_rad has shape \(7,\): expected \(8,\) or \(N, 8\)"):
         cable_kinematics(q_rad=np.zeros(7), radius_m=0.04, arm=arm)
+
+
+def test_pay_outs_at_a_pose_stretch_the_cables_to_its_lengths(arm, rng) -> None:
+    """At the pay-outs of a pose and tensions, each cable's unstretched length u stretched by
+    its tension, u (1 + T / E A), is its length at the pose (eq. 3-5); at an equal-bend pose
+    with the pre-tension in every cable they are the bends' pay-outs, bit for bit (one
+    kernel serves both)."""
+    q = random_angles(arm, rng, 1)[0]
+    tensions = rng.uniform(2.0, 30.0, arm.num_cables)
+    payouts = payouts_at_pose_m(q_rad=q, cable_tensions_N=tensions, radius_m=0.045, arm=arm)
+    u = unstretched_lengths_from_payout_m(payout_m=payouts, arm=arm)
+    lengths = cable_kinematics(q_rad=q, radius_m=0.045, arm=arm).cable_lengths_m[0]
+    np.testing.assert_allclose(u * (1 + tensions / arm.cable_axial_rigidity_N), lengths, rtol=1e-14)
+    bends = rng.uniform(-0.2, 0.2, 2 * arm.num_segments)
+    np.testing.assert_array_equal(
+        payouts_at_pose_m(
+            q_rad=equal_bend_matrix(arm=arm) @ bends,
+            cable_tensions_N=np.full(arm.num_cables, 5.0),
+            radius_m=0.045,
+            arm=arm,
+        ),
+        spool_payouts_m(segment_bends_rad=bends, radius_m=0.045, pretension_N=5.0, arm=arm),
+    )
+
+
+@pytest.mark.parametrize(
+    ("q_shape", "tension_shape", "message"),
+    [
+        ((2, 8), (6,), r"q_rad has shape \(2, 8\): expected \(8,\), one pose"),
+        ((8,), (), r"cable_tensions_N has shape \(\): expected \(6,\), one pose"),
+        ((8,), (5,), r"cable_tensions_N has shape \(5,\): expected \(6,\), one pose"),
+    ],
+)
+def test_pay_outs_at_a_pose_take_one_pose_and_a_tension_per_cable(
+    arm, q_shape, tension_shape, message
+) -> None:
+    with pytest.raises(InputError, match=message):
+        payouts_at_pose_m(
+            q_rad=np.zeros(q_shape),
+            cable_tensions_N=np.full(tension_shape, 5.0),
+            radius_m=0.045,
+            arm=arm,
+        )

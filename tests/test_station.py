@@ -1,6 +1,7 @@
 """The LeafSystems and the simulated station: physics and contracts."""
 
 import base64
+import math
 import re
 
 import numpy as np
@@ -21,6 +22,7 @@ from systems.variable_diameter_screw import VariableDiameterScrew
 from tests.numerics import random_angles
 from vdscsm_drake.cable_drive_model import CableDriveModel
 from vdscsm_drake.cables import cable_kinematics, spool_payouts_m, straight_cable_lengths_m
+from vdscsm_drake.errors import InputError
 from vdscsm_drake.params import load_params
 from vdscsm_drake.screw_mechanism import ScrewMechanism
 
@@ -81,6 +83,22 @@ def test_a_slack_cable_carries_no_tension_and_a_taut_one_is_elastic(arm) -> None
     system.spool_payouts.FixValue(context, np.full(arm.num_cables, 1.0))
     np.testing.assert_array_equal(system.tensions.Eval(context), 0.0)
     np.testing.assert_array_equal(system.cable_generalized_force.Eval(context), 0.0)
+
+
+def test_the_cables_reject_a_radius_outside_the_range_after_one_inside(arm) -> None:
+    """The range check runs once per radius: a radius out of range (or NaN) after one in
+    range is still refused, in any context."""
+    system = CableActuation(arm=arm, friction_speed_m_per_s=1e-3)
+    for radius in (0.07, math.nan):
+        context = system.CreateDefaultContext()
+        system.plant_state.FixValue(context, np.zeros(2 * arm.num_angles))
+        system.spool_payouts.FixValue(context, np.zeros(arm.num_cables))
+        system.reel_in_speeds.FixValue(context, np.zeros(arm.num_cables))
+        system.radius.FixValue(context, [0.04])
+        system.tensions.Eval(context)
+        system.radius.FixValue(context, [radius])
+        with pytest.raises(InputError, match="radius_m"):
+            system.tensions.Eval(context)
 
 
 def test_cable_and_spring_generalized_forces_are_minus_J_transpose_T(params, rng) -> None:
@@ -166,8 +184,8 @@ def test_the_drives_reel_in_speeds_are_r_s_times_their_spool_speeds(params) -> N
 
 def test_the_segment_loop_takes_the_gains_of_the_radius_it_measures(params) -> None:
     """A controller that measured 30 mm and then 55 mm commands at 55 mm what one that
-    measured 55 mm from the start commands (the gains are kept with the rod angles, anew
-    when the measured radius changes), and not what it commands at 30 mm."""
+    measured 55 mm from the start commands: the gains, kept with the rod angles, are
+    computed anew when the measured radius changes."""
     m = params.chain.num_segments
 
     def command(*radii_m: float) -> np.ndarray:
@@ -181,9 +199,9 @@ def test_the_segment_loop_takes_the_gains_of_the_radius_it_measures(params) -> N
             update = controller.EvalUniquePeriodicDiscreteUpdate(context)
         return update.get_vector(1).CopyToVector()
 
-    assert params.station.segment_gain_schedule == "stiffness"
+    gains = ArmController(params=params, period_s=0.01, initial_radius_m=0.04).segment_gains
+    assert gains(radius_m=0.030) != gains(radius_m=0.055)  # the schedule moves between them
     np.testing.assert_array_equal(command(0.030, 0.055), command(0.055))
-    assert not np.allclose(command(0.030, 0.055), command(0.030))
 
 
 def test_a_damped_arm_held_by_its_drives_comes_to_rest(params) -> None:

@@ -22,6 +22,7 @@ import numpy as np
 
 from vdscsm_drake.arm import Arm, ArmConstants, joint_own_angles
 from vdscsm_drake.compiled import kernel, writable
+from vdscsm_drake.errors import InputError
 from vdscsm_drake.hole_friction import frictional, span_shares, spool_tension
 from vdscsm_drake.joint import STATIONARY_STEP, pseudo_inverse_step, span_at_hole
 
@@ -391,13 +392,6 @@ def unstretched_lengths_from_payout_m(*, payout_m: np.ndarray, arm: Arm) -> np.n
     )
 
 
-def payouts_from_unstretched_lengths_m(
-    *, unstretched_lengths_m: np.ndarray, arm: Arm
-) -> np.ndarray:
-    """The inverse of ``unstretched_lengths_from_payout_m``: u - straight-pose length [m]."""
-    return np.asarray(unstretched_lengths_m, dtype=float) - straight_cable_lengths_m(arm=arm)
-
-
 def unstretched_lengths_m(
     *, cable_lengths_m: np.ndarray, tension_N: np.ndarray | float, arm: Arm
 ) -> np.ndarray:
@@ -519,6 +513,33 @@ def spool_payouts_m(
         float(arm.hole_radius_m(radius_m=radius_m)),
         float(pretension_N),
         equal_bend_matrix(arm=arm),
+        straight_cable_lengths_m(arm=arm),
+        arm.constants,
+        payouts,
+    )
+    return payouts
+
+
+def payouts_at_pose_m(
+    *, q_rad: np.ndarray, cable_tensions_N: np.ndarray, radius_m: float, arm: Arm
+) -> np.ndarray:
+    """The spool pay-outs whose cables, stretched to their lengths at q (4m,) (eq. 3-5),
+    carry these tensions (3m,): u = L(q) / (1 + T / E A), pay-out = u - straight-pose
+    length, (3m,) [m] (``payouts_at_pose_into``)."""
+    q = arm.check_angles(q_rad)
+    tensions = np.asarray(cable_tensions_N, dtype=float)
+    for name, value, size in (
+        ("q_rad", q, arm.num_angles),
+        ("cable_tensions_N", tensions, arm.num_cables),
+    ):
+        if value.shape != (size,):
+            raise InputError(f"{name} has shape {value.shape}: expected ({size},), one pose")
+    arm.unit.check_radius(radius_m)
+    payouts = np.empty(arm.num_cables)
+    payouts_at_pose_into(
+        writable(q).reshape(1, arm.num_angles),
+        float(arm.hole_radius_m(radius_m=radius_m)),
+        writable(tensions),
         straight_cable_lengths_m(arm=arm),
         arm.constants,
         payouts,

@@ -11,7 +11,7 @@ the spool pay-outs that put it there:
   and the loads) positive definite. Tensions soften the spring-held bending modes, and a
   pose where they buckle is refused;
 - the pay-outs come from the cables' unstretched lengths at that pose,
-  u = L(q) / (1 + T / E A) (``held_pose_payouts_m``): forward statics of those lengths
+  u = L(q) / (1 + T / E A) (``cables.payouts_at_pose_m``): forward statics of those lengths
   under the same loads is that pose again.
 
 A full solve (``hold_end``) takes milliseconds; a control loop at 100 Hz tracks a target,
@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vdscsm_drake.arm import Arm, ArmConstants
-from vdscsm_drake.cables import payouts_at_pose_into, straight_cable_lengths_m
+from vdscsm_drake.cables import payouts_at_pose_m
 from vdscsm_drake.compiled import kernel, writable
 from vdscsm_drake.kinematics import chain_jacobian_into
 from vdscsm_drake.statics import Loads, tension_upper_bound_N, terms_at_tensions_kernel
@@ -62,25 +62,6 @@ class HeldPose:
     cable_tensions_N: np.ndarray  # (3m,)
     payouts_m: np.ndarray  # (3m,) the spool pay-outs that hold it
     least_stiffness_N_m_per_rad: float  # least eigenvalue of the held arm's K (NaN if none)
-
-
-def held_pose_payouts_m(
-    *, arm: Arm, q_rad: np.ndarray, cable_tensions_N: np.ndarray, radius_m: float
-) -> np.ndarray:
-    """The spool pay-outs whose cables, stretched to their lengths at q (eq. 3-5), carry
-    these tensions: u = L(q) / (1 + T / E A), pay-out = u - straight-pose length, (3m,) [m]
-    (``cables.payouts_at_pose_into``)."""
-    arm.unit.check_radius(radius_m)
-    payouts = np.empty(arm.num_cables)
-    payouts_at_pose_into(
-        writable(arm.check_angles(q_rad)).reshape(1, arm.num_angles),
-        float(arm.hole_radius_m(radius_m=radius_m)),
-        writable(cable_tensions_N).reshape(arm.num_cables),
-        straight_cable_lengths_m(arm=arm),
-        arm.constants,
-        payouts,
-    )
-    return payouts
 
 
 def hold_end(
@@ -118,8 +99,8 @@ def hold_end(
         return HeldPose(
             False, result.reason, result.q_rad, result.cable_tensions_N, nothing, np.nan
         )
-    payouts = held_pose_payouts_m(
-        arm=arm, q_rad=result.q_rad, cable_tensions_N=result.cable_tensions_N, radius_m=radius_m
+    payouts = payouts_at_pose_m(
+        q_rad=result.q_rad, cable_tensions_N=result.cable_tensions_N, radius_m=radius_m, arm=arm
     )
     least = least_held_stiffness_N_m_per_rad(
         arm=arm, q_rad=result.q_rad, payouts_m=payouts, radius_m=radius_m, loads=loads

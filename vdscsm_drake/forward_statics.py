@@ -21,9 +21,8 @@ import numpy as np
 from vdscsm_drake.arm import Arm, ArmConstants
 from vdscsm_drake.cables import (
     equal_bend_matrix,
-    payouts_from_unstretched_lengths_m,
+    payouts_at_pose_m,
     segment_bends_from_lengths,
-    unstretched_lengths_m,
 )
 from vdscsm_drake.compiled import kernel, writable
 from vdscsm_drake.errors import check_in_range
@@ -150,7 +149,7 @@ def pose_at_held_tensions(
     """eq. (18) with the cable tensions T (3m,) held: the q where Q(q, T) = 0, by Newton's
     method from the straight pose, with K = -dQ/dq at fixed T (``statics_terms`` with
     given tensions, less their stretch term J_Lc^T (E A / L_c) J_Lc), and the pay-outs at
-    which the cables, stretched by T, are as long as at q (``cables.unstretched_lengths_m``).
+    which the cables, stretched by T, are as long as at q (``cables.payouts_at_pose_m``).
     No hole friction."""
     tensions = np.asarray(cable_tensions_N, dtype=float)
     check_in_range("cable_tensions_N", tensions, low=0.0, unit="N", low_open=True)
@@ -167,12 +166,9 @@ def pose_at_held_tensions(
         K_held = terms.stiffness_N_m_per_rad[0] - J_Lc.T @ (rate[:, None] * J_Lc)
         step = saddle_free_solve(K_held, Q)
         q = q + step * min(1.0, _MAX_STEP_RAD / max(np.abs(step).max(), 1e-300))
-    u = unstretched_lengths_m(
-        cable_lengths_m=terms.cables.cable_lengths_m[0], tension_N=tensions, arm=arm
-    )
     return HeldTensions(
         q_rad=q,
-        payouts_m=payouts_from_unstretched_lengths_m(unstretched_lengths_m=u, arm=arm),
+        payouts_m=payouts_at_pose_m(q_rad=q, cable_tensions_N=tensions, radius_m=radius_m, arm=arm),
         residual_N_m=residual,
         converged=residual < tolerance_N_m,
     )
