@@ -89,7 +89,7 @@ from vdscsm_drake.arm import Arm
 from vdscsm_drake.cables import (
     equal_bend_matrix,
     payouts_at_bends_into,
-    payouts_at_pose_m,
+    payouts_at_pose_into,
     spool_payouts_m,
     straight_cable_lengths_m,
 )
@@ -425,11 +425,20 @@ class ArmController(LeafSystem):
         pose: np.ndarray,
         payout_targets: np.ndarray,
     ) -> None:
-        """Stores the held pose and commands its pay-outs (in place)."""
-        n = self._arm.num_angles
+        """Stores the held pose and commands its pay-outs (in place): those of
+        ``payouts_at_pose_m``, whose compiled call it makes directly (the pose and the radius
+        come from the solve and the measurement the controller checked)."""
+        arm = self._arm
+        n = arm.num_angles
         pose[:n], pose[n:] = q_rad, tensions_N
-        payout_targets[:] = payouts_at_pose_m(
-            q_rad=q_rad, cable_tensions_N=tensions_N, radius_m=radius_m, arm=self._arm
+        straight_lengths, arm_fields = self._loop_constants[-2:]
+        payouts_at_pose_into(
+            pose[:n].reshape(1, n),
+            arm.hole_radius_m(radius_m=radius_m),
+            pose[n:],
+            straight_lengths,
+            arm_fields,
+            payout_targets,
         )
 
 

@@ -159,6 +159,8 @@ class HardwareInterface:
         self._reference_m = self.initial_payouts_m.copy()
         self._rod0 = float(self._screw.rod_angle_for_radius_rad(radius_m=radius0))
         self._rod_target = self._rod0
+        # (rod angle inside the range, the radius there) of the last measurement.
+        self._radius_at = (math.nan, math.nan)
         for name, motor in (
             ("cable_motor", params.cable_motor),
             ("screw.motor", params.screw.motor),
@@ -370,11 +372,16 @@ class HardwareInterface:
         payouts = [p - spool * t for p, t in zip(initial, turned[:c], strict=True)]
         rod = self._rod0 + turned[c]
         inside = min(max(rod, 0.0), self._screw.rod_angle_max_rad)
+        if inside != self._radius_at[0]:  # the screw moved (it rests most of the time)
+            self._radius_at = (
+                inside,
+                float(self._screw.radius_at_rod_angle_m(rod_angle_rad=inside)),
+            )
         return Measurement(
             payouts_m=np.array(payouts),
             currents_A=np.array(currents),
             rod_angle_rad=rod,
-            radius_m=float(self._screw.radius_at_rod_angle_m(rod_angle_rad=inside)),
+            radius_m=self._radius_at[1],
         )
 
     def cycle(

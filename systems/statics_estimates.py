@@ -57,6 +57,7 @@ from systems.warm_up import warm_up
 from vdscsm_drake.arm import Arm
 from vdscsm_drake.cable_drive_model import CableDriveModel
 from vdscsm_drake.cables import straight_cable_lengths_m, unstretched_length_from_payout
+from vdscsm_drake.compiled import kernel, writable
 from vdscsm_drake.forward_statics import forward_statics_kernel
 from vdscsm_drake.params import MAX_END_MASS_KG, Params
 from vdscsm_drake.statics import hung_mass_fit_kernel, standard_gravity_m_per_s2
@@ -87,7 +88,6 @@ class StaticsEstimates(LeafSystem):
         self._period = period_s
         self._blend = min(period_s / params.station.payload_filter_time_constant_s, 1.0)
         self._gravity = standard_gravity_m_per_s2()
-        self._no_force, self._no_torque = np.zeros(3), np.zeros(3)
         self._at_rest = np.zeros((1, arm.num_cables))  # no cable sliding: no hole friction
         self._straight_lengths_m = straight_cable_lengths_m(arm=arm)
         n = arm.num_angles
@@ -134,48 +134,29 @@ class StaticsEstimates(LeafSystem):
         return context.get_discrete_state(self._state).get_value()
 
     def _CalcEstimate(self, context: Context, value: AbstractValue) -> None:
-        arm, n = self._arm, self._arm.num_angles
+        arm = self._arm
         stored = self._stored(context)
         hole_radius = float(arm.hole_radius_m(radius_m=float(self.radius.Eval(context)[0])))
-        # Forward statics (``forward_statics``, its compiled call: the inputs are the
-        # drivers', checked by the host) from the last estimate's q.
-        unstretched = unstretched_length_from_payout(
-            self.spool_payouts.Eval(context), self._straight_lengths_m
-        )
-        q, _, _, p_AE, residual, _, stable, _ = forward_statics_kernel(
-            stored[:n].reshape(1, n).copy(),
-            unstretched.reshape(1, -1),
+        tensions = self._drive.tension_from_current_N(self.cable_currents.Eval(context))
+        # The inputs are the drivers', checked by the host: the compiled call directly.
+        q, p_AE, fit, converged = _estimate_kernel(
+            writable(stored[: arm.num_angles]),
+            self.spool_payouts.Eval(context),
+            self._straight_lengths_m,
             self._at_rest,
             hole_radius,
             arm.constants,
             self._gravity,
-            float(stored[-1]) * self._gravity,
-            self._no_torque,
-            _TOLERANCE_N_M,
-            _MAX_ITERATIONS,
-            True,
-        )
-        tensions = self._drive.tension_from_current_N(self.cable_currents.Eval(context))
-        fit = hung_mass_fit_kernel(
-            q[0],
-            hole_radius,
+            float(stored[-1]),
             tensions,
-            arm.constants,
-            self._gravity,
-            self._no_force,
-            self._no_torque,
+            arm.joint_limit_rad,
         )
         estimate: _Estimate = value.get_mutable_value()
-        estimate.q_rad = q[0]
+        estimate.q_rad = q
         estimate.cable_tensions_N = tensions
-        estimate.p_AE_m = p_AE[0]
+        estimate.p_AE_m = p_AE
         estimate.payload_fit_kg = float(fit)
-        estimate.converged = bool(
-            residual[0] < _TOLERANCE_N_M
-            and stable[0]
-            and np.abs(q[0]).max() <= arm.joint_limit_rad
-            and np.isfinite(fit)
-        )
+        estimate.converged = bool(converged)
 
     def _Update(self, context: Context, discrete: DiscreteValues) -> None:
         """The next warm start, v and the filtered payload; an estimate that did not
@@ -221,3 +202,46 @@ class StaticsEstimates(LeafSystem):
 
     def _CalcConverged(self, context: Context, output: BasicVector) -> None:
         output.SetAtIndex(0, float(self._estimate.Eval(context).converged))
+
+
+@kernel
+def _estimate_kernel(
+    q_start,
+    payouts,
+    straight_lengths,
+    at_rest,
+    hole_radius,
+    arm_fields,
+    gravity,
+    payload_kg,
+    tensions,
+    joint_limit,
+):
+    """One estimate (module docstring) in one compiled call: forward statics of the
+    unstretched lengths of the pay-outs from q_start under gravity and the payload
+    (``forward_statics_kernel``, no hole friction), the hung-mass fit of the tensions at
+    its pose (``hung_mass_fit_kernel``), and whether it converged (residual, stable,
+    inside the joint limits, a finite fit). Returns (q, p_AE, fit, converged)."""
+    no_load = np.zeros(3)
+    unstretched = unstretched_length_from_payout(payouts, straight_lengths)
+    q, _, _, p_AE, residual, _, stable, _ = forward_statics_kernel(
+        q_start.reshape(1, -1).copy(),
+        unstretched.reshape(1, -1),
+        at_rest,
+        hole_radius,
+        arm_fields,
+        gravity,
+        payload_kg * gravity,
+        no_load,
+        _TOLERANCE_N_M,
+        _MAX_ITERATIONS,
+        True,
+    )
+    fit = hung_mass_fit_kernel(q[0], hole_radius, tensions, arm_fields, gravity, no_load, no_load)
+    converged = (
+        residual[0] < _TOLERANCE_N_M
+        and stable[0]
+        and np.abs(q[0]).max() <= joint_limit
+        and np.isfinite(fit)
+    )
+    return q[0], p_AE[0], fit, converged

@@ -109,7 +109,11 @@ def test_frictionless_results_are_mains() -> None:
     results = frictionless_results()
     assert sorted(expected) == sorted(results)
     for name, value in results.items():
-        np.testing.assert_allclose(value, expected[name], rtol=1e-13, atol=1e-13, err_msg=name)
+        # An equilibrium's tensions are the cables' stretch times E A / L: a round-off of
+        # 1e-16 rad in its q moves them by about 1e-11 N (kernels interpreted under
+        # NUMBA_DISABLE_JIT=1 round differently from compiled ones).
+        rtol = 1e-11 if name.endswith("_equilibrium_T") else 1e-13
+        np.testing.assert_allclose(value, expected[name], rtol=rtol, atol=1e-13, err_msg=name)
     arm = arm_with_segments(2)
     q = np.full(arm.num_angles, 0.1)
     u = cable_kinematics(q_rad=q, radius_m=0.04, arm=arm).cable_lengths_m[0] * (1 - 2e-4)
