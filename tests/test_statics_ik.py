@@ -159,38 +159,6 @@ def test_a_warm_start_converges_in_fewer_iterations(arm, rng) -> None:
             np.testing.assert_allclose(warm.cable_tensions_N, cold.cable_tensions_N, atol=1e-6)
 
 
-def test_a_warm_start_with_a_cable_too_many_at_the_bound_converges_from_there(
-    arm, rng, monkeypatch
-) -> None:
-    """A tracked pose can hold a fourth cable at T_min, one more than the 3 + 4m equations
-    leave room for (its KKT system is singular): Newton releases the held cable that least
-    wants to be held and converges from the warm start to the cold start's answer, without
-    the search of vertices (here taken away)."""
-    minimum, tried = 2.0, 0
-    for target in _holdable_targets(arm, rng, 12):
-        cold = _solve(arm, target, tension_min_N=minimum)
-        assert cold.solver == "newton" and cold.success
-        tensions = cold.cable_tensions_N.copy()
-        free = np.flatnonzero(tensions > minimum)
-        if free.size != 3:
-            continue  # not a vertex: three cables carry the load, the others at T_min
-        tried += 1
-        tensions[free[np.argmin(tensions[free])]] = minimum  # the least loaded one too
-        with monkeypatch.context() as patch:
-            patch.setattr(statics_ik_newton, "_vertices", lambda problem: ([], 0))
-            warm = _solve(
-                arm,
-                target,
-                tension_min_N=minimum,
-                q_initial_rad=cold.q_rad,
-                cable_tensions_initial_N=tensions,
-            )
-        assert warm.solver == "newton" and warm.success, warm.reason
-        np.testing.assert_allclose(warm.q_rad, cold.q_rad, atol=1e-8)
-        np.testing.assert_allclose(warm.cable_tensions_N, cold.cable_tensions_N, atol=1e-6)
-    assert tried >= 3
-
-
 def test_a_tension_bound_newton_cannot_hold_falls_back_to_snopt(arm, rng) -> None:
     """With T_max below the least-tension answer's largest tension, the answer needs a
     cable at T_max: SNOPT solves it, as SNOPT alone does."""

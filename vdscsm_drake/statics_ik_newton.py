@@ -174,7 +174,7 @@ def _kkt_newton(
     q, tensions = q_start.astype(float), np.clip(tensions_start, low, high)
     at_low, at_high = tensions <= low, tensions >= high
     probes = np.vstack([np.zeros(n), _HESSIAN_STEP_RAD * np.eye(n)])
-    multipliers, stepped = None, False
+    multipliers = None
     for iteration in range(_KKT_ITERATIONS):
         held = np.concatenate([np.zeros(n, dtype=bool), at_low | at_high])
         # With 3m - 3 cables held the constraints fix every free variable: the step needs
@@ -189,17 +189,6 @@ def _kkt_newton(
         if multipliers is None:
             multipliers = -np.linalg.lstsq(jacobian[:, ~held].T, gradient[~held], rcond=None)[0]
         hessian = _lagrangian_hessian(problem, jacobians, multipliers)
-        if not stepped and c - int(held.sum()) < _CARRYING_CABLES:
-            # A warm start from a tracked pose can hold a fourth cable at T_min, one more
-            # than the equations leave free tensions for (the KKT system is singular).
-            release = _warm_start_release(
-                hessian, jacobian, gradient, value, held, tensions, problem
-            )
-            if release is None:
-                return None, iteration + 1
-            at_low[release] = at_high[release] = False
-            multipliers = None
-            continue
         try:
             step, new_multipliers = _kkt_step(hessian, jacobian, gradient, value, held)
         except np.linalg.LinAlgError:
@@ -216,7 +205,6 @@ def _kkt_newton(
             multipliers = new_multipliers
             continue
         fraction, blocking = _step_fraction(step, tensions, at_low | at_high, low, high, n)
-        stepped = True
         q = q + fraction * step[:n]
         tensions = tensions + fraction * step[n:]
         multipliers = multipliers + fraction * (new_multipliers - multipliers)
@@ -225,36 +213,6 @@ def _kkt_newton(
             at_high[blocking] = not at_low[blocking]
             tensions[blocking] = low if at_low[blocking] else high
     return None, _KKT_ITERATIONS
-
-
-def _warm_start_release(
-    hessian: np.ndarray,
-    jacobian: np.ndarray,
-    gradient: np.ndarray,
-    value: np.ndarray,
-    held: np.ndarray,
-    tensions: np.ndarray,
-    problem: Problem,
-) -> int | None:
-    """The cable to release from a warm start that holds one too many: of the held cables,
-    the one whose Newton step with it free moves its tension off its bound and takes no
-    other tension past one, the smallest such step (in angles and tensions / T_max); None
-    if none does (the search of vertices starts then)."""
-    n, low, high = problem.arm.num_angles, problem.tension_min_N, problem.tension_max_N
-    best, smallest = None, np.inf
-    for cable in np.flatnonzero(held[n:]):
-        trial = held.copy()
-        trial[n + cable] = False
-        try:
-            step, _ = _kkt_step(hessian, jacobian, gradient, value, trial)
-        except np.linalg.LinAlgError:
-            continue
-        off = step[n + cable] > 0.0 if tensions[cable] <= low else step[n + cable] < 0.0
-        _, blocking = _step_fraction(step, tensions, trial[n:], low, high, n)
-        size = max(float(np.abs(step[:n]).max()), float(np.abs(step[n:]).max()) / high)
-        if off and blocking is None and size < smallest:
-            best, smallest = int(cable), size
-    return best
 
 
 def _lagrangian_hessian(
